@@ -1,0 +1,6 @@
+//! Pitlane: imitation learning on CarRacing-v3. See ARCHITECTURE.md for the map.
+
+pub mod cli;
+pub mod parity;
+pub mod render;
+pub mod sim;

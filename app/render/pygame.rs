@@ -1,0 +1,469 @@
+//! Bit-exact ports of the pygame-ce 2.5.8 routines Gymnasium draws the observation with
+//! (`shared/spec/pygame-raster.md`): gfxdraw's filled polygon and anti-aliased outline,
+//! `pygame.draw.polygon`, the reward text, and the SSE2 `smoothscale`.
+
+/// An XRGB surface of the reference's size, one `[r, g, b]` per pixel.
+#[derive(Clone)]
+pub struct Surface {
+    pub width: usize,
+    pub height: usize,
+    pub pixels: Vec<[u8; 3]>,
+}
+
+impl Surface {
+    pub fn new(width: usize, height: usize) -> Surface {
+        Surface { width, height, pixels: vec![[0; 3]; width * height] }
+    }
+
+    pub fn clear(&mut self) {
+        self.pixels.fill([0; 3]);
+    }
+
+    fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
+        if y < 0 || y >= self.height as i32 {
+            return;
+        }
+        let (lo, hi) = (x1.min(x2).max(0), x1.max(x2).min(self.width as i32 - 1));
+        if lo > hi {
+            return;
+        }
+        let row = y as usize * self.width;
+        self.pixels[row + lo as usize..=row + hi as usize].fill(color);
+    }
+
+    fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            self.pixels[y as usize * self.width + x as usize] = color;
+        }
+    }
+
+    /// SDL_gfx's weighted pixel blend: alpha = (255·w) >> 8, new = old + ⌊(src − old)·α/256⌋.
+    fn blend(&mut self, x: i32, y: i32, color: [u8; 3], weight: u32) {
+        if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
+            return;
+        }
+        let alpha = ((255 * weight) >> 8) as i32;
+        if alpha == 0 {
+            return;
+        }
+        let px = &mut self.pixels[y as usize * self.width + x as usize];
+        for c in 0..3 {
+            let old = i32::from(px[c]);
+            px[c] = (old + (((i32::from(color[c]) - old) * alpha) >> 8)) as u8;
+        }
+    }
+
+    /// Mirrors the rows (`pygame.transform.flip(surf, False, True)`).
+    pub fn flip_vertical(&mut self) {
+        let w = self.width;
+        for r in 0..self.height / 2 {
+            let (top, bottom) = self.pixels.split_at_mut((self.height - 1 - r) * w);
+            top[r * w..(r + 1) * w].swap_with_slice(&mut bottom[..w]);
+        }
+    }
+}
+
+/// gfxdraw's vertex conversion: `int()` truncation, then a wrapping cast to 16 bits.
+pub fn gfx_coord(v: f64) -> i16 {
+    (v.trunc() as i64) as i16
+}
+
+/// `gfxdraw.filled_polygon` (SDL_gfx `filledPolygon`): 16.16 scanline fill.
+pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], ints: &mut Vec<i32>) {
+    let n = vx.len();
+    if n < 3 {
+        return;
+    }
+    let miny = i32::from(*vy.iter().min().unwrap_or(&0));
+    let maxy = i32::from(*vy.iter().max().unwrap_or(&0));
+    for y in miny.max(0)..=maxy.min(surf.height as i32 - 1) {
+        ints.clear();
+        for i in 0..n {
+            let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
+            let (mut y1, mut y2) = (i32::from(vy[i1]), i32::from(vy[i2]));
+            let (x1, x2);
+            if y1 < y2 {
+                x1 = i32::from(vx[i1]);
+                x2 = i32::from(vx[i2]);
+            } else if y1 > y2 {
+                y2 = i32::from(vy[i1]);
+                y1 = i32::from(vy[i2]);
+                x2 = i32::from(vx[i1]);
+                x1 = i32::from(vx[i2]);
+            } else {
+                continue;
+            }
+            if (y >= y1 && y < y2) || (y == maxy && y > y1 && y <= y2) {
+                let t = (65536i32.wrapping_mul(y - y1)) / (y2 - y1);
+                ints.push(t.wrapping_mul(x2 - x1).wrapping_add(65536i32.wrapping_mul(x1)));
+            }
+        }
+        ints.sort_unstable();
+        let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
+        for pair in ints.chunks_exact(2) {
+            let xa = round(pair[0].wrapping_add(1));
+            let xb = round(pair[1].wrapping_sub(1));
+            surf.hline(xa, xb, y, color);
+        }
+    }
+}
+
+const LEFT: u8 = 1;
+const RIGHT: u8 = 2;
+const BOTTOM: u8 = 4;
+const TOP: u8 = 8;
+
+/// SDL_gfx's Cohen–Sutherland clip with its float32 slope and point swap.
+fn clip_line(surf: &Surface, p: &mut [i32; 4]) -> bool {
+    let (xmax, ymax) = (surf.width as i32 - 1, surf.height as i32 - 1);
+    let code = |x: i32, y: i32| {
+        let mut c = 0;
+        if x < 0 {
+            c |= LEFT;
+        } else if x > xmax {
+            c |= RIGHT;
+        }
+        if y < 0 {
+            c |= TOP;
+        } else if y > ymax {
+            c |= BOTTOM;
+        }
+        c
+    };
+    let wrap16 = |v: i32| i32::from(v as i16);
+    loop {
+        let (mut c1, mut c2) = (code(p[0], p[1]), code(p[2], p[3]));
+        if c1 == 0 && c2 == 0 {
+            return true;
+        }
+        if c1 & c2 != 0 {
+            return false;
+        }
+        if c1 == 0 {
+            p.swap(0, 2);
+            p.swap(1, 3);
+            std::mem::swap(&mut c1, &mut c2);
+        }
+        let [x1, y1, x2, y2] = *p;
+        let m = if x2 != x1 { (y2 - y1) as f32 / (x2 - x1) as f32 } else { 1.0 };
+        if c1 & LEFT != 0 {
+            p[1] = wrap16(y1 + (((0 - x1) as f32) * m) as i32);
+            p[0] = 0;
+        } else if c1 & RIGHT != 0 {
+            p[1] = wrap16(y1 + (((xmax - x1) as f32) * m) as i32);
+            p[0] = xmax;
+        } else if c1 & BOTTOM != 0 {
+            if x2 != x1 {
+                p[0] = wrap16(x1 + (((ymax - y1) as f32) / m) as i32);
+            }
+            p[1] = ymax;
+        } else if c1 & TOP != 0 {
+            if x2 != x1 {
+                p[0] = wrap16(x1 + (((0 - y1) as f32) / m) as i32);
+            }
+            p[1] = 0;
+        }
+    }
+}
+
+/// One anti-aliased line without its end point (SDL_gfx `_aalineColor`, draw_endpoint 0).
+fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]) {
+    let mut p = [i32::from(x1), i32::from(y1), i32::from(x2), i32::from(y2)];
+    if !clip_line(surf, &mut p) {
+        return;
+    }
+    let [x1, y1, x2, y2] = p;
+    let (xa, ya, xb, yb) = if y1 <= y2 { (x1, y1, x2, y2) } else { (x2, y2, x1, y1) };
+    let dx = xb - xa;
+    let dy = yb - ya;
+    if dx == 0 {
+        if dy > 0 {
+            for y in ya..=yb {
+                surf.put(x1, y, color);
+            }
+        } else {
+            surf.put(x1, y1, color);
+        }
+        return;
+    }
+    if dy == 0 {
+        surf.hline(xa, xb, y1, color);
+        return;
+    }
+    let xdir = dx.signum();
+    let dx = dx.abs();
+    surf.put(x1, y1, color);
+    let mut acc: u32 = 0;
+    if dy > dx {
+        let e = (((dx as u32) << 16) / dy as u32) << 16;
+        let mut c = xa;
+        for k in 1..dy {
+            let new = acc.wrapping_add(e);
+            if new <= acc {
+                c += xdir;
+            }
+            acc = new;
+            let r = ya + k;
+            let w = acc >> 24;
+            surf.blend(c, r, color, 255 - w);
+            surf.blend(c + xdir, r, color, w);
+        }
+    } else {
+        let e = (((dy as u32) << 16) / dx as u32) << 16;
+        let mut r = ya;
+        for k in 1..dx {
+            let new = acc.wrapping_add(e);
+            if new <= acc {
+                r += 1;
+            }
+            acc = new;
+            let c = xa + xdir * k;
+            let w = acc >> 24;
+            surf.blend(c, r, color, 255 - w);
+            surf.blend(c, r + 1, color, w);
+        }
+    }
+}
+
+/// `gfxdraw.aapolygon`: the outline as separate lines, each blended onto the last.
+pub fn aapolygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]) {
+    let n = vx.len();
+    for i in 0..n {
+        let j = (i + 1) % n;
+        aaline(surf, vx[i], vy[i], vx[j], vy[j], color);
+    }
+}
+
+/// `pygame.draw.polygon` with width 0 (pygame's `draw_fillpoly`).
+pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], ints: &mut Vec<i32>) {
+    let n = xs.len();
+    if n == 0 {
+        return;
+    }
+    let miny = *ys.iter().min().unwrap_or(&0);
+    let maxy = *ys.iter().max().unwrap_or(&0);
+    if miny == maxy {
+        let lo = *xs.iter().min().unwrap_or(&0);
+        let hi = *xs.iter().max().unwrap_or(&0);
+        surf.hline(lo, hi, miny, color);
+        return;
+    }
+    for y in miny.max(0)..=maxy.min(surf.height as i32 - 1) {
+        ints.clear();
+        for i in 0..n {
+            let ip = if i == 0 { n - 1 } else { i - 1 };
+            let (mut y1, mut y2) = (ys[ip], ys[i]);
+            let (x1, x2);
+            if y1 < y2 {
+                x1 = xs[ip];
+                x2 = xs[i];
+            } else if y1 > y2 {
+                y2 = ys[ip];
+                y1 = ys[i];
+                x2 = xs[ip];
+                x1 = xs[i];
+            } else {
+                continue;
+            }
+            if (y >= y1 && y < y2) || (y == maxy && y2 == maxy) {
+                let q = ((y - y1).wrapping_mul(x2 - x1)) as f32 / (y2 - y1) as f32;
+                let q = if ints.len() % 2 == 0 { q.floor() } else { q.ceil() };
+                ints.push(q as i32 + x1);
+            }
+        }
+        ints.sort_unstable();
+        for pair in ints.chunks_exact(2) {
+            surf.hline(pair[0], pair[1], y, color);
+        }
+    }
+    for i in 0..n {
+        let ip = if i == 0 { n - 1 } else { i - 1 };
+        let y = ys[i];
+        if miny < y && ys[ip] == y && y < maxy {
+            surf.hline(xs[i], xs[ip], y, color);
+        }
+    }
+}
+
+/// The 8-bit glyphs of `freesansbold.ttf` at size 42 with their layout data.
+pub struct Font {
+    glyphs: std::collections::HashMap<char, Glyph>,
+    pair_advance: std::collections::HashMap<(char, char), i32>,
+    height: usize,
+}
+
+struct Glyph {
+    left: i32,
+    width: i32,
+    top_row: usize,
+    advance_px: i32,
+    bitmap: Vec<Vec<u8>>,
+}
+
+#[derive(serde::Deserialize)]
+struct FontFile {
+    height: usize,
+    glyphs: std::collections::HashMap<String, GlyphFile>,
+    pair_advance_26_6: std::collections::HashMap<String, i32>,
+}
+
+#[derive(serde::Deserialize)]
+struct GlyphFile {
+    left: i32,
+    width: i32,
+    top_row: usize,
+    advance_px: i32,
+    bitmap: Vec<Vec<u8>>,
+}
+
+/// The glyph file shipped in `assets/` (dumped from pygame by `dump_glyphs.py`).
+const GLYPHS_JSON: &str = include_str!("../../assets/glyphs-freesansbold-42.json");
+
+impl Font {
+    pub fn reference() -> Font {
+        // The asset is compiled in and checked by the tests, so a parse failure is a build bug.
+        let file: FontFile = serde_json::from_str(GLYPHS_JSON).expect("assets/glyphs-freesansbold-42.json is valid");
+        let first_char = |s: &str| s.chars().next().unwrap_or(' ');
+        Font {
+            height: file.height,
+            glyphs: file
+                .glyphs
+                .into_iter()
+                .map(|(k, g)| {
+                    let glyph = Glyph {
+                        left: g.left,
+                        width: g.width,
+                        top_row: g.top_row,
+                        advance_px: g.advance_px,
+                        bitmap: g.bitmap,
+                    };
+                    (first_char(&k), glyph)
+                })
+                .collect(),
+            pair_advance: file
+                .pair_advance_26_6
+                .into_iter()
+                .filter_map(|(k, v)| {
+                    let mut c = k.chars();
+                    Some(((c.next()?, c.next()?), v))
+                })
+                .collect(),
+        }
+    }
+
+    /// `font.render(text, True, white, black)`: width, height and 8-bit grey values.
+    pub fn render(&self, text: &str) -> (usize, usize, Vec<u8>) {
+        let chars: Vec<char> = text.chars().filter(|c| self.glyphs.contains_key(c)).collect();
+        let mut pens = Vec::with_capacity(chars.len());
+        let mut pen = 0i32;
+        for (k, &c) in chars.iter().enumerate() {
+            pens.push(pen);
+            if let Some(&next) = chars.get(k + 1) {
+                pen += self.pair_advance.get(&(c, next)).copied().unwrap_or(64 * self.glyphs[&c].advance_px);
+            }
+        }
+        let col = |k: usize| pens[k].div_euclid(64) + self.glyphs[&chars[k]].left;
+        let minx = (0..chars.len()).map(col).min().unwrap_or(0).min(0);
+        let mut width = (0..chars.len()).map(|k| col(k) + self.glyphs[&chars[k]].width).max().unwrap_or(0);
+        if let (Some(&last), Some(&pen_last)) = (chars.last(), pens.last()) {
+            width = width.max((pen_last + 64 * self.glyphs[&last].advance_px).div_euclid(64));
+        }
+        let width = (width - minx).max(0) as usize;
+        let mut pixels = vec![0u8; width * self.height];
+        for (k, &c) in chars.iter().enumerate() {
+            let g = &self.glyphs[&c];
+            let x0 = (col(k) - minx) as usize;
+            for (r, row) in g.bitmap.iter().enumerate() {
+                let y = g.top_row + r;
+                if y >= self.height {
+                    continue;
+                }
+                for (i, &v) in row.iter().enumerate() {
+                    if x0 + i < width {
+                        pixels[y * width + x0 + i] |= v;
+                    }
+                }
+            }
+        }
+        (width, self.height, pixels)
+    }
+}
+
+/// Blits the reward text centred at (60, 750) as an opaque grey-on-black box.
+pub fn blit_text(surf: &mut Surface, font: &Font, text: &str) {
+    let (w, h, grey) = font.render(text);
+    let x0 = 60 - (w as i32).div_euclid(2);
+    let y0 = 750 - (h as i32).div_euclid(2);
+    for r in 0..h {
+        for c in 0..w {
+            let v = grey[r * w + c];
+            surf.put(x0 + c as i32, y0 + r as i32, [v; 3]);
+        }
+    }
+}
+
+/// pygame-ce's SSE2 `smoothscale` to 96x96 equivalent arithmetic: an x pass then a y pass
+/// of 16.16 area averaging on 8-bit values (fact sheet §8.4).
+pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<[u8; 3]>) {
+    let (sw, sh) = (src.width, src.height);
+    tmp.clear();
+    tmp.resize(dst_w * sh, [0; 3]);
+    let xs = Schedule::new(sw, dst_w);
+    for y in 0..sh {
+        let row = &src.pixels[y * sw..(y + 1) * sw];
+        let line = &mut tmp[y * dst_w..(y + 1) * dst_w];
+        xs.run(row.len(), |i| row[i], |k, v| line[k] = v);
+    }
+    let ys = Schedule::new(sh, dst_h);
+    for x in 0..dst_w {
+        ys.run(sh, |i| tmp[i * dst_w + x], |k, v| {
+            let o = (k * dst_w + x) * 3;
+            out[o..o + 3].copy_from_slice(&v);
+        });
+    }
+}
+
+/// The fixed-point walk of one smoothscale pass.
+struct Schedule {
+    space: u32,
+    recip: u32,
+    dst_len: usize,
+}
+
+impl Schedule {
+    fn new(src_len: usize, dst_len: usize) -> Schedule {
+        let space = ((0x4000 * src_len) / dst_len) as u32;
+        Schedule { space, recip: (0x4000_0000 / space) & 0xFFFF, dst_len }
+    }
+
+    fn run(&self, len: usize, get: impl Fn(usize) -> [u8; 3], mut emit: impl FnMut(usize, [u8; 3])) {
+        let mut counter = self.space;
+        let mut acc = [0u16; 3];
+        let mut k = 0;
+        for i in 0..len {
+            let v = get(i);
+            if counter > 0x4000 {
+                for c in 0..3 {
+                    acc[c] = acc[c].wrapping_add(u16::from(v[c]));
+                }
+                counter -= 0x4000;
+            } else {
+                let frac = 0x4000 - counter;
+                let mut out = [0u8; 3];
+                for c in 0..3 {
+                    let v4 = u32::from(v[c]) * 4;
+                    let sum = (((v4 * counter) >> 16) as u16).wrapping_add(acc[c]);
+                    acc[c] = ((v4 * frac) >> 16) as u16;
+                    // packus_epi16: signed 16-bit saturation to 0..255.
+                    let d = (u32::from(sum) * self.recip) >> 16;
+                    out[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
+                }
+                if k < self.dst_len {
+                    emit(k, out);
+                }
+                k += 1;
+                counter = self.space - frac;
+            }
+        }
+    }
+}

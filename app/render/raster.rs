@@ -1,0 +1,338 @@
+//! CPU renderers of the observation. `Exact` is the reference's pipeline — draw at
+//! 1000x800 with the pygame ports, flip, indicators, text, smoothscale — and reproduces
+//! Gymnasium's bytes. `Fast` draws the same draw list straight into the target size with
+//! exact-area anti-aliasing, about the picture the reference's downscale gives.
+
+use super::pygame::{self, Font, Surface};
+use super::scene::{self, CarShapes, Fill, Scene};
+use crate::sim::World;
+use crate::sim::consts::{STATE_H, STATE_W, WINDOW_H, WINDOW_W};
+use crate::sim::env::Observer;
+
+/// The reference pipeline, bit for bit.
+pub struct ExactRenderer {
+    scene: Scene,
+    shapes: CarShapes,
+    font: Font,
+    surface: Surface,
+    tmp: Vec<[u8; 3]>,
+    ints: Vec<i32>,
+    vx: Vec<i16>,
+    vy: Vec<i16>,
+    ix: Vec<i32>,
+    iy: Vec<i32>,
+}
+
+impl Default for ExactRenderer {
+    fn default() -> Self {
+        ExactRenderer {
+            scene: Scene::default(),
+            shapes: CarShapes::default(),
+            font: Font::reference(),
+            surface: Surface::new(WINDOW_W, WINDOW_H),
+            tmp: Vec::new(),
+            ints: Vec::new(),
+            vx: Vec::new(),
+            vy: Vec::new(),
+            ix: Vec::new(),
+            iy: Vec::new(),
+        }
+    }
+}
+
+impl ExactRenderer {
+    /// Draws `scene` onto the 1000x800 surface exactly as Gymnasium does (flip included).
+    pub fn draw_surface(&mut self, scene: &Scene) {
+        let surf = &mut self.surface;
+        surf.clear();
+        for shape in &scene.world {
+            let pts = scene.shape_points(shape);
+            match shape.fill {
+                Fill::AntiAliased => {
+                    self.vx.clear();
+                    self.vy.clear();
+                    self.vx.extend(pts.iter().map(|p| pygame::gfx_coord(p[0])));
+                    self.vy.extend(pts.iter().map(|p| pygame::gfx_coord(p[1])));
+                    pygame::aapolygon(surf, &self.vx, &self.vy, shape.color);
+                    pygame::filled_polygon(surf, &self.vx, &self.vy, shape.color, &mut self.ints);
+                }
+                Fill::Solid => draw_solid(surf, pts, shape.color, &mut self.ix, &mut self.iy, &mut self.ints),
+            }
+        }
+        surf.flip_vertical();
+        for shape in &scene.hud {
+            draw_solid(surf, scene.shape_points(shape), shape.color, &mut self.ix, &mut self.iy, &mut self.ints);
+        }
+        pygame::blit_text(surf, &self.font, &scene.reward_text);
+    }
+
+    /// The full-size surface of the last frame (after the flip), as pygame holds it.
+    pub fn surface(&self) -> &Surface {
+        &self.surface
+    }
+}
+
+fn draw_solid(surf: &mut Surface, pts: &[[f64; 2]], color: [u8; 3], ix: &mut Vec<i32>, iy: &mut Vec<i32>, ints: &mut Vec<i32>) {
+    ix.clear();
+    iy.clear();
+    ix.extend(pts.iter().map(|p| p[0] as i32));
+    iy.extend(pts.iter().map(|p| p[1] as i32));
+    pygame::draw_polygon(surf, ix, iy, color, ints);
+}
+
+impl Observer for ExactRenderer {
+    fn observe(&mut self, world: &World, obs: &mut Vec<u8>) {
+        let mut scene = std::mem::take(&mut self.scene);
+        scene::build(world, &self.shapes, &mut scene);
+        self.draw_surface(&scene);
+        self.scene = scene;
+        obs.clear();
+        obs.resize(STATE_W * STATE_H * 3, 0);
+        pygame::smoothscale(&self.surface, STATE_W, STATE_H, obs, &mut self.tmp);
+    }
+}
+
+/// An RGB image with float channels, for compositing anti-aliased shapes.
+pub struct Canvas {
+    pub width: usize,
+    pub height: usize,
+    pixels: Vec<[f32; 3]>,
+    cover: Vec<f32>,
+}
+
+impl Canvas {
+    pub fn new(width: usize, height: usize) -> Canvas {
+        Canvas { width, height, pixels: vec![[0.0; 3]; width * height], cover: Vec::new() }
+    }
+
+    pub fn clear(&mut self) {
+        self.pixels.fill([0.0; 3]);
+    }
+
+    /// Fills a polygon (non-zero winding) with exact-area anti-aliasing: the accumulation
+    /// rasteriser of font-rs, restricted to the polygon's bounding box.
+    pub fn fill_polygon(&mut self, pts: &[[f32; 2]], color: [u8; 3]) {
+        let (mut minx, mut miny, mut maxx, mut maxy) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+        for p in pts {
+            minx = minx.min(p[0]);
+            maxx = maxx.max(p[0]);
+            miny = miny.min(p[1]);
+            maxy = maxy.max(p[1]);
+        }
+        let x0 = minx.floor().max(0.0) as usize;
+        let y0 = miny.floor().max(0.0) as usize;
+        let x1 = (maxx.ceil().max(0.0) as usize).min(self.width);
+        let y1 = (maxy.ceil().max(0.0) as usize).min(self.height);
+        if x0 >= x1 || y0 >= y1 {
+            return;
+        }
+        let (bw, bh) = (x1 - x0, y1 - y0);
+        let stride = bw + 2;
+        self.cover.clear();
+        self.cover.resize(stride * bh, 0.0);
+        let n = pts.len();
+        for i in 0..n {
+            let a = pts[i];
+            let b = pts[(i + 1) % n];
+            let a = [a[0] - x0 as f32, a[1] - y0 as f32];
+            let b = [b[0] - x0 as f32, b[1] - y0 as f32];
+            clipped_edge(&mut self.cover, stride, bw as f32, bh, a, b);
+        }
+        let color = color.map(f32::from);
+        for r in 0..bh {
+            let mut acc = 0.0f32;
+            let row = &self.cover[r * stride..r * stride + bw];
+            let out = &mut self.pixels[(y0 + r) * self.width + x0..(y0 + r) * self.width + x1];
+            for (px, &c) in out.iter_mut().zip(row) {
+                acc += c;
+                let cov = acc.abs().min(1.0);
+                if cov > 0.0 {
+                    for k in 0..3 {
+                        px[k] += (color[k] - px[k]) * cov;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Composites an opaque grey image given on a finer grid (`scale` target pixels per
+    /// source pixel on each axis) with its top-left corner at target position `origin`:
+    /// each target pixel gets the area-weighted mean of what covers it.
+    pub fn blit_grey_area(&mut self, grey: &[u8], w: usize, h: usize, origin: [f32; 2], scale: [f32; 2]) {
+        let spans = |start: f32, step: f32, idx: usize| {
+            let lo = start + idx as f32 * step;
+            let hi = lo + step;
+            let first = lo.floor();
+            let split = (first + 1.0).min(hi);
+            [(first as isize, split - lo), (first as isize + 1, hi - split)]
+        };
+        // (Σ value·fraction, Σ fraction) per touched target pixel.
+        let mut sums: std::collections::BTreeMap<(isize, isize), (f32, f32)> = Default::default();
+        for r in 0..h {
+            let ys = spans(origin[1], scale[1], r);
+            for c in 0..w {
+                let xs = spans(origin[0], scale[0], c);
+                let v = f32::from(grey[r * w + c]);
+                for &(ty, wy) in &ys {
+                    for &(tx, wx) in &xs {
+                        let f = wx * wy;
+                        if f > 0.0 {
+                            let e = sums.entry((tx, ty)).or_default();
+                            e.0 += v * f;
+                            e.1 += f;
+                        }
+                    }
+                }
+            }
+        }
+        for ((tx, ty), (vf, f)) in sums {
+            if tx < 0 || ty < 0 || tx as usize >= self.width || ty as usize >= self.height {
+                continue;
+            }
+            let px = &mut self.pixels[ty as usize * self.width + tx as usize];
+            let f = f.min(1.0);
+            for k in 0..3 {
+                px[k] = px[k] * (1.0 - f) + vf;
+            }
+        }
+    }
+
+    pub fn write_rgb(&self, out: &mut Vec<u8>) {
+        out.clear();
+        out.extend(self.pixels.iter().flat_map(|p| p.map(|v| (v + 0.5).clamp(0.0, 255.0) as u8)));
+    }
+}
+
+/// Splits an edge at the bounding box's left and right sides and clamps the outer parts onto
+/// them, which keeps the winding of every pixel inside.
+fn clipped_edge(cover: &mut [f32], stride: usize, bw: f32, bh: usize, a: [f32; 2], b: [f32; 2]) {
+    let mut ts = [0.0f32, 1.0, 1.0, 1.0];
+    let mut k = 1;
+    for edge in [0.0, bw] {
+        if (a[0] - edge) * (b[0] - edge) < 0.0 {
+            ts[k] = (edge - a[0]) / (b[0] - a[0]);
+            k += 1;
+        }
+    }
+    ts[k] = 1.0;
+    ts[1..k].sort_by(f32::total_cmp);
+    let at = |t: f32| [(a[0] + (b[0] - a[0]) * t).clamp(0.0, bw), a[1] + (b[1] - a[1]) * t];
+    for i in 0..k {
+        accumulate_line(cover, stride, bh, at(ts[i]), at(ts[i + 1]));
+    }
+}
+
+/// Adds the signed area a line contributes to each cell (font-rs's `draw_line`).
+fn accumulate_line(cover: &mut [f32], stride: usize, bh: usize, p0: [f32; 2], p1: [f32; 2]) {
+    if (p0[1] - p1[1]).abs() <= f32::EPSILON {
+        return;
+    }
+    let (dir, p0, p1) = if p0[1] < p1[1] { (1.0, p0, p1) } else { (-1.0, p1, p0) };
+    let dxdy = (p1[0] - p0[0]) / (p1[1] - p0[1]);
+    let mut x = p0[0];
+    if p0[1] < 0.0 {
+        x -= p0[1] * dxdy;
+    }
+    let y_start = p0[1].max(0.0) as usize;
+    let y_end = (p1[1].ceil().max(0.0) as usize).min(bh);
+    for y in y_start..y_end {
+        let line = y * stride;
+        let dy = ((y + 1) as f32).min(p1[1]) - (y as f32).max(p0[1]);
+        let xnext = x + dxdy * dy;
+        let d = dy * dir;
+        let (xa, xb) = if x < xnext { (x, xnext) } else { (xnext, x) };
+        let xa_floor = xa.floor();
+        let xai = xa_floor as usize;
+        let xb_ceil = xb.ceil();
+        let xbi = xb_ceil as usize;
+        if xbi <= xai + 1 {
+            let xmf = 0.5 * (x + xnext) - xa_floor;
+            cover[line + xai] += d - d * xmf;
+            cover[line + xai + 1] += d * xmf;
+        } else {
+            let s = (xb - xa).recip();
+            let xaf = xa - xa_floor;
+            let a0 = 0.5 * s * (1.0 - xaf) * (1.0 - xaf);
+            let xbf = xb - xb_ceil + 1.0;
+            let am = 0.5 * s * xbf * xbf;
+            cover[line + xai] += d * a0;
+            if xbi == xai + 2 {
+                cover[line + xai + 1] += d * (1.0 - a0 - am);
+            } else {
+                let a1 = s * (1.5 - xaf);
+                cover[line + xai + 1] += d * (a1 - a0);
+                for xi in xai + 2..xbi - 1 {
+                    cover[line + xi] += d * s;
+                }
+                let a2 = a1 + (xbi - xai - 3) as f32 * s;
+                cover[line + xbi - 1] += d * (1.0 - a2 - am);
+            }
+            cover[line + xbi] += d * am;
+        }
+        x = xnext;
+    }
+}
+
+/// Draws the draw list directly at any size with anti-aliasing.
+pub struct FastRenderer {
+    scene: Scene,
+    shapes: CarShapes,
+    font: Font,
+    canvas: Canvas,
+    pts: Vec<[f32; 2]>,
+}
+
+impl FastRenderer {
+    pub fn new(width: usize, height: usize) -> FastRenderer {
+        FastRenderer {
+            scene: Scene::default(),
+            shapes: CarShapes::default(),
+            font: Font::reference(),
+            canvas: Canvas::new(width, height),
+            pts: Vec::new(),
+        }
+    }
+
+    /// Renders `scene` into the canvas.
+    pub fn draw(&mut self, scene: &Scene) {
+        let c = &mut self.canvas;
+        let sx = c.width as f32 / WINDOW_W as f32;
+        let sy = c.height as f32 / WINDOW_H as f32;
+        let h = WINDOW_H as f64;
+        c.clear();
+        for shape in &scene.world {
+            self.pts.clear();
+            // World shapes are given before the flip: y ↦ H − y.
+            self.pts.extend(scene.shape_points(shape).iter().map(|p| [p[0] as f32 * sx, (h - p[1]) as f32 * sy]));
+            c.fill_polygon(&self.pts, shape.color);
+        }
+        for shape in &scene.hud {
+            self.pts.clear();
+            self.pts.extend(scene.shape_points(shape).iter().map(|p| [p[0] as f32 * sx, p[1] as f32 * sy]));
+            c.fill_polygon(&self.pts, shape.color);
+        }
+        let (w, th, grey) = self.font.render(&scene.reward_text);
+        let x0 = 60 - (w as i32).div_euclid(2);
+        let y0 = 750 - (th as i32).div_euclid(2);
+        c.blit_grey_area(&grey, w, th, [x0 as f32 * sx, y0 as f32 * sy], [sx, sy]);
+    }
+
+    pub fn canvas(&self) -> &Canvas {
+        &self.canvas
+    }
+
+    /// Renders `world` with the reference camera into an RGB buffer of the canvas size.
+    pub fn render(&mut self, world: &World, out: &mut Vec<u8>) {
+        let mut scene = std::mem::take(&mut self.scene);
+        scene::build(world, &self.shapes, &mut scene);
+        self.draw(&scene);
+        self.scene = scene;
+        self.canvas.write_rgb(out);
+    }
+}
+
+impl Observer for FastRenderer {
+    fn observe(&mut self, world: &World, obs: &mut Vec<u8>) {
+        self.render(world, obs);
+    }
+}

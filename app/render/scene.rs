@@ -1,0 +1,306 @@
+//! What is drawn, where: the reference camera (zoom-in, follow, rotate to the hull) and one
+//! draw list shared by every renderer (fact sheet §8.1–§8.3).
+//!
+//! Coordinates are pixels of the reference's 1000x800 drawing surface. World shapes are in
+//! the surface's own frame *before* the vertical flip (as pygame draws them); the indicator
+//! bar is in the flipped frame (as it is drawn after the flip). Renderers of other sizes
+//! scale these coordinates.
+
+use crate::sim::car::{hull_polys, wheel_poly};
+use crate::sim::consts::*;
+use crate::sim::World;
+
+/// How a polygon is filled in the reference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fill {
+    /// `gfxdraw.aapolygon` followed by `gfxdraw.filled_polygon` (background, grass, road).
+    AntiAliased,
+    /// `pygame.draw.polygon` (car, indicator bars).
+    Solid,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shape {
+    /// Range into `Scene::points`.
+    pub start: u32,
+    pub len: u32,
+    pub color: [u8; 3],
+    pub fill: Fill,
+}
+
+/// One frame's draw list.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    pub points: Vec<[f64; 2]>,
+    /// Background, grass, road and car, before the flip, in drawing order.
+    pub world: Vec<Shape>,
+    /// Indicator panel and bars, after the flip, in drawing order.
+    pub hud: Vec<Shape>,
+    /// The running reward as the indicator text shows it (`"%04.0f"`).
+    pub reward_text: String,
+}
+
+impl Scene {
+    pub fn shape_points(&self, shape: &Shape) -> &[[f64; 2]] {
+        &self.points[shape.start as usize..(shape.start + shape.len) as usize]
+    }
+
+    fn push(&mut self, layer: Layer, points: impl IntoIterator<Item = [f64; 2]>, color: [u8; 3], fill: Fill) {
+        let start = self.points.len() as u32;
+        self.points.extend(points);
+        let shape = Shape { start, len: self.points.len() as u32 - start, color, fill };
+        match layer {
+            Layer::World => self.world.push(shape),
+            Layer::Hud => self.hud.push(shape),
+        }
+    }
+
+    fn clear(&mut self) {
+        self.points.clear();
+        self.world.clear();
+        self.hud.clear();
+        self.reward_text.clear();
+    }
+}
+
+enum Layer {
+    World,
+    Hud,
+}
+
+/// The reference camera at simulated time `t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub zoom: f64,
+    /// Rotation applied to world points (`-hull.angle`).
+    pub angle: f64,
+    pub translation: [f64; 2],
+}
+
+impl Camera {
+    /// Zooms in from 0.6 to 16.2 px/m during the first second, centred on the hull.
+    pub fn follow(hull_x: f64, hull_y: f64, hull_angle: f64, t: f64) -> Camera {
+        let zoom = 0.1 * SCALE * (1.0 - t).max(0.0) + ZOOM * SCALE * t.min(1.0);
+        let angle = -hull_angle;
+        let scroll = rotate_rad([-hull_x * zoom, -hull_y * zoom], angle);
+        let translation = [WINDOW_W as f64 / 2.0 + scroll[0], WINDOW_H as f64 / 4.0 + scroll[1]];
+        Camera { zoom, angle, translation }
+    }
+
+    pub fn project(&self, p: [f64; 2]) -> [f64; 2] {
+        let r = rotate_rad(p, self.angle);
+        [r[0] * self.zoom + self.translation[0], r[1] * self.zoom + self.translation[1]]
+    }
+}
+
+/// pygame's `Vector2.rotate_rad`: exact quarter turns near multiples of π/2.
+pub fn rotate_rad(p: [f64; 2], angle: f64) -> [f64; 2] {
+    const EPSILON: f64 = 1e-6;
+    use std::f64::consts::{FRAC_PI_2, TAU};
+    let mut angle = angle % TAU;
+    if angle < 0.0 {
+        angle += TAU;
+    }
+    if (angle + EPSILON) % FRAC_PI_2 < 2.0 * EPSILON {
+        match ((angle + EPSILON) / FRAC_PI_2) as i32 {
+            1 => [-p[1], p[0]],
+            2 => [-p[0], -p[1]],
+            3 => [p[1], -p[0]],
+            _ => p,
+        }
+    } else {
+        let (s, c) = angle.sin_cos();
+        [c * p[0] - s * p[1], s * p[0] + c * p[1]]
+    }
+}
+
+fn visible(points: &[[f64; 2]]) -> bool {
+    let (w, h) = (WINDOW_W as f64, WINDOW_H as f64);
+    points.iter().any(|p| {
+        (-MAX_SHAPE_DIM..=w + MAX_SHAPE_DIM).contains(&p[0]) && (-MAX_SHAPE_DIM..=h + MAX_SHAPE_DIM).contains(&p[1])
+    })
+}
+
+fn color_u8(c: [f64; 3]) -> [u8; 3] {
+    c.map(|v| v as u8)
+}
+
+/// Box2D's `b2PolygonShape::Set` vertex order (gift wrapping from the rightmost point),
+/// which decides the edge order `pygame.draw.polygon` walks.
+pub fn box2d_hull_order(points: &[[f32; 2]]) -> Vec<[f32; 2]> {
+    let n = points.len();
+    let mut i0 = 0;
+    for i in 1..n {
+        let (x, x0) = (points[i][0], points[i0][0]);
+        if x > x0 || (x == x0 && points[i][1] < points[i0][1]) {
+            i0 = i;
+        }
+    }
+    let mut hull = Vec::with_capacity(n);
+    let mut ih = i0;
+    loop {
+        hull.push(ih);
+        let mut ie = 0;
+        for j in 1..n {
+            if ie == ih {
+                ie = j;
+                continue;
+            }
+            let h = points[*hull.last().unwrap_or(&ih)];
+            let r = [points[ie][0] - h[0], points[ie][1] - h[1]];
+            let v = [points[j][0] - h[0], points[j][1] - h[1]];
+            let c = r[0] * v[1] - r[1] * v[0];
+            if c < 0.0 || (c == 0.0 && v[0] * v[0] + v[1] * v[1] > r[0] * r[0] + r[1] * r[1]) {
+                ie = j;
+            }
+        }
+        ih = ie;
+        if ie == i0 || hull.len() > n {
+            break;
+        }
+    }
+    hull.into_iter().map(|i| points[i]).collect()
+}
+
+/// Box2D's float32 `b2Mul(transform, v)`.
+fn body_point(v: [f32; 2], pos: [f32; 2], cos: f32, sin: f32) -> [f64; 2] {
+    [f64::from((cos * v[0] - sin * v[1]) + pos[0]), f64::from((sin * v[0] + cos * v[1]) + pos[1])]
+}
+
+/// Car part outlines in Box2D's stored (float32, hull-ordered) form, computed once.
+pub struct CarShapes {
+    hull: Vec<Vec<[f32; 2]>>,
+    wheel: Vec<[f32; 2]>,
+}
+
+impl Default for CarShapes {
+    fn default() -> Self {
+        let to_f32 = |poly: &[[f64; 2]]| poly.iter().map(|p| [p[0] as f32, p[1] as f32]).collect::<Vec<_>>();
+        CarShapes {
+            hull: hull_polys().iter().map(|p| box2d_hull_order(&to_f32(p))).collect(),
+            wheel: box2d_hull_order(&to_f32(&wheel_poly())),
+        }
+    }
+}
+
+/// Builds the reference's draw list for `world` into `scene`.
+pub fn build(world: &World, shapes: &CarShapes, scene: &mut Scene) {
+    scene.clear();
+    let car = &world.car;
+    let hull = car.hull_pose();
+    let cam = Camera::follow(hull.x, hull.y, hull.angle, world.t);
+    let palette = &world.palette;
+
+    let b = PLAYFIELD;
+    let field = [[b, b], [b, -b], [-b, -b], [-b, b]].map(|p| cam.project(p));
+    scene.push(Layer::World, field, color_u8(palette.bg), Fill::AntiAliased);
+
+    let g = GRASS_DIM;
+    let grass = color_u8(palette.grass);
+    for x in (-20..20).step_by(2) {
+        for y in (-20..20).step_by(2) {
+            let (x, y) = (f64::from(x), f64::from(y));
+            let quad = [[g * x + g, g * y], [g * x, g * y], [g * x, g * y + g], [g * x + g, g * y + g]]
+                .map(|p| cam.project(p));
+            if visible(&quad) {
+                scene.push(Layer::World, quad, grass, Fill::AntiAliased);
+            }
+        }
+    }
+
+    for (i, poly) in world.track.road_polys.iter().enumerate() {
+        let quad = poly.quad.map(|p| cam.project(p));
+        if visible(&quad) {
+            let color = match poly.tile {
+                Some(t) => world.tiles[t].color,
+                None => world.track.road_polys[i].color,
+            };
+            scene.push(Layer::World, quad, color_u8(color), Fill::AntiAliased);
+        }
+    }
+
+    for wi in 0..4 {
+        let (pos, rot) = car.wheel_transform(wi);
+        let (cos, sin) = rot;
+        let project = |v: [f32; 2]| cam.project(body_point(v, pos, cos, sin));
+        scene.push(Layer::World, shapes.wheel.iter().map(|&v| project(v)), WHEEL_COLOR, Fill::Solid);
+        let phase = car.wheels[wi].phase;
+        let (a1, a2) = (phase, phase + 1.2);
+        let (s1, s2) = (a1.sin(), a2.sin());
+        let (mut c1, mut c2) = (a1.cos(), a2.cos());
+        if s1 > 0.0 && s2 > 0.0 {
+            continue;
+        }
+        if s1 > 0.0 {
+            c1 = sign(c1);
+        }
+        if s2 > 0.0 {
+            c2 = sign(c2);
+        }
+        let (hw, r) = (WHEEL_W * SIZE, WHEEL_R);
+        let stripe = [[-hw, r * c1 * SIZE], [hw, r * c1 * SIZE], [hw, r * c2 * SIZE], [-hw, r * c2 * SIZE]];
+        scene.push(
+            Layer::World,
+            stripe.map(|[x, y]| project([x as f32, y as f32])),
+            WHEEL_WHITE,
+            Fill::Solid,
+        );
+    }
+    let (pos, (cos, sin)) = car.hull_transform();
+    for part in &shapes.hull {
+        let points = part.iter().map(|&v| cam.project(body_point(v, pos, cos, sin)));
+        scene.push(Layer::World, points, HULL_COLOR, Fill::Solid);
+    }
+
+    push_indicators(world, scene);
+    use std::fmt::Write;
+    let _ = write!(scene.reward_text, "{:04.0}", world.reward);
+}
+
+fn sign(v: f64) -> f64 {
+    f64::from(i8::from(v > 0.0) - i8::from(v < 0.0))
+}
+
+/// The black panel and the bars of `_render_indicators`.
+fn push_indicators(world: &World, scene: &mut Scene) {
+    let (w, h) = (WINDOW_W as f64, WINDOW_H as f64);
+    let s = w / 40.0;
+    let hh = h / 40.0;
+    scene.push(Layer::Hud, [[w, h], [w, h - 5.0 * hh], [0.0, h - 5.0 * hh], [0.0, h]], [0, 0, 0], Fill::Solid);
+    let vertical = |place: f64, val: f64| {
+        [
+            [place * s, h - (hh + hh * val)],
+            [(place + 1.0) * s, h - (hh + hh * val)],
+            [(place + 1.0) * s, h - hh],
+            [(place + 0.0) * s, h - hh],
+        ]
+    };
+    let horizontal = |place: f64, val: f64| {
+        [
+            [(place + 0.0) * s, h - 4.0 * hh],
+            [(place + val) * s, h - 4.0 * hh],
+            [(place + val) * s, h - 2.0 * hh],
+            [(place + 0.0) * s, h - 2.0 * hh],
+        ]
+    };
+    let car = &world.car;
+    let [vx, vy] = car.hull_linvel();
+    let true_speed = (vx * vx + vy * vy).sqrt();
+    let omega = |i: usize| car.wheels[i].omega;
+    let joint = car.joint_angle(0);
+    let angvel = car.hull_angvel();
+    let bars = [
+        (true_speed, vertical(5.0, 0.02 * true_speed), [255, 255, 255]),
+        (omega(0), vertical(7.0, 0.01 * omega(0)), [0, 0, 255]),
+        (omega(1), vertical(8.0, 0.01 * omega(1)), [0, 0, 255]),
+        (omega(2), vertical(9.0, 0.01 * omega(2)), [51, 0, 255]),
+        (omega(3), vertical(10.0, 0.01 * omega(3)), [51, 0, 255]),
+        (joint, horizontal(20.0, -10.0 * joint), [0, 255, 0]),
+        (angvel, horizontal(30.0, -0.8 * angvel), [255, 0, 0]),
+    ];
+    for (value, points, color) in bars {
+        if value.abs() > 1e-4 {
+            scene.push(Layer::Hud, points, color, Fill::Solid);
+        }
+    }
+}
