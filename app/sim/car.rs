@@ -23,9 +23,9 @@ pub struct SolverSettings {
 impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
-            substeps: 4,
-            pgs_iterations: 4,
-            stabilization_iterations: 2,
+            substeps: 1,
+            pgs_iterations: 20,
+            stabilization_iterations: 5,
             max_corrective_velocity: 3.0,
             warmstart_joints: true,
         }
@@ -66,6 +66,8 @@ pub struct Car {
     pub wheels: [Wheel; 4],
     hull_angle: f64,
     hull_sleep_time: f32,
+    /// The creation angle until the first world step has pulled the wheels into place.
+    snap_in_angle: Option<f64>,
 }
 
 /// Polygon vertices in metres of a design-unit polygon.
@@ -84,24 +86,29 @@ pub fn wheel_poly() -> [[f64; 2]; 4] {
     [[-hw, hr], [hw, hr], [hw, -hr], [-hw, -hr]]
 }
 
-/// Mass, centre of mass and inertia about the centre of mass of uniform polygons.
+/// Mass, centre of mass and inertia about the centre of mass of uniform polygons (each
+/// polygon may be listed in either winding).
 pub fn polygon_mass(polys: &[Vec<[f64; 2]>], density: f64) -> (f64, [f64; 2], f64) {
     let (mut area, mut cx, mut cy, mut polar) = (0.0, 0.0, 0.0, 0.0);
     for poly in polys {
+        let (mut a, mut x, mut y, mut j) = (0.0, 0.0, 0.0, 0.0);
         let n = poly.len();
         for i in 0..n {
             let [x0, y0] = poly[i];
             let [x1, y1] = poly[(i + 1) % n];
             let cross = x0 * y1 - x1 * y0;
-            area += cross / 2.0;
-            cx += (x0 + x1) * cross / 6.0;
-            cy += (y0 + y1) * cross / 6.0;
-            polar += cross * (x0 * x0 + x0 * x1 + x1 * x1 + y0 * y0 + y0 * y1 + y1 * y1) / 12.0;
+            a += cross / 2.0;
+            x += (x0 + x1) * cross / 6.0;
+            y += (y0 + y1) * cross / 6.0;
+            j += cross * (x0 * x0 + x0 * x1 + x1 * x1 + y0 * y0 + y0 * y1 + y1 * y1) / 12.0;
         }
+        let s = a.signum();
+        area += a * s;
+        cx += x * s;
+        cy += y * s;
+        polar += j * s;
     }
-    // The sign of the area (vertex order) cancels in the centroid; the rest uses magnitudes.
     let com = [cx / area, cy / area];
-    let (area, polar) = (area.abs(), polar.abs());
     let mass = density * area;
     let inertia = density * polar - mass * (com[0] * com[0] + com[1] * com[1]);
     (mass, com, inertia)
@@ -155,9 +162,9 @@ impl Car {
                 .local_anchor1(vec2(wx * SIZE, wy * SIZE))
                 .local_anchor2(Vector::ZERO)
                 .contacts_enabled(false)
-                .limits([-STEER_LIMIT, STEER_LIMIT])
+                .limits(box2d_limit_window(0.0))
                 .motor_model(MotorModel::ForceBased)
-                .motor_velocity(0.0, 1.0e6)
+                .motor_velocity(0.0, 1.0e9)
                 .motor_max_force(STEER_MOTOR_MAX_TORQUE as f32)
                 .build();
             let joint = world.impulse_joints.insert(hull, body, joint, true);
@@ -174,7 +181,7 @@ impl Car {
                 angle,
             }
         });
-        Car { world, hull, wheels, hull_angle: angle, hull_sleep_time: 0.0 }
+        Car { world, hull, wheels, hull_angle: angle, hull_sleep_time: 0.0, snap_in_angle: Some(angle) }
     }
 
     /// Front wheels' steering target; the env passes `-action[0]`.
@@ -252,7 +259,8 @@ impl Car {
             body.add_force(vec2(fx, fy), false);
             if let Some(joint) = self.world.impulse_joints.get_mut(joint_handle, false) {
                 if let Some(rev) = joint.data.as_revolute_mut() {
-                    rev.set_motor_velocity(motor_speed as f32, 1.0e6);
+                    rev.set_motor_velocity(motor_speed as f32, 1.0e9);
+                    rev.set_limits(box2d_limit_window(joint_angle as f32));
                 }
             }
         }
@@ -261,6 +269,14 @@ impl Car {
     /// `world.Step(dt, 180, 60)`, then Box2D's island sleeping.
     pub fn step_world(&mut self) {
         self.world.step();
+        if let Some(angle) = self.snap_in_angle.take() {
+            // Box2D pulls the misplaced wheels in with its position solver, whose impulses act
+            // at the wheel centres (the joint anchors) and so never turn a wheel; rapier's
+            // velocity-level correction turns them with the hull. Undo that.
+            for w in &self.wheels {
+                self.world.bodies[w.body].set_rotation(Rotation::from_angle(angle as f32), false);
+            }
+        }
         let mut min_sleep = f32::MAX;
         let dt = DT as f32;
         let lin_tol = LINEAR_SLEEP_TOLERANCE * LINEAR_SLEEP_TOLERANCE;
@@ -279,6 +295,7 @@ impl Car {
         for w in &mut self.wheels {
             update(&self.world.bodies[w.body], &mut w.sleep_time);
         }
+        self.correct_limit_overshoot();
         // Unwrap the angles as Box2D keeps them (its sweep angle is never reduced).
         self.hull_angle = unwrap(self.hull_angle, self.world.bodies[self.hull].rotation());
         for w in &mut self.wheels {
@@ -294,6 +311,20 @@ impl Car {
             self.hull_sleep_time = 0.0;
             for w in &mut self.wheels {
                 w.sleep_time = 0.0;
+            }
+        }
+    }
+
+    /// Box2D's position solver pulls a joint back only to within `b2_angularSlop` of its
+    /// limit (and almost entirely by turning the light wheel).
+    fn correct_limit_overshoot(&mut self) {
+        let hull_rot = *self.world.bodies[self.hull].rotation();
+        for i in 0..4 {
+            let angle = self.joint_angle(i) as f32;
+            let max = STEER_LIMIT + ANGULAR_SLOP;
+            if angle.abs() > max {
+                let target = hull_rot * Rotation::from_angle(max.copysign(angle));
+                self.world.bodies[self.wheels[i].body].set_rotation(target, false);
             }
         }
     }
@@ -327,6 +358,23 @@ impl Car {
 
     pub fn hull_mass(&self) -> f64 {
         f64::from(self.world.bodies[self.hull].mass())
+    }
+}
+
+/// The limits a Box2D revolute joint enforces during one step, given its angle at the start:
+/// none while the angle is inside the limits (so a step can overshoot them), and a one-sided
+/// velocity constraint at the current angle once it is at or past one (no position bias).
+fn box2d_limit_window(angle: f32) -> [f32; 2] {
+    // Rapier measures limits around the middle of the range, wrapped to ±π: keep the range
+    // well inside that. The active bound sits a hair inside the angle so rapier engages it.
+    const FREE: f32 = 1.5;
+    const ENGAGE: f32 = 1e-6;
+    if angle >= STEER_LIMIT {
+        [-FREE, angle - ENGAGE]
+    } else if angle <= -STEER_LIMIT {
+        [angle + ENGAGE, FREE]
+    } else {
+        [-FREE, FREE]
     }
 }
 
