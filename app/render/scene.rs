@@ -6,6 +6,7 @@
 //! bar is in the flipped frame (as it is drawn after the flip). Renderers of other sizes
 //! scale these coordinates.
 
+use crate::sim::box2d::box2d_hull_order;
 use crate::sim::car::{hull_polys, wheel_poly};
 use crate::sim::consts::*;
 use crate::sim::World;
@@ -123,43 +124,6 @@ fn visible(points: &[[f64; 2]]) -> bool {
 
 fn color_u8(c: [f64; 3]) -> [u8; 3] {
     c.map(|v| v as u8)
-}
-
-/// Box2D's `b2PolygonShape::Set` vertex order (gift wrapping from the rightmost point),
-/// which decides the edge order `pygame.draw.polygon` walks.
-pub fn box2d_hull_order(points: &[[f32; 2]]) -> Vec<[f32; 2]> {
-    let n = points.len();
-    let mut i0 = 0;
-    for i in 1..n {
-        let (x, x0) = (points[i][0], points[i0][0]);
-        if x > x0 || (x == x0 && points[i][1] < points[i0][1]) {
-            i0 = i;
-        }
-    }
-    let mut hull = Vec::with_capacity(n);
-    let mut ih = i0;
-    loop {
-        hull.push(ih);
-        let mut ie = 0;
-        for j in 1..n {
-            if ie == ih {
-                ie = j;
-                continue;
-            }
-            let h = points[*hull.last().unwrap_or(&ih)];
-            let r = [points[ie][0] - h[0], points[ie][1] - h[1]];
-            let v = [points[j][0] - h[0], points[j][1] - h[1]];
-            let c = r[0] * v[1] - r[1] * v[0];
-            if c < 0.0 || (c == 0.0 && v[0] * v[0] + v[1] * v[1] > r[0] * r[0] + r[1] * r[1]) {
-                ie = j;
-            }
-        }
-        ih = ie;
-        if ie == i0 || hull.len() > n {
-            break;
-        }
-    }
-    hull.into_iter().map(|i| points[i]).collect()
 }
 
 /// Box2D's float32 `b2Mul(transform, v)`.

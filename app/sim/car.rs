@@ -9,6 +9,7 @@
 use super::consts::*;
 use rapier2d::math::{Rotation, Vector};
 use rapier2d::prelude::*;
+use super::box2d::{self, MassData, box2d_hull_order};
 
 /// Rapier's solver settings that track Box2D's 180 velocity / 60 position iterations.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -66,8 +67,8 @@ pub struct Car {
     pub wheels: [Wheel; 4],
     hull_angle: f64,
     hull_sleep_time: f32,
-    /// The creation angle until the first world step has pulled the wheels into place.
-    snap_in_angle: Option<f64>,
+    /// Box2D mass data, kept for the reset step's snap-in.
+    masses: Option<(MassData, MassData)>,
 }
 
 /// Polygon vertices in metres of a design-unit polygon.
@@ -86,32 +87,10 @@ pub fn wheel_poly() -> [[f64; 2]; 4] {
     [[-hw, hr], [hw, hr], [hw, -hr], [-hw, -hr]]
 }
 
-/// Mass, centre of mass and inertia about the centre of mass of uniform polygons (each
-/// polygon may be listed in either winding).
-pub fn polygon_mass(polys: &[Vec<[f64; 2]>], density: f64) -> (f64, [f64; 2], f64) {
-    let (mut area, mut cx, mut cy, mut polar) = (0.0, 0.0, 0.0, 0.0);
-    for poly in polys {
-        let (mut a, mut x, mut y, mut j) = (0.0, 0.0, 0.0, 0.0);
-        let n = poly.len();
-        for i in 0..n {
-            let [x0, y0] = poly[i];
-            let [x1, y1] = poly[(i + 1) % n];
-            let cross = x0 * y1 - x1 * y0;
-            a += cross / 2.0;
-            x += (x0 + x1) * cross / 6.0;
-            y += (y0 + y1) * cross / 6.0;
-            j += cross * (x0 * x0 + x0 * x1 + x1 * x1 + y0 * y0 + y0 * y1 + y1 * y1) / 12.0;
-        }
-        let s = a.signum();
-        area += a * s;
-        cx += x * s;
-        cy += y * s;
-        polar += j * s;
-    }
-    let com = [cx / area, cy / area];
-    let mass = density * area;
-    let inertia = density * polar - mass * (com[0] * com[0] + com[1] * com[1]);
-    (mass, com, inertia)
+/// Box2D's float32 form of a polygon given in metres: its vertices in `b2PolygonShape`
+/// order.
+pub fn box2d_polygon(poly: &[[f64; 2]]) -> Vec<[f32; 2]> {
+    box2d_hull_order(&poly.iter().map(|p| [p[0] as f32, p[1] as f32]).collect::<Vec<_>>())
 }
 
 fn vec2(x: f64, y: f64) -> Vector {
@@ -132,30 +111,23 @@ impl Car {
         params.normalized_max_corrective_velocity = solver.max_corrective_velocity;
         params.warmstart_joints = solver.warmstart_joints;
 
-        let (hull_mass, hull_com, hull_inertia) = polygon_mass(&hull_polys(), HULL_DENSITY);
+        let hull_mass = box2d::body_mass(&hull_polys().map(|p| box2d_polygon(&p)), HULL_DENSITY as f32);
+        let wheel_mass = box2d::body_mass(&[box2d_polygon(&wheel_poly())], WHEEL_DENSITY as f32);
+        let props = |m: &MassData| MassProperties::new(Vector::from(m.local_center), m.mass, m.inertia);
         let hull_body = RigidBodyBuilder::dynamic()
             .translation(vec2(x, y))
             .rotation(angle as f32)
             .can_sleep(false)
-            .additional_mass_properties(MassProperties::new(
-                vec2(hull_com[0], hull_com[1]),
-                hull_mass as f32,
-                hull_inertia as f32,
-            ))
+            .additional_mass_properties(props(&hull_mass))
             .build();
         let hull = world.bodies.insert(hull_body);
 
-        let (wheel_mass, _, wheel_inertia) = polygon_mass(&[wheel_poly().to_vec()], WHEEL_DENSITY);
         let wheels = WHEELPOS.map(|(wx, wy)| {
             let body = RigidBodyBuilder::dynamic()
                 .translation(vec2(x + wx * SIZE, y + wy * SIZE))
                 .rotation(angle as f32)
                 .can_sleep(false)
-                .additional_mass_properties(MassProperties::new(
-                    Vector::ZERO,
-                    wheel_mass as f32,
-                    wheel_inertia as f32,
-                ))
+                .additional_mass_properties(props(&wheel_mass))
                 .build();
             let body = world.bodies.insert(body);
             let joint = RevoluteJointBuilder::new()
@@ -181,7 +153,7 @@ impl Car {
                 angle,
             }
         });
-        Car { world, hull, wheels, hull_angle: angle, hull_sleep_time: 0.0, snap_in_angle: Some(angle) }
+        Car { world, hull, wheels, hull_angle: angle, hull_sleep_time: 0.0, masses: Some((hull_mass, wheel_mass)) }
     }
 
     /// Front wheels' steering target; the env passes `-action[0]`.
@@ -268,14 +240,11 @@ impl Car {
 
     /// `world.Step(dt, 180, 60)`, then Box2D's island sleeping.
     pub fn step_world(&mut self) {
-        self.world.step();
-        if let Some(angle) = self.snap_in_angle.take() {
-            // Box2D pulls the misplaced wheels in with its position solver, whose impulses act
-            // at the wheel centres (the joint anchors) and so never turn a wheel; rapier's
-            // velocity-level correction turns them with the hull. Undo that.
-            for w in &self.wheels {
-                self.world.bodies[w.body].set_rotation(Rotation::from_angle(angle as f32), false);
-            }
+        let reset_step = self.masses.take();
+        match reset_step {
+            // The first step is the one inside reset(): replay Box2D's own projection.
+            Some((hull_mass, wheel_mass)) => self.snap_in(hull_mass, wheel_mass),
+            None => self.world.step(),
         }
         let mut min_sleep = f32::MAX;
         let dt = DT as f32;
@@ -295,11 +264,13 @@ impl Car {
         for w in &mut self.wheels {
             update(&self.world.bodies[w.body], &mut w.sleep_time);
         }
-        self.correct_limit_overshoot();
-        // Unwrap the angles as Box2D keeps them (its sweep angle is never reduced).
-        self.hull_angle = unwrap(self.hull_angle, self.world.bodies[self.hull].rotation());
-        for w in &mut self.wheels {
-            w.angle = unwrap(w.angle, self.world.bodies[w.body].rotation());
+        if reset_step.is_none() {
+            self.correct_limit_overshoot();
+            // Unwrap the angles as Box2D keeps them (its sweep angle is never reduced).
+            self.hull_angle = unwrap(self.hull_angle, self.world.bodies[self.hull].rotation());
+            for w in &mut self.wheels {
+                w.angle = unwrap(w.angle, self.world.bodies[w.body].rotation());
+            }
         }
         if min_sleep >= TIME_TO_SLEEP {
             // Box2D's SetAwake(false): velocities zeroed, timers reset.
@@ -313,6 +284,29 @@ impl Car {
                 w.sleep_time = 0.0;
             }
         }
+    }
+
+    /// Reset's world step: forces and velocities are zero, so Box2D only runs its position
+    /// solver, which pulls the misplaced wheels onto their anchors without turning them.
+    fn snap_in(&mut self, hull_mass: MassData, wheel_mass: MassData) {
+        let pose = |h: RigidBodyHandle| {
+            let b = &self.world.bodies[h];
+            box2d::Pose { p: [b.translation().x, b.translation().y], a: b.rotation().angle() }
+        };
+        let hull = box2d::Pose { a: self.hull_angle as f32, ..pose(self.hull) };
+        let wheels = std::array::from_fn(|i| box2d::Pose { a: self.wheels[i].angle as f32, ..pose(self.wheels[i].body) });
+        let (hull, wheels) = box2d::snap_in(hull, hull_mass, wheels, wheel_mass, WHEELPOS);
+        let mut place = |h: RigidBodyHandle, p: box2d::Pose| {
+            let body = &mut self.world.bodies[h];
+            body.set_translation(Vector::from(p.p), false);
+            body.set_rotation(Rotation::from_angle(p.a), false);
+        };
+        place(self.hull, hull);
+        for (w, p) in self.wheels.iter_mut().zip(wheels) {
+            place(w.body, p);
+            w.angle = f64::from(p.a);
+        }
+        self.hull_angle = f64::from(hull.a);
     }
 
     /// Box2D's position solver pulls a joint back only to within `b2_angularSlop` of its
