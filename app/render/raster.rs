@@ -98,20 +98,69 @@ pub struct Canvas {
     pub height: usize,
     pixels: Vec<[f32; 3]>,
     cover: Vec<f32>,
+    /// Σ colour·coverage and Σ coverage of the open layer.
+    layer: Vec<[f32; 4]>,
 }
 
 impl Canvas {
     pub fn new(width: usize, height: usize) -> Canvas {
-        Canvas { width, height, pixels: vec![[0.0; 3]; width * height], cover: Vec::new() }
+        Canvas { width, height, pixels: vec![[0.0; 3]; width * height], cover: Vec::new(), layer: Vec::new() }
     }
 
     pub fn clear(&mut self) {
         self.pixels.fill([0.0; 3]);
     }
 
-    /// Fills a polygon (non-zero winding) with exact-area anti-aliasing: the accumulation
-    /// rasteriser of font-rs, restricted to the polygon's bounding box.
+    /// Fills a polygon (non-zero winding) with exact-area anti-aliasing, composited over
+    /// what is there.
     pub fn fill_polygon(&mut self, pts: &[[f32; 2]], color: [u8; 3]) {
+        let Some(bbox) = self.rasterize(pts) else { return };
+        let color = color.map(f32::from);
+        let mut pixels = std::mem::take(&mut self.pixels);
+        self.for_each_coverage(bbox, |i, cov| {
+            let px = &mut pixels[i];
+            for k in 0..3 {
+                px[k] += (color[k] - px[k]) * cov;
+            }
+        });
+        self.pixels = pixels;
+    }
+
+    /// Adds a polygon to the open layer: shapes that tile a region (the road's tiles and
+    /// kerbs) are summed first and composited once, so their shared edges show no seams.
+    pub fn add_to_layer(&mut self, pts: &[[f32; 2]], color: [u8; 3]) {
+        if self.layer.len() != self.pixels.len() {
+            self.layer = vec![[0.0; 4]; self.pixels.len()];
+        }
+        let Some(bbox) = self.rasterize(pts) else { return };
+        let color = color.map(f32::from);
+        let mut layer = std::mem::take(&mut self.layer);
+        self.for_each_coverage(bbox, |i, cov| {
+            let l = &mut layer[i];
+            for k in 0..3 {
+                l[k] += color[k] * cov;
+            }
+            l[3] += cov;
+        });
+        self.layer = layer;
+    }
+
+    /// Composites the layer over the canvas and empties it.
+    pub fn composite_layer(&mut self) {
+        for (px, l) in self.pixels.iter_mut().zip(&mut self.layer) {
+            if l[3] > 0.0 {
+                let cov = l[3].min(1.0);
+                let norm = cov / l[3];
+                for k in 0..3 {
+                    px[k] = px[k] * (1.0 - cov) + l[k] * norm;
+                }
+                *l = [0.0; 4];
+            }
+        }
+    }
+
+    /// Accumulates the polygon's signed area into `cover`; returns its clipped bounding box.
+    fn rasterize(&mut self, pts: &[[f32; 2]]) -> Option<[usize; 4]> {
         let (mut minx, mut miny, mut maxx, mut maxy) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
         for p in pts {
             minx = minx.min(p[0]);
@@ -124,7 +173,7 @@ impl Canvas {
         let x1 = (maxx.ceil().max(0.0) as usize).min(self.width);
         let y1 = (maxy.ceil().max(0.0) as usize).min(self.height);
         if x0 >= x1 || y0 >= y1 {
-            return;
+            return None;
         }
         let (bw, bh) = (x1 - x0, y1 - y0);
         let stride = bw + 2;
@@ -138,59 +187,30 @@ impl Canvas {
             let b = [b[0] - x0 as f32, b[1] - y0 as f32];
             clipped_edge(&mut self.cover, stride, bw as f32, bh, a, b);
         }
-        let color = color.map(f32::from);
-        for r in 0..bh {
+        Some([x0, y0, x1, y1])
+    }
+
+    /// Calls `f(pixel index, coverage)` for every covered pixel of the last rasterisation.
+    fn for_each_coverage(&self, [x0, y0, x1, y1]: [usize; 4], mut f: impl FnMut(usize, f32)) {
+        let stride = x1 - x0 + 2;
+        for r in 0..y1 - y0 {
             let mut acc = 0.0f32;
-            let row = &self.cover[r * stride..r * stride + bw];
-            let out = &mut self.pixels[(y0 + r) * self.width + x0..(y0 + r) * self.width + x1];
-            for (px, &c) in out.iter_mut().zip(row) {
+            let row = &self.cover[r * stride..r * stride + (x1 - x0)];
+            let base = (y0 + r) * self.width + x0;
+            for (i, &c) in row.iter().enumerate() {
                 acc += c;
                 let cov = acc.abs().min(1.0);
                 if cov > 0.0 {
-                    for k in 0..3 {
-                        px[k] += (color[k] - px[k]) * cov;
-                    }
+                    f(base + i, cov);
                 }
             }
         }
     }
 
-    /// Composites an opaque grey image given on a finer grid (`scale` target pixels per
-    /// source pixel on each axis) with its top-left corner at target position `origin`:
-    /// each target pixel gets the area-weighted mean of what covers it.
-    pub fn blit_grey_area(&mut self, grey: &[u8], w: usize, h: usize, origin: [f32; 2], scale: [f32; 2]) {
-        let spans = |start: f32, step: f32, idx: usize| {
-            let lo = start + idx as f32 * step;
-            let hi = lo + step;
-            let first = lo.floor();
-            let split = (first + 1.0).min(hi);
-            [(first as isize, split - lo), (first as isize + 1, hi - split)]
-        };
-        // (Σ value·fraction, Σ fraction) per touched target pixel.
-        let mut sums: std::collections::BTreeMap<(isize, isize), (f32, f32)> = Default::default();
-        for r in 0..h {
-            let ys = spans(origin[1], scale[1], r);
-            for c in 0..w {
-                let xs = spans(origin[0], scale[0], c);
-                let v = f32::from(grey[r * w + c]);
-                for &(ty, wy) in &ys {
-                    for &(tx, wx) in &xs {
-                        let f = wx * wy;
-                        if f > 0.0 {
-                            let e = sums.entry((tx, ty)).or_default();
-                            e.0 += v * f;
-                            e.1 += f;
-                        }
-                    }
-                }
-            }
-        }
-        for ((tx, ty), (vf, f)) in sums {
-            if tx < 0 || ty < 0 || tx as usize >= self.width || ty as usize >= self.height {
-                continue;
-            }
-            let px = &mut self.pixels[ty as usize * self.width + tx as usize];
-            let f = f.min(1.0);
+    /// Composites a prepared opaque patch (see [`area_patch`]).
+    pub fn blit_patch(&mut self, patch: &[(usize, f32, f32)]) {
+        for &(i, vf, f) in patch {
+            let px = &mut self.pixels[i];
             for k in 0..3 {
                 px[k] = px[k] * (1.0 - f) + vf;
             }
@@ -201,6 +221,39 @@ impl Canvas {
         out.clear();
         out.extend(self.pixels.iter().flat_map(|p| p.map(|v| (v + 0.5).clamp(0.0, 255.0) as u8)));
     }
+}
+
+/// An opaque grey image given on a finer grid (`scale` target pixels per source pixel)
+/// with its top-left corner at target position `origin`, reduced to what each target pixel
+/// receives: (pixel index, Σ value·fraction, Σ fraction), the area-weighted mean of what
+/// covers it.
+pub fn area_patch(grey: &[u8], w: usize, h: usize, origin: [f32; 2], scale: [f32; 2], (tw, th): (usize, usize)) -> Vec<(usize, f32, f32)> {
+    let spans = |start: f32, step: f32, idx: usize| {
+        let lo = start + idx as f32 * step;
+        let hi = lo + step;
+        let first = lo.floor();
+        let split = (first + 1.0).min(hi);
+        [(first as isize, split - lo), (first as isize + 1, hi - split)]
+    };
+    let mut sums: std::collections::BTreeMap<usize, (f32, f32)> = Default::default();
+    for r in 0..h {
+        let ys = spans(origin[1], scale[1], r);
+        for c in 0..w {
+            let xs = spans(origin[0], scale[0], c);
+            let v = f32::from(grey[r * w + c]);
+            for &(ty, wy) in &ys {
+                for &(tx, wx) in &xs {
+                    let f = wx * wy;
+                    if f > 0.0 && tx >= 0 && ty >= 0 && (tx as usize) < tw && (ty as usize) < th {
+                        let e = sums.entry(ty as usize * tw + tx as usize).or_default();
+                        e.0 += v * f;
+                        e.1 += f;
+                    }
+                }
+            }
+        }
+    }
+    sums.into_iter().map(|(i, (vf, f))| (i, vf, f.min(1.0))).collect()
 }
 
 /// Splits an edge at the bounding box's left and right sides and clamps the outer parts onto
@@ -280,6 +333,8 @@ pub struct FastRenderer {
     font: Font,
     canvas: Canvas,
     pts: Vec<[f32; 2]>,
+    /// The last reward text and its prepared patch.
+    text: (String, Vec<(usize, f32, f32)>),
 }
 
 impl FastRenderer {
@@ -290,6 +345,7 @@ impl FastRenderer {
             font: Font::reference(),
             canvas: Canvas::new(width, height),
             pts: Vec::new(),
+            text: (String::new(), Vec::new()),
         }
     }
 
@@ -300,21 +356,39 @@ impl FastRenderer {
         let sy = c.height as f32 / WINDOW_H as f32;
         let h = WINDOW_H as f64;
         c.clear();
-        for shape in &scene.world {
+        for (i, shape) in scene.world.iter().enumerate() {
             self.pts.clear();
             // World shapes are given before the flip: y ↦ H − y.
             self.pts.extend(scene.shape_points(shape).iter().map(|p| [p[0] as f32 * sx, (h - p[1]) as f32 * sy]));
-            c.fill_polygon(&self.pts, shape.color);
+            if scene.road.contains(&i) {
+                c.add_to_layer(&self.pts, shape.color);
+                if i + 1 == scene.road.end {
+                    c.composite_layer();
+                }
+            } else {
+                c.fill_polygon(&self.pts, shape.color);
+            }
         }
         for shape in &scene.hud {
+            // pygame fills the pixels at the right and bottom bounds too: the bars (axis-aligned,
+            // on whole pixels) reach one pixel further there.
+            let pts = scene.shape_points(shape);
+            let max_x = pts.iter().map(|p| p[0].trunc()).fold(f64::MIN, f64::max);
+            let max_y = pts.iter().map(|p| p[1].trunc()).fold(f64::MIN, f64::max);
+            let grow = |v: f64, max: f64| if v.trunc() == max { v.trunc() + 1.0 } else { v.trunc() };
             self.pts.clear();
-            self.pts.extend(scene.shape_points(shape).iter().map(|p| [p[0] as f32 * sx, p[1] as f32 * sy]));
+            self.pts.extend(pts.iter().map(|p| [grow(p[0], max_x) as f32 * sx, grow(p[1], max_y) as f32 * sy]));
             c.fill_polygon(&self.pts, shape.color);
         }
-        let (w, th, grey) = self.font.render(&scene.reward_text);
-        let x0 = 60 - (w as i32).div_euclid(2);
-        let y0 = 750 - (th as i32).div_euclid(2);
-        c.blit_grey_area(&grey, w, th, [x0 as f32 * sx, y0 as f32 * sy], [sx, sy]);
+        // The text changes only when the rounded reward does: keep its patch.
+        if self.text.0 != scene.reward_text {
+            let (w, th, grey) = self.font.render(&scene.reward_text);
+            let x0 = 60 - (w as i32).div_euclid(2);
+            let y0 = 750 - (th as i32).div_euclid(2);
+            let origin = [x0 as f32 * sx, y0 as f32 * sy];
+            self.text = (scene.reward_text.clone(), area_patch(&grey, w, th, origin, [sx, sy], (c.width, c.height)));
+        }
+        c.blit_patch(&self.text.1);
     }
 
     pub fn canvas(&self) -> &Canvas {

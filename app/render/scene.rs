@@ -35,6 +35,8 @@ pub struct Scene {
     pub points: Vec<[f64; 2]>,
     /// Background, grass, road and car, before the flip, in drawing order.
     pub world: Vec<Shape>,
+    /// The `world` shapes that are road tiles and kerbs (they tile the road together).
+    pub road: std::ops::Range<usize>,
     /// Indicator panel and bars, after the flip, in drawing order.
     pub hud: Vec<Shape>,
     /// The running reward as the indicator text shows it (`"%04.0f"`).
@@ -76,6 +78,7 @@ pub struct Camera {
     /// Rotation applied to world points (`-hull.angle`).
     pub angle: f64,
     pub translation: [f64; 2],
+    rotation: Rotation,
 }
 
 impl Camera {
@@ -83,36 +86,57 @@ impl Camera {
     pub fn follow(hull_x: f64, hull_y: f64, hull_angle: f64, t: f64) -> Camera {
         let zoom = 0.1 * SCALE * (1.0 - t).max(0.0) + ZOOM * SCALE * t.min(1.0);
         let angle = -hull_angle;
-        let scroll = rotate_rad([-hull_x * zoom, -hull_y * zoom], angle);
+        let rotation = Rotation::new(angle);
+        let scroll = rotation.apply([-hull_x * zoom, -hull_y * zoom]);
         let translation = [WINDOW_W as f64 / 2.0 + scroll[0], WINDOW_H as f64 / 4.0 + scroll[1]];
-        Camera { zoom, angle, translation }
+        Camera { zoom, angle, translation, rotation }
     }
 
     pub fn project(&self, p: [f64; 2]) -> [f64; 2] {
-        let r = rotate_rad(p, self.angle);
+        let r = self.rotation.apply(p);
         [r[0] * self.zoom + self.translation[0], r[1] * self.zoom + self.translation[1]]
     }
 }
 
-/// pygame's `Vector2.rotate_rad`: exact quarter turns near multiples of π/2.
-pub fn rotate_rad(p: [f64; 2], angle: f64) -> [f64; 2] {
-    const EPSILON: f64 = 1e-6;
-    use std::f64::consts::{FRAC_PI_2, TAU};
-    let mut angle = angle % TAU;
-    if angle < 0.0 {
-        angle += TAU;
-    }
-    if (angle + EPSILON) % FRAC_PI_2 < 2.0 * EPSILON {
-        match ((angle + EPSILON) / FRAC_PI_2) as i32 {
-            1 => [-p[1], p[0]],
-            2 => [-p[0], -p[1]],
-            3 => [p[1], -p[0]],
-            _ => p,
+/// pygame's `Vector2.rotate_rad` for one angle, with its sine and cosine computed once
+/// (pygame recomputes the same values for every point).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Rotation {
+    /// Exact quarter turns: pygame special-cases angles within 1e-6 of a multiple of π/2.
+    Quarter(i32),
+    General { sin: f64, cos: f64 },
+}
+
+impl Rotation {
+    fn new(angle: f64) -> Rotation {
+        const EPSILON: f64 = 1e-6;
+        use std::f64::consts::{FRAC_PI_2, TAU};
+        let mut angle = angle % TAU;
+        if angle < 0.0 {
+            angle += TAU;
         }
-    } else {
-        let (s, c) = angle.sin_cos();
-        [c * p[0] - s * p[1], s * p[0] + c * p[1]]
+        if (angle + EPSILON) % FRAC_PI_2 < 2.0 * EPSILON {
+            Rotation::Quarter(((angle + EPSILON) / FRAC_PI_2) as i32)
+        } else {
+            let (sin, cos) = angle.sin_cos();
+            Rotation::General { sin, cos }
+        }
     }
+
+    fn apply(self, p: [f64; 2]) -> [f64; 2] {
+        match self {
+            Rotation::Quarter(1) => [-p[1], p[0]],
+            Rotation::Quarter(2) => [-p[0], -p[1]],
+            Rotation::Quarter(3) => [p[1], -p[0]],
+            Rotation::Quarter(_) => p,
+            Rotation::General { sin, cos } => [cos * p[0] - sin * p[1], sin * p[0] + cos * p[1]],
+        }
+    }
+}
+
+/// pygame's `Vector2.rotate_rad`.
+pub fn rotate_rad(p: [f64; 2], angle: f64) -> [f64; 2] {
+    Rotation::new(angle).apply(p)
 }
 
 fn visible(points: &[[f64; 2]]) -> bool {
@@ -172,6 +196,7 @@ pub fn build(world: &World, shapes: &CarShapes, scene: &mut Scene) {
         }
     }
 
+    let road_start = scene.world.len();
     for (i, poly) in world.track.road_polys.iter().enumerate() {
         let quad = poly.quad.map(|p| cam.project(p));
         if visible(&quad) {
@@ -182,6 +207,8 @@ pub fn build(world: &World, shapes: &CarShapes, scene: &mut Scene) {
             scene.push(Layer::World, quad, color_u8(color), Fill::AntiAliased);
         }
     }
+
+    scene.road = road_start..scene.world.len();
 
     for wi in 0..4 {
         let (pos, rot) = car.wheel_transform(wi);
