@@ -110,6 +110,9 @@ impl Car {
         params.num_internal_stabilization_iterations = solver.stabilization_iterations;
         params.normalized_max_corrective_velocity = solver.max_corrective_velocity;
         params.warmstart_joints = solver.warmstart_joints;
+        // Box2D caps a body's motion at 2 m per step (`b2_maxTranslation`) by scaling its
+        // velocity; rapier's speed cap does the same. Flat out, the car reaches it.
+        params.normalized_max_linear_velocity = BOX2D_MAX_TRANSLATION / DT as f32;
 
         let hull_mass = box2d::body_mass(&hull_polys().map(|p| box2d_polygon(&p)), HULL_DENSITY as f32);
         let wheel_mass = box2d::body_mass(&[box2d_polygon(&wheel_poly())], WHEEL_DENSITY as f32);

@@ -74,6 +74,8 @@ pub const HULL_COLOR: [u8; 3] = [204, 0, 0];
 pub const LINEAR_SLEEP_TOLERANCE: f32 = 0.01;
 pub const ANGULAR_SLEEP_TOLERANCE: f32 = 2.0 / 180.0 * std::f32::consts::PI;
 pub const TIME_TO_SLEEP: f32 = 0.5;
+/// `b2_maxTranslation`: most a body moves in one step (m).
+pub const BOX2D_MAX_TRANSLATION: f32 = 2.0;
 /// `b2_angularSlop`: joint limit error Box2D's position solver tolerates.
 pub const ANGULAR_SLOP: f32 = 2.0 / 180.0 * std::f32::consts::PI;
 /// `b2_polygonRadius` (2 × linear slop): every Box2D polygon carries this skin.
