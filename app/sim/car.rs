@@ -67,8 +67,10 @@ pub struct Car {
     pub wheels: [Wheel; 4],
     hull_angle: f64,
     hull_sleep_time: f32,
-    /// Box2D mass data, kept for the reset step's snap-in.
-    masses: Option<(MassData, MassData)>,
+    /// Box2D's mass data of the hull and of one wheel.
+    masses: (MassData, MassData),
+    /// True until the world step inside reset() has run.
+    reset_step_pending: bool,
 }
 
 /// Polygon vertices in metres of a design-unit polygon.
@@ -156,7 +158,7 @@ impl Car {
                 angle,
             }
         });
-        Car { world, hull, wheels, hull_angle: angle, hull_sleep_time: 0.0, masses: Some((hull_mass, wheel_mass)) }
+        Car { world, hull, wheels, hull_angle: angle, hull_sleep_time: 0.0, masses: (hull_mass, wheel_mass), reset_step_pending: true }
     }
 
     /// Front wheels' steering target; the env passes `-action[0]`.
@@ -243,11 +245,12 @@ impl Car {
 
     /// `world.Step(dt, 180, 60)`, then Box2D's island sleeping.
     pub fn step_world(&mut self) {
-        let reset_step = self.masses.take();
-        match reset_step {
+        let reset_step = std::mem::take(&mut self.reset_step_pending);
+        if reset_step {
             // The first step is the one inside reset(): replay Box2D's own projection.
-            Some((hull_mass, wheel_mass)) => self.snap_in(hull_mass, wheel_mass),
-            None => self.world.step(),
+            self.snap_in();
+        } else {
+            self.world.step();
         }
         let mut min_sleep = f32::MAX;
         let dt = DT as f32;
@@ -267,7 +270,7 @@ impl Car {
         for w in &mut self.wheels {
             update(&self.world.bodies[w.body], &mut w.sleep_time);
         }
-        if reset_step.is_none() {
+        if !reset_step {
             self.correct_limit_overshoot();
             // Unwrap the angles as Box2D keeps them (its sweep angle is never reduced).
             self.hull_angle = unwrap(self.hull_angle, self.world.bodies[self.hull].rotation());
@@ -291,7 +294,8 @@ impl Car {
 
     /// Reset's world step: forces and velocities are zero, so Box2D only runs its position
     /// solver, which pulls the misplaced wheels onto their anchors without turning them.
-    fn snap_in(&mut self, hull_mass: MassData, wheel_mass: MassData) {
+    fn snap_in(&mut self) {
+        let (hull_mass, wheel_mass) = self.masses;
         let pose = |h: RigidBodyHandle| {
             let b = &self.world.bodies[h];
             box2d::Pose { p: [b.translation().x, b.translation().y], a: b.rotation().angle() }
@@ -353,8 +357,9 @@ impl Car {
         f64::from((hull.inverse() * *wheel).angle())
     }
 
-    pub fn hull_mass(&self) -> f64 {
-        f64::from(self.world.bodies[self.hull].mass())
+    /// Box2D's mass data of the hull and of one wheel.
+    pub fn masses(&self) -> (MassData, MassData) {
+        self.masses
     }
 }
 

@@ -1,1 +1,19 @@
+//! Pitlane's integration tests: one binary, one module per capability.
 
+mod cli;
+mod env;
+mod physics;
+mod render;
+mod rng;
+mod track;
+
+use std::path::PathBuf;
+
+/// `../shared/reference/NAME` relative to the project root.
+pub fn reference(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/reference").join(name)
+}
+
+pub fn reference_file(name: &str) -> pitlane::parity::ReferenceFile {
+    pitlane::parity::load_reference(&reference(name)).expect("reference file loads")
+}
