@@ -293,7 +293,7 @@ pub fn render(seed: u64, script: &Script, steps: u32, out: &Path, (w, h): (usize
         (ObsMode::Exact, 1000, 800) => {
             let mut r = ExactRenderer::default();
             r.draw_surface(&scene);
-            r.surface().pixels.iter().flatten().copied().collect()
+            r.surface().rgb()
         }
         (ObsMode::Exact, _, _) => bail!("--render exact draws 96x96 (the observation) or 1000x800 (the drawing surface); use --render fast for {w}x{h}"),
         (ObsMode::Fast, _, _) => {

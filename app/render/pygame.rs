@@ -2,21 +2,34 @@
 //! (`shared/spec/pygame-raster.md`): gfxdraw's filled polygon and anti-aliased outline,
 //! `pygame.draw.polygon`, the reward text, and the SSE2 `smoothscale`.
 
-/// An XRGB surface of the reference's size, one `[r, g, b]` per pixel.
+/// An XRGB8888 surface like pygame's (`0x00RRGGBB` per pixel).
 #[derive(Clone)]
 pub struct Surface {
     pub width: usize,
     pub height: usize,
-    pub pixels: Vec<[u8; 3]>,
+    pub pixels: Vec<u32>,
+}
+
+pub fn pack(c: [u8; 3]) -> u32 {
+    (u32::from(c[0]) << 16) | (u32::from(c[1]) << 8) | u32::from(c[2])
+}
+
+pub fn unpack(p: u32) -> [u8; 3] {
+    [(p >> 16) as u8, (p >> 8) as u8, p as u8]
 }
 
 impl Surface {
     pub fn new(width: usize, height: usize) -> Surface {
-        Surface { width, height, pixels: vec![[0; 3]; width * height] }
+        Surface { width, height, pixels: vec![0; width * height] }
     }
 
     pub fn clear(&mut self) {
-        self.pixels.fill([0; 3]);
+        self.pixels.fill(0);
+    }
+
+    /// The pixels as RGB bytes, row by row.
+    pub fn rgb(&self) -> Vec<u8> {
+        self.pixels.iter().flat_map(|&p| unpack(p)).collect()
     }
 
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
@@ -28,12 +41,12 @@ impl Surface {
             return;
         }
         let row = y as usize * self.width;
-        self.pixels[row + lo as usize..=row + hi as usize].fill(color);
+        self.pixels[row + lo as usize..=row + hi as usize].fill(pack(color));
     }
 
     fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            self.pixels[y as usize * self.width + x as usize] = color;
+            self.pixels[y as usize * self.width + x as usize] = pack(color);
         }
     }
 
@@ -47,10 +60,12 @@ impl Surface {
             return;
         }
         let px = &mut self.pixels[y as usize * self.width + x as usize];
+        let mut rgb = unpack(*px);
         for c in 0..3 {
-            let old = i32::from(px[c]);
-            px[c] = (old + (((i32::from(color[c]) - old) * alpha) >> 8)) as u8;
+            let old = i32::from(rgb[c]);
+            rgb[c] = (old + (((i32::from(color[c]) - old) * alpha) >> 8)) as u8;
         }
+        *px = pack(rgb);
     }
 
     /// Mirrors the rows (`pygame.transform.flip(surf, False, True)`).
@@ -402,68 +417,108 @@ pub fn blit_text(surf: &mut Surface, font: &Font, text: &str) {
     }
 }
 
-/// pygame-ce's SSE2 `smoothscale` to 96x96 equivalent arithmetic: an x pass then a y pass
-/// of 16.16 area averaging on 8-bit values (fact sheet §8.4).
+/// pygame-ce's SSE2 `smoothscale`: an x pass then a y pass of 16.16 area averaging on
+/// 8-bit values (fact sheet §8.4). The fixed-point walk is the same for every line, so it is
+/// planned once and each line is a run of short sums.
 pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<[u8; 3]>) {
     let (sw, sh) = (src.width, src.height);
     tmp.clear();
     tmp.resize(dst_w * sh, [0; 3]);
-    let xs = Schedule::new(sw, dst_w);
-    for y in 0..sh {
-        let row = &src.pixels[y * sw..(y + 1) * sw];
-        let line = &mut tmp[y * dst_w..(y + 1) * dst_w];
-        xs.run(row.len(), |i| row[i], |k, v| line[k] = v);
+    let xs = Plan::new(sw, dst_w);
+    for (row, line) in src.pixels.chunks_exact(sw).zip(tmp.chunks_exact_mut(dst_w)) {
+        xs.run_packed(row, line);
     }
-    let ys = Schedule::new(sh, dst_h);
+    let ys = Plan::new(sh, dst_h);
     for x in 0..dst_w {
-        ys.run(sh, |i| tmp[i * dst_w + x], |k, v| {
+        ys.run(|i| tmp[i * dst_w + x], |k, v| {
             let o = (k * dst_w + x) * 3;
             out[o..o + 3].copy_from_slice(&v);
         });
     }
 }
 
-/// The fixed-point walk of one smoothscale pass.
-struct Schedule {
-    space: u32,
-    recip: u32,
-    dst_len: usize,
+/// One output of a pass: the source pixels summed whole, then the boundary pixel split
+/// between this output (`counter`) and the next (`frac`).
+#[derive(Clone, Copy)]
+struct Segment {
+    first: usize,
+    whole: usize,
+    boundary: usize,
+    counter: u32,
+    frac: u32,
 }
 
-impl Schedule {
-    fn new(src_len: usize, dst_len: usize) -> Schedule {
-        let space = ((0x4000 * src_len) / dst_len) as u32;
-        Schedule { space, recip: (0x4000_0000 / space) & 0xFFFF, dst_len }
-    }
+struct Plan {
+    recip: u32,
+    segments: Vec<Segment>,
+}
 
-    fn run(&self, len: usize, get: impl Fn(usize) -> [u8; 3], mut emit: impl FnMut(usize, [u8; 3])) {
-        let mut counter = self.space;
-        let mut acc = [0u16; 3];
-        let mut k = 0;
-        for i in 0..len {
-            let v = get(i);
+impl Plan {
+    fn new(src_len: usize, dst_len: usize) -> Plan {
+        let space = ((0x4000 * src_len) / dst_len) as u32;
+        let mut segments = Vec::with_capacity(dst_len);
+        let mut counter = space;
+        let mut first = 0;
+        for i in 0..src_len {
             if counter > 0x4000 {
-                for c in 0..3 {
-                    acc[c] = acc[c].wrapping_add(u16::from(v[c]));
-                }
                 counter -= 0x4000;
             } else {
                 let frac = 0x4000 - counter;
-                let mut out = [0u8; 3];
-                for c in 0..3 {
-                    let v4 = u32::from(v[c]) * 4;
-                    let sum = (((v4 * counter) >> 16) as u16).wrapping_add(acc[c]);
-                    acc[c] = ((v4 * frac) >> 16) as u16;
-                    // packus_epi16: signed 16-bit saturation to 0..255.
-                    let d = (u32::from(sum) * self.recip) >> 16;
-                    out[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
+                if segments.len() < dst_len {
+                    segments.push(Segment { first, whole: i - first, boundary: i, counter, frac });
                 }
-                if k < self.dst_len {
-                    emit(k, out);
-                }
-                k += 1;
-                counter = self.space - frac;
+                counter = space - frac;
+                first = i + 1;
             }
+        }
+        Plan { recip: (0x4000_0000 / space) & 0xFFFF, segments }
+    }
+
+    /// The x pass over one row of packed pixels. The sums of whole pixels stay below 2¹⁶
+    /// (at most 11 · 255 plus a carry), so u32 sums equal the 16-bit wrapping ones.
+    fn run_packed(&self, row: &[u32], line: &mut [[u8; 3]]) {
+        let mut carry = [0u32; 3];
+        for (seg, out) in self.segments.iter().zip(line.iter_mut()) {
+            let (mut r, mut g, mut b) = (carry[0], carry[1], carry[2]);
+            for &p in &row[seg.first..seg.first + seg.whole] {
+                r += (p >> 16) & 0xFF;
+                g += (p >> 8) & 0xFF;
+                b += p & 0xFF;
+            }
+            let v = unpack(row[seg.boundary]);
+            let acc = [r, g, b];
+            for c in 0..3 {
+                let v4 = u32::from(v[c]) * 4;
+                let sum = (((v4 * seg.counter) >> 16) + acc[c]) & 0xFFFF;
+                carry[c] = (v4 * seg.frac) >> 16;
+                let d = (sum * self.recip) >> 16;
+                out[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
+            }
+        }
+    }
+
+    fn run(&self, get: impl Fn(usize) -> [u8; 3], mut emit: impl FnMut(usize, [u8; 3])) {
+        // The carry of the previous boundary pixel ((v4 * frac) >> 16), per channel.
+        let mut carry = [0u16; 3];
+        for (k, seg) in self.segments.iter().enumerate() {
+            let mut acc = carry;
+            for i in seg.first..seg.first + seg.whole {
+                let v = get(i);
+                for c in 0..3 {
+                    acc[c] = acc[c].wrapping_add(u16::from(v[c]));
+                }
+            }
+            let v = get(seg.boundary);
+            let mut px = [0u8; 3];
+            for c in 0..3 {
+                let v4 = u32::from(v[c]) * 4;
+                let sum = (((v4 * seg.counter) >> 16) as u16).wrapping_add(acc[c]);
+                carry[c] = ((v4 * seg.frac) >> 16) as u16;
+                // packus_epi16: signed 16-bit saturation to 0..255.
+                let d = (u32::from(sum) * self.recip) >> 16;
+                px[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
+            }
+            emit(k, px);
         }
     }
 }

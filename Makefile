@@ -1,0 +1,29 @@
+# The two commands a fresh machine needs: `make run` (the app's main job) and `make test`.
+# Both install what is missing first (`make deps`).
+
+REFERENCE ?= ../shared/reference/reference-dev.json
+# Debian packages the build needs. None yet: the simulator core is pure Rust. The window
+# and gamepad issues add pkg-config, libudev-dev and mesa-vulkan-drivers here.
+SYSTEM_PACKAGES ?=
+
+.PHONY: deps run test bench bench-venvs
+
+deps:
+	@command -v cargo >/dev/null || { echo "cargo is missing: install Rust with rustup (https://rustup.rs)"; exit 1; }
+	@missing=""; for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then echo "installing:$$missing"; apt-get update -qq && apt-get install -y -qq $$missing; fi
+
+# The simulator's proof of fidelity: every seed and script of a Gymnasium reference file.
+run: deps
+	cargo run --release -- parity --reference $(REFERENCE)
+
+test: deps
+	cargo test
+
+# Pitlane, Gymnasium and envpool side by side (needs the venvs of `make bench-venvs`).
+bench-venvs:
+	python3 -m venv .venv-gym && .venv-gym/bin/pip install -q -r ../shared/tools/gymnasium/requirements-gymnasium.txt
+	python3 -m venv .venv-envpool && .venv-envpool/bin/pip install -q envpool
+
+bench:
+	benches/env_side_by_side.sh
