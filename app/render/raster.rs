@@ -218,8 +218,12 @@ impl Canvas {
     }
 
     pub fn write_rgb(&self, out: &mut Vec<u8>) {
-        out.clear();
-        out.extend(self.pixels.iter().flat_map(|p| p.map(|v| (v + 0.5).clamp(0.0, 255.0) as u8)));
+        out.resize(self.pixels.len() * 3, 0);
+        for (o, p) in out.chunks_exact_mut(3).zip(&self.pixels) {
+            for k in 0..3 {
+                o[k] = (p[k] + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
     }
 }
 
