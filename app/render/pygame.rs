@@ -485,40 +485,37 @@ impl Plan {
                 g += (p >> 8) & 0xFF;
                 b += p & 0xFF;
             }
-            let v = unpack(row[seg.boundary]);
-            let acc = [r, g, b];
-            for c in 0..3 {
-                let v4 = u32::from(v[c]) * 4;
-                let sum = (((v4 * seg.counter) >> 16) + acc[c]) & 0xFFFF;
-                carry[c] = (v4 * seg.frac) >> 16;
-                let d = (sum * self.recip) >> 16;
-                out[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
-            }
+            *out = self.boundary(seg, [r, g, b], unpack(row[seg.boundary]), &mut carry);
         }
+    }
+
+    /// Closes one output: adds this output's share of the boundary pixel `v` to the sums
+    /// `acc`, scales, saturates like `packus_epi16`, and leaves the next output's share in
+    /// `carry`. (Sums stay below 2¹⁶, so u32 arithmetic equals pygame's 16-bit lanes.)
+    fn boundary(&self, seg: &Segment, acc: [u32; 3], v: [u8; 3], carry: &mut [u32; 3]) -> [u8; 3] {
+        let mut px = [0u8; 3];
+        for c in 0..3 {
+            let v4 = u32::from(v[c]) * 4;
+            let sum = (((v4 * seg.counter) >> 16) + acc[c]) & 0xFFFF;
+            carry[c] = (v4 * seg.frac) >> 16;
+            let d = (sum * self.recip) >> 16;
+            px[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
+        }
+        px
     }
 
     fn run(&self, get: impl Fn(usize) -> [u8; 3], mut emit: impl FnMut(usize, [u8; 3])) {
         // The carry of the previous boundary pixel ((v4 * frac) >> 16), per channel.
-        let mut carry = [0u16; 3];
+        let mut carry = [0u32; 3];
         for (k, seg) in self.segments.iter().enumerate() {
             let mut acc = carry;
             for i in seg.first..seg.first + seg.whole {
                 let v = get(i);
                 for c in 0..3 {
-                    acc[c] = acc[c].wrapping_add(u16::from(v[c]));
+                    acc[c] += u32::from(v[c]);
                 }
             }
-            let v = get(seg.boundary);
-            let mut px = [0u8; 3];
-            for c in 0..3 {
-                let v4 = u32::from(v[c]) * 4;
-                let sum = (((v4 * seg.counter) >> 16) as u16).wrapping_add(acc[c]);
-                carry[c] = ((v4 * seg.frac) >> 16) as u16;
-                // packus_epi16: signed 16-bit saturation to 0..255.
-                let d = (u32::from(sum) * self.recip) >> 16;
-                px[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
-            }
-            emit(k, px);
+            emit(k, self.boundary(seg, acc, get(seg.boundary), &mut carry));
         }
     }
 }

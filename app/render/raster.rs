@@ -116,14 +116,12 @@ impl Canvas {
     pub fn fill_polygon(&mut self, pts: &[[f32; 2]], color: [u8; 3]) {
         let Some(bbox) = self.rasterize(pts) else { return };
         let color = color.map(f32::from);
-        let mut pixels = std::mem::take(&mut self.pixels);
-        self.for_each_coverage(bbox, |i, cov| {
-            let px = &mut pixels[i];
+        for_each_coverage(&self.cover, self.width, bbox, |i, cov| {
+            let px = &mut self.pixels[i];
             for k in 0..3 {
                 px[k] += (color[k] - px[k]) * cov;
             }
         });
-        self.pixels = pixels;
     }
 
     /// Adds a polygon to the open layer: shapes that tile a region (the road's tiles and
@@ -134,15 +132,13 @@ impl Canvas {
         }
         let Some(bbox) = self.rasterize(pts) else { return };
         let color = color.map(f32::from);
-        let mut layer = std::mem::take(&mut self.layer);
-        self.for_each_coverage(bbox, |i, cov| {
-            let l = &mut layer[i];
+        for_each_coverage(&self.cover, self.width, bbox, |i, cov| {
+            let l = &mut self.layer[i];
             for k in 0..3 {
                 l[k] += color[k] * cov;
             }
             l[3] += cov;
         });
-        self.layer = layer;
     }
 
     /// Composites the layer over the canvas and empties it.
@@ -190,23 +186,6 @@ impl Canvas {
         Some([x0, y0, x1, y1])
     }
 
-    /// Calls `f(pixel index, coverage)` for every covered pixel of the last rasterisation.
-    fn for_each_coverage(&self, [x0, y0, x1, y1]: [usize; 4], mut f: impl FnMut(usize, f32)) {
-        let stride = x1 - x0 + 2;
-        for r in 0..y1 - y0 {
-            let mut acc = 0.0f32;
-            let row = &self.cover[r * stride..r * stride + (x1 - x0)];
-            let base = (y0 + r) * self.width + x0;
-            for (i, &c) in row.iter().enumerate() {
-                acc += c;
-                let cov = acc.abs().min(1.0);
-                if cov > 0.0 {
-                    f(base + i, cov);
-                }
-            }
-        }
-    }
-
     /// Composites a prepared opaque patch (see [`area_patch`]).
     pub fn blit_patch(&mut self, patch: &[(usize, f32, f32)]) {
         for &(i, vf, f) in patch {
@@ -222,6 +201,24 @@ impl Canvas {
         for (o, p) in out.chunks_exact_mut(3).zip(&self.pixels) {
             for k in 0..3 {
                 o[k] = (p[k] + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// Calls `f(pixel index, coverage)` for every pixel `Canvas::rasterize` left covered in `cover`
+/// (a canvas `width` pixels wide).
+fn for_each_coverage(cover: &[f32], width: usize, [x0, y0, x1, y1]: [usize; 4], mut f: impl FnMut(usize, f32)) {
+    let stride = x1 - x0 + 2;
+    for r in 0..y1 - y0 {
+        let mut acc = 0.0f32;
+        let row = &cover[r * stride..r * stride + (x1 - x0)];
+        let base = (y0 + r) * width + x0;
+        for (i, &c) in row.iter().enumerate() {
+            acc += c;
+            let cov = acc.abs().min(1.0);
+            if cov > 0.0 {
+                f(base + i, cov);
             }
         }
     }

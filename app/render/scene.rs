@@ -6,6 +6,7 @@
 //! bar is in the flipped frame (as it is drawn after the flip). Renderers of other sizes
 //! scale these coordinates.
 
+use crate::sim::sign;
 use crate::sim::box2d::box2d_hull_order;
 use crate::sim::car::{hull_polys, wheel_poly};
 use crate::sim::consts::*;
@@ -134,11 +135,6 @@ impl Rotation {
     }
 }
 
-/// pygame's `Vector2.rotate_rad`.
-pub fn rotate_rad(p: [f64; 2], angle: f64) -> [f64; 2] {
-    Rotation::new(angle).apply(p)
-}
-
 fn visible(points: &[[f64; 2]]) -> bool {
     let (w, h) = (WINDOW_W as f64, WINDOW_H as f64);
     points.iter().any(|p| {
@@ -248,9 +244,6 @@ pub fn build(world: &World, shapes: &CarShapes, scene: &mut Scene) {
     let _ = write!(scene.reward_text, "{:04.0}", world.reward);
 }
 
-fn sign(v: f64) -> f64 {
-    f64::from(i8::from(v > 0.0) - i8::from(v < 0.0))
-}
 
 /// The black panel and the bars of `_render_indicators`.
 fn push_indicators(world: &World, scene: &mut Scene) {

@@ -6,6 +6,7 @@
 //! the reference does with Box2D's float32 values. Box2D's sleeping is modelled by hand
 //! because an idle car's trajectory depends on it.
 
+use super::sign;
 use super::consts::*;
 use rapier2d::math::{Rotation, Vector};
 use rapier2d::prelude::*;
@@ -387,9 +388,6 @@ fn unwrap(previous: f64, rotation: &Rotation) -> f64 {
     previous + delta
 }
 
-fn sign(v: f64) -> f64 {
-    f64::from(i8::from(v > 0.0) - i8::from(v < 0.0))
-}
 
 impl Car {
     /// Box2D-style float32 transform of wheel `i`: position and (cos, sin).

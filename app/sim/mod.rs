@@ -10,3 +10,8 @@ pub mod rng;
 pub mod track;
 
 pub use env::{Action, Env, EnvConfig, Step, World};
+
+/// The sign as the reference computes it (`np.sign`, `(v > 0) - (v < 0)`): 0 for 0.
+pub fn sign(v: f64) -> f64 {
+    f64::from(i8::from(v > 0.0) - i8::from(v < 0.0))
+}

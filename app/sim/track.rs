@@ -1,6 +1,7 @@
 //! Track generation exactly as Gymnasium's `CarRacing._create_track` (fact sheet §4):
 //! checkpoints, the tracing loop, lap extraction with the closure test, kerbs, tiles.
 
+use super::sign;
 use super::consts::*;
 use super::rng::Pcg64;
 use std::f64::consts::PI;
@@ -122,10 +123,6 @@ impl Track {
     }
 }
 
-/// Python's `np.sign`-like sign as the reference computes it: `(v > 0) - (v < 0)`.
-fn sign(v: f64) -> f64 {
-    f64::from(i8::from(v > 0.0) - i8::from(v < 0.0))
-}
 
 /// One attempt: 24 draws, the tracing loop, lap extraction and the closure test.
 fn attempt(rng: &mut Pcg64) -> Option<Vec<TrackPoint>> {
