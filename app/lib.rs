@@ -1,6 +1,8 @@
 //! Pitlane: imitation learning on CarRacing-v3. See ARCHITECTURE.md for the map.
 
 pub mod cli;
+pub mod data;
+pub mod drive;
 pub mod parity;
 pub mod render;
 pub mod sim;

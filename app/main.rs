@@ -68,10 +68,101 @@ enum Command {
         #[arg(long, value_enum, default_value_t = pitlane::render::ObsMode::Exact)]
         render: pitlane::render::ObsMode,
     },
+    /// Record episodes into a LeRobot v3.0 dataset (journaled: a crash loses at most a second).
+    Record {
+        #[arg(long, value_enum, default_value_t = cli::record::DriverKind::Expert)]
+        driver: cli::record::DriverKind,
+        /// Episodes to keep (discarded ones are driven again).
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
+        /// Seed of the first episode (the next ones count up); random seeds when omitted.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Dataset directory, e.g. recordings/demo (appended to if it exists).
+        #[arg(long)]
+        out: PathBuf,
+        /// Pace the loop at 50 Hz as interactive driving does (the default for people).
+        #[arg(long, overrides_with = "no_realtime")]
+        realtime: bool,
+        /// Run as fast as possible (the default for the expert).
+        #[arg(long)]
+        no_realtime: bool,
+        /// Drop the last SECONDS of every kept episode (a crash at the end, say).
+        #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+        erase_last: f64,
+        /// Key script for --driver keyboard without a window: lines `STEP +KEY` / `STEP -KEY`.
+        #[arg(long)]
+        keys: Option<PathBuf>,
+        /// Settings file (default: ./pitlane.toml if it exists).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        assists: cli::record::AssistFlags,
+        /// Throw away an unfinished episode of an earlier run instead of restoring it.
+        #[arg(long)]
+        discard_unfinished: bool,
+        #[arg(long, value_enum, default_value_t = pitlane::render::ObsMode::Fast)]
+        render: pitlane::render::ObsMode,
+        /// End episodes after this many steps (the env's limit is 1000).
+        #[arg(long)]
+        max_steps: Option<u32>,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate a driver headless under the Gymnasium protocol (score = summed reward).
+    Eval {
+        #[arg(long, value_enum, default_value_t = cli::record::DriverKind::Expert)]
+        driver: cli::record::DriverKind,
+        /// Episodes (the first N seeds of --seeds; default: all of them).
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// Seeds START..END (END exclusive); default 0..N.
+        #[arg(long)]
+        seeds: Option<String>,
+        /// Step limit of an episode.
+        #[arg(long, default_value_t = 1000)]
+        steps: u32,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Print {"mean", "std", "episodes": [{"seed", "score", "steps", "tiles", "lap_finished"}]}.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Inspect, validate and repair datasets.
+    Dataset {
+        #[command(subcommand)]
+        what: DatasetCommand,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
         what: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum DatasetCommand {
+    /// Episodes, frames, action-class histogram and score per episode.
+    Info {
+        dir: PathBuf,
+        /// Keys `episodes`, `frames`, `class_histogram`, `scores`, `episode_list`.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Validate a dataset written by anyone; exits 1 if it has errors.
+    Check {
+        dir: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Restore (--keep) or delete (--discard) the unfinished episode of a crashed recording.
+    Recover {
+        dir: PathBuf,
+        #[arg(long, conflicts_with = "discard", required_unless_present = "discard")]
+        keep: bool,
+        #[arg(long)]
+        discard: bool,
     },
 }
 
@@ -113,6 +204,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let (w, h) = parse_size(&size)?;
             cli::render(seed, &script, steps, &out, (w, h), render)
         }
+        Command::Record { driver, episodes, seed, out, realtime, no_realtime, erase_last, keys, config, assists, discard_unfinished, render, max_steps, json } => {
+            let realtime = if realtime { Some(true) } else if no_realtime { Some(false) } else { None };
+            cli::record::record(cli::record::RecordOptions {
+                driver,
+                episodes,
+                seed,
+                out,
+                realtime,
+                erase_last,
+                keys,
+                config,
+                assists,
+                discard_unfinished,
+                render,
+                max_steps,
+                json,
+            })
+        }
+        Command::Eval { driver, episodes, seeds, steps, config, json } => cli::record::eval_cmd(driver, episodes, seeds.as_deref(), steps, config.as_deref(), json),
+        Command::Dataset { what } => match what {
+            DatasetCommand::Info { dir, json } => cli::dataset::info(&dir, json),
+            DatasetCommand::Check { dir, json } => {
+                if cli::dataset::check(&dir, json)? {
+                    Ok(())
+                } else {
+                    bail!("{} is not a valid dataset (problems listed above)", dir.display())
+                }
+            }
+            DatasetCommand::Recover { dir, keep, discard: _ } => cli::dataset::recover(&dir, keep),
+        },
         Command::Bench { what: BenchCommand::Env { steps, render, resets, json } } => {
             if steps == 0 {
                 bail!("--steps must be at least 1");

@@ -1,4 +1,4 @@
-//! What the subcommands of `pitlane` do; `main.rs` only parses arguments.
+//! The simulator commands: track, rollout, parity, render, bench env.
 
 use crate::parity::{self, CarCreate, ReferenceFile, Rollout, Script};
 use crate::render::raster::{ExactRenderer, FastRenderer};

@@ -1,0 +1,79 @@
+//! `pitlane dataset info | check | recover`.
+
+use crate::data::codec::ActionClass;
+use crate::data::journal;
+use crate::data::lerobot::{self, Dataset};
+use std::path::Path;
+
+pub fn info(root: &Path, json: bool) -> anyhow::Result<()> {
+    let dataset = Dataset::open(root)?;
+    let histogram = dataset.class_histogram()?;
+    let scores: Vec<Option<f64>> = dataset.episodes.iter().map(|e| e.meta.as_ref().map(|m| m.score)).collect();
+    let unfinished = journal::read(root).ok().flatten().map(|r| r.frames.len());
+    if json {
+        let classes: serde_json::Map<String, serde_json::Value> = ActionClass::ALL.iter().map(|c| (c.name().to_string(), histogram[c.index()].into())).collect();
+        let out = serde_json::json!({
+            "episodes": dataset.episodes.len(),
+            "frames": dataset.total_frames(),
+            "class_histogram": classes,
+            "scores": scores,
+            "episode_list": dataset.episodes.iter().map(|e| serde_json::json!({
+                "episode_index": e.index, "length": e.length, "seed": e.meta.as_ref().map(|m| m.seed),
+                "driver": e.meta.as_ref().map(|m| m.driver.clone()), "score": e.meta.as_ref().map(|m| m.score),
+                "ending": e.meta.as_ref().map(|m| m.ending.clone()), "recovered": e.meta.as_ref().map(|m| m.recovered),
+            })).collect::<Vec<_>>(),
+            "unfinished_episode_frames": unfinished,
+        });
+        println!("{out}");
+        return Ok(());
+    }
+    println!("{}: {} episodes, {} frames ({:.1} s at {} fps)", root.display(), dataset.episodes.len(), dataset.total_frames(), dataset.total_frames() as f64 / f64::from(lerobot::FPS), lerobot::FPS);
+    println!("\n{:>7} {:>6} {:>10} {:>9} {:>8} {:<14}", "episode", "frames", "seed", "driver", "score", "ending");
+    for e in &dataset.episodes {
+        match &e.meta {
+            Some(m) => println!("{:>7} {:>6} {:>10} {:>9} {:>8.1} {:<14}{}", e.index, e.length, m.seed, m.driver, m.score, m.ending, if m.recovered { " (recovered)" } else { "" }),
+            None => println!("{:>7} {:>6} {:>10} {:>9} {:>8} {:<14}", e.index, e.length, "-", "-", "-", "-"),
+        }
+    }
+    let total: u64 = histogram.iter().sum();
+    println!("\naction classes:");
+    for class in ActionClass::ALL {
+        let n = histogram[class.index()];
+        let share = if total > 0 { n as f64 / total as f64 } else { 0.0 };
+        println!("  {:<12} {:>7} {:>5.1}% {}", class.name(), n, 100.0 * share, "#".repeat((share * 50.0).round() as usize));
+    }
+    if let Some(frames) = unfinished {
+        println!("\nan unfinished episode ({frames} frames) waits in the journal: `pitlane dataset recover {} --keep` or `--discard`", root.display());
+    }
+    Ok(())
+}
+
+/// Validates a dataset; prints every problem found. Errors make it fail; warnings do not.
+pub fn check(root: &Path, json: bool) -> anyhow::Result<bool> {
+    let report = lerobot::check(root);
+    if json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        for w in &report.warnings {
+            println!("warning: {w}");
+        }
+        for e in &report.errors {
+            println!("error: {e}");
+        }
+        if report.errors.is_empty() {
+            println!("ok: {} is a valid LeRobot v3.0 dataset ({} episodes, {} frames)", root.display(), report.episodes, report.frames);
+        } else {
+            println!("{} problem(s) found in {}", report.errors.len(), root.display());
+        }
+    }
+    Ok(report.errors.is_empty())
+}
+
+pub fn recover(root: &Path, keep: bool) -> anyhow::Result<()> {
+    let mut dataset = Dataset::open_or_create(root)?;
+    match super::record::settle_journal(&mut dataset, !keep)? {
+        Some(_) => {}
+        None => println!("{} has no unfinished episode; nothing to do", root.display()),
+    }
+    Ok(())
+}

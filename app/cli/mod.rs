@@ -1,0 +1,7 @@
+//! What the subcommands do; `main.rs` only parses arguments.
+
+pub mod dataset;
+pub mod record;
+mod sim;
+
+pub use sim::*;

@@ -1,0 +1,262 @@
+//! `pitlane record` and `pitlane eval`: the drive loop, headless.
+
+use crate::data::journal::{self, Recovery};
+use crate::data::lerobot::Dataset;
+use crate::drive::assists::AssistSettings;
+use crate::drive::config::Config;
+use crate::drive::eval::{self, EvalReport};
+use crate::drive::expert::Expert;
+use crate::drive::record::Recorder;
+use crate::drive::session::{Pacing, Seeds, Session, Sink, Tick};
+use crate::drive::teleop::{Input, KeyScript, Teleop};
+use crate::drive::Driver;
+use crate::render::{ObsMode, new_env};
+use crate::sim::EnvConfig;
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+
+/// Who drives a recording or an evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DriverKind {
+    /// The scripted, track-reading expert.
+    Expert,
+    /// A person on the keyboard (headless: replays `--keys`).
+    Keyboard,
+    /// A person with a gamepad (gilrs).
+    Gamepad,
+}
+
+impl DriverKind {
+    fn name(self) -> &'static str {
+        match self {
+            DriverKind::Expert => "expert",
+            DriverKind::Keyboard => "keyboard",
+            DriverKind::Gamepad => "gamepad",
+        }
+    }
+}
+
+/// Assist flags that override `pitlane.toml`.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct AssistFlags {
+    /// Switch every assist off (raw input reaches the car).
+    #[arg(long)]
+    pub no_assists: bool,
+    /// Brake boost gain (brake × gain, clamped to 1).
+    #[arg(long)]
+    pub brake_gain: Option<f64>,
+    /// Cut gas while |steer| is above this.
+    #[arg(long)]
+    pub gas_cut_threshold: Option<f64>,
+    /// Steering speed towards the input, full range per second.
+    #[arg(long)]
+    pub steer_rate: Option<f64>,
+    /// Throttle rise per second.
+    #[arg(long)]
+    pub throttle_rate: Option<f64>,
+}
+
+impl AssistFlags {
+    pub fn apply(&self, mut a: AssistSettings) -> anyhow::Result<AssistSettings> {
+        for (name, value) in [("--brake-gain", self.brake_gain), ("--gas-cut-threshold", self.gas_cut_threshold), ("--steer-rate", self.steer_rate), ("--throttle-rate", self.throttle_rate)] {
+            if let Some(v) = value {
+                if !v.is_finite() || v < 0.0 {
+                    bail!("{name} {v}: must be a non-negative number");
+                }
+            }
+        }
+        if self.no_assists {
+            a.brake_boost.enabled = false;
+            a.gas_cut.enabled = false;
+            a.steering.enabled = false;
+            a.throttle.enabled = false;
+        }
+        if let Some(v) = self.brake_gain {
+            a.brake_boost = crate::drive::assists::BrakeBoost { enabled: true, gain: v };
+        }
+        if let Some(v) = self.gas_cut_threshold {
+            a.gas_cut = crate::drive::assists::GasCut { enabled: true, steer_threshold: v };
+        }
+        if let Some(v) = self.steer_rate {
+            a.steering.enabled = true;
+            a.steering.rate = v;
+        }
+        if let Some(v) = self.throttle_rate {
+            a.throttle = crate::drive::assists::ThrottleRate { enabled: true, rate: v };
+        }
+        Ok(a)
+    }
+}
+
+pub struct RecordOptions {
+    pub driver: DriverKind,
+    pub episodes: usize,
+    pub seed: Option<u64>,
+    pub out: PathBuf,
+    pub realtime: Option<bool>,
+    pub erase_last: f64,
+    pub keys: Option<PathBuf>,
+    pub config: Option<PathBuf>,
+    pub assists: AssistFlags,
+    pub discard_unfinished: bool,
+    pub render: ObsMode,
+    pub max_steps: Option<u32>,
+    pub json: bool,
+}
+
+fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys: Option<&Path>) -> anyhow::Result<Box<dyn Driver>> {
+    Ok(match kind {
+        DriverKind::Expert => Box::new(Expert::new(config.expert)),
+        DriverKind::Keyboard => {
+            let Some(keys) = keys else {
+                bail!("--driver keyboard needs key-up events, which a terminal cannot give: pass --keys FILE (a key script, see README) or drive in the window app");
+            };
+            let text = std::fs::read_to_string(keys).with_context(|| format!("cannot read the key script {}", keys.display()))?;
+            let script = KeyScript::parse(&text).with_context(|| format!("in {}", keys.display()))?;
+            let input = Input::KeyScript { keyboard: crate::drive::teleop::Keyboard::new(config.record.erase_seconds), script, step: 0 };
+            Box::new(Teleop::new(input, assists))
+        }
+        DriverKind::Gamepad => Box::new(Teleop::new(Input::gamepad(config.gamepad, config.record.erase_seconds)?, assists)),
+    })
+}
+
+/// Recovers (or discards) an unfinished episode of `out` and reports what happened.
+pub fn settle_journal(dataset: &mut Dataset, discard: bool) -> anyhow::Result<Option<Recovery>> {
+    let recovery = journal::recover(dataset, !discard)?;
+    match &recovery {
+        Some(Recovery::Kept { index, frames, seed }) => {
+            eprintln!("recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}")
+        }
+        Some(Recovery::Discarded { frames, seed }) => eprintln!("discarded the unfinished episode of an earlier run (seed {seed}, {frames} frames)"),
+        None => {}
+    }
+    Ok(recovery)
+}
+
+pub fn record(o: RecordOptions) -> anyhow::Result<()> {
+    if o.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    if !o.erase_last.is_finite() || o.erase_last < 0.0 {
+        bail!("--erase-last {}: must be a non-negative number of seconds", o.erase_last);
+    }
+    let (config, _) = Config::load(o.config.as_deref())?;
+    let assists = o.assists.apply(config.assists)?;
+    let driver = make_driver(o.driver, &config, assists, o.keys.as_deref())?;
+
+    let mut dataset = Dataset::open_or_create(&o.out)?;
+    settle_journal(&mut dataset, o.discard_unfinished)?;
+    let recorder = Recorder::new(dataset, o.driver.name(), o.erase_last)?;
+    let realtime = o.realtime.unwrap_or(o.driver != DriverKind::Expert);
+    let pacing = if realtime { Pacing::RealTime } else { Pacing::AsFastAsPossible };
+    let seeds = o.seed.map_or(Seeds::Random, Seeds::From);
+    let env = new_env(EnvConfig::default(), o.render);
+    let sinks: Vec<Box<dyn Sink>> = vec![Box::new(recorder)];
+    let mut session = Session::new(env, driver, sinks, pacing, seeds);
+    if let Some(max) = o.max_steps {
+        session.max_steps = max;
+    }
+
+    let bar = ProgressBar::new(o.episodes as u64 * 1000);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} episode {msg} [{bar:30}] {pos}/{len} frames, {per_sec}, eta {eta}")
+            .map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
+    );
+    let mut kept = 0usize;
+    let total = o.episodes;
+    let ended = session.run(o.episodes, |session, tick| {
+        match tick {
+            Tick::Stepped | Tick::Ended(_) => bar.inc(1),
+            Tick::Paused => {}
+        }
+        if let Tick::Ended(end) = tick {
+            if end.ending.keep() {
+                kept += 1;
+                // An episode shorter than 1000 frames gives its unused frames back.
+                bar.set_length(bar.length().unwrap_or(0).saturating_sub(1000 - u64::from(end.frames.min(1000))));
+            }
+            bar.println(format!("seed {}: {:?}, {} frames, score {:.1}", end.seed, end.ending, end.frames, end.score));
+        }
+        let seed = session.open_episode().map_or(String::from("-"), |(s, _)| s.to_string());
+        bar.set_message(format!("{}/{total} (seed {seed})", (kept + 1).min(total)));
+    });
+    bar.finish_and_clear();
+    let ended = ended?;
+    let sinks = session.finish()?;
+    drop(sinks);
+    let dataset = Dataset::open(&o.out)?;
+    let summary = serde_json::json!({
+        "out": o.out,
+        "episodes_recorded": ended.len(),
+        "dataset_episodes": dataset.episodes.len(),
+        "dataset_frames": dataset.total_frames(),
+        "scores": ended.iter().map(|e| e.score).collect::<Vec<_>>(),
+    });
+    if o.json {
+        println!("{summary}");
+    } else {
+        println!(
+            "recorded {} episode(s) into {} ({} episodes, {} frames in all); inspect with `pitlane dataset info {}`",
+            ended.len(),
+            o.out.display(),
+            dataset.episodes.len(),
+            dataset.total_frames(),
+            o.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Parses `A..B` (B exclusive) or a single seed.
+pub fn parse_seeds(text: &str) -> anyhow::Result<std::ops::Range<u64>> {
+    let bad = || anyhow::anyhow!("--seeds {text:?} is not a range START..END (END exclusive), e.g. 0..100");
+    match text.split_once("..") {
+        Some((a, b)) => {
+            let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+            if b <= a {
+                bail!("--seeds {text:?} is empty: END must be larger than START");
+            }
+            Ok(a..b)
+        }
+        None => {
+            let a: u64 = text.trim().parse().map_err(|_| bad())?;
+            Ok(a..a + 1)
+        }
+    }
+}
+
+pub fn eval_cmd(driver: DriverKind, episodes: Option<usize>, seeds: Option<&str>, steps: u32, config: Option<&Path>, json: bool) -> anyhow::Result<()> {
+    if driver != DriverKind::Expert {
+        bail!("--driver {} cannot be evaluated headless: a person drives it; evaluate --driver expert (trained models come with `pitlane eval --checkpoint`)", driver.name());
+    }
+    let range = match (seeds, episodes) {
+        (Some(s), _) => parse_seeds(s)?,
+        (None, Some(n)) => 0..n as u64,
+        (None, None) => 0..100,
+    };
+    let n = episodes.unwrap_or((range.end - range.start) as usize);
+    if n == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    if n as u64 > range.end - range.start {
+        bail!("--episodes {n} needs {n} seeds but --seeds gives {}", range.end - range.start);
+    }
+    let seeds: Vec<u64> = range.take(n).collect();
+    let (config, _) = Config::load(config)?;
+    let report = eval::evaluate(&seeds, steps, ObsMode::Off, || Expert::new(config.expert));
+    print_report(&report, json)
+}
+
+fn print_report(report: &EvalReport, json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(report)?);
+        return Ok(());
+    }
+    println!("{:>10} {:>8} {:>6} {:>9} {:>5}", "seed", "score", "steps", "tiles", "lap");
+    for e in &report.episodes {
+        println!("{:>10} {:>8.1} {:>6} {:>4}/{:<4} {:>5}", e.seed, e.score, e.steps, e.tiles, e.tiles_total, if e.lap_finished { "yes" } else { "no" });
+    }
+    println!("mean {:.1} ± {:.1} over {} episodes, {} laps finished", report.mean, report.std, report.episodes.len(), report.laps_finished);
+    Ok(())
+}

@@ -1,0 +1,3 @@
+pub mod codec;
+pub mod journal;
+pub mod lerobot;

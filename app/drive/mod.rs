@@ -1,0 +1,113 @@
+//! Who drives, and the one loop they drive in (DESIGN §1).
+//!
+//! A [`Driver`] turns what it may see into an action. Teleop (a person, through
+//! [`assists`]) and the autopilot see only the observation and the sensors; the scripted
+//! [`expert`] is privileged: it reads the track, and says so through [`Driver::privileged`].
+
+pub mod assists;
+pub mod config;
+pub mod eval;
+pub mod expert;
+pub mod record;
+pub mod session;
+pub mod teleop;
+
+use crate::sim::env::World;
+use serde::{Deserialize, Serialize};
+
+/// Who produced a frame's action (the per-frame `source` of a dataset).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Source {
+    Human = 0,
+    Expert = 1,
+    Autopilot = 2,
+}
+
+impl Source {
+    pub const NAMES: [&'static str; 3] = ["human", "expert", "autopilot"];
+
+    pub fn name(self) -> &'static str {
+        Source::NAMES[self as usize]
+    }
+}
+
+/// What a driver is shown before each step.
+pub struct View<'a> {
+    /// The observation the env returned last (96x96 RGB, row 0 at the top).
+    pub obs: &'a [u8],
+    /// The 7 sensors of that step.
+    pub sensors: &'a [f64; 7],
+    /// The whole world, for privileged drivers only (`None` for the others).
+    pub world: Option<&'a World>,
+}
+
+/// Episode controls a driver can ask for (buttons, keys, a script).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Control {
+    /// End the episode now and keep it.
+    Save,
+    /// End the episode now and throw it away.
+    Discard,
+    /// Throw the episode away and drive the same seed again.
+    ReRecord,
+    /// Drop the last seconds of the open episode from the recording (the car is not rewound:
+    /// the frames of a mistake leave the dataset, driving goes on from here).
+    EraseLast(f64),
+    /// Pause or resume the simulation.
+    TogglePause,
+    /// Pause (the driving gamepad was pulled).
+    Pause,
+    /// Switch to the next driving mode (the window decides what that is).
+    NextMode,
+}
+
+pub trait Driver {
+    fn source(&self) -> Source;
+
+    /// A privileged driver is handed the world in its [`View`].
+    fn privileged(&self) -> bool {
+        false
+    }
+
+    /// A new episode starts (forget per-episode state).
+    fn reset(&mut self) {}
+
+    /// The action `[steer, gas, brake]` for the next step; `dt` is the simulated time it covers.
+    fn act(&mut self, view: &View<'_>, dt: f64) -> [f64; 3];
+
+    /// Episode controls asked for since the last call.
+    fn take_controls(&mut self) -> Vec<Control> {
+        Vec::new()
+    }
+
+    /// Settings worth keeping in a dataset's episode metadata (assists, tuning), as JSON.
+    fn settings(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+}
+
+impl Driver for expert::Expert {
+    fn source(&self) -> Source {
+        Source::Expert
+    }
+
+    fn privileged(&self) -> bool {
+        true
+    }
+
+    fn reset(&mut self) {
+        expert::Expert::reset(self);
+    }
+
+    fn act(&mut self, view: &View<'_>, _dt: f64) -> [f64; 3] {
+        match view.world {
+            Some(world) => expert::Expert::act(self, world),
+            None => [0.0, 0.0, 0.0],
+        }
+    }
+
+    fn settings(&self) -> serde_json::Value {
+        serde_json::to_value(self.config).unwrap_or_default()
+    }
+}

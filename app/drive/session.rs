@@ -1,0 +1,332 @@
+//! The drive loop (DESIGN §1): driver → action → env step → sinks, at a fixed 50 Hz of
+//! simulated time, paced in real time for a person or as fast as possible headless.
+//!
+//! Sinks consume finished frames and cannot change the simulation. The recorder, Rerun and the
+//! window are sinks; a sink's error stops the loop (the recorder keeps what it already wrote).
+
+use super::{Control, Driver, Source, View};
+use crate::data::codec::ActionClass;
+use crate::sim::consts::DT;
+use crate::sim::env::{Action, Env, Step, World};
+use std::time::{Duration, Instant};
+
+/// What a sink learns when an episode starts.
+#[derive(Clone, Debug)]
+pub struct EpisodeStart {
+    pub seed: u64,
+    pub source: Source,
+    /// The driver's settings (assists, tuning) as JSON, for episode metadata.
+    pub driver_settings: serde_json::Value,
+}
+
+/// One step as recorded: the observation and sensors the driver saw, the action it took, and
+/// what the env answered (`reward`, `done`).
+pub struct Frame<'a> {
+    /// 0-based position in the episode.
+    pub index: u32,
+    pub obs: &'a [u8],
+    pub sensors: [f64; 7],
+    pub action: [f64; 3],
+    pub class: ActionClass,
+    pub reward: f64,
+    /// Terminated or truncated by this step.
+    pub done: bool,
+    pub source: Source,
+    /// A person took over from the autopilot for this frame.
+    pub intervention: bool,
+    /// The world after the step (for views; sinks must not keep it).
+    pub world: &'a World,
+}
+
+/// How an episode ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ending {
+    /// The lap was completed.
+    LapFinished,
+    /// The car left the playfield.
+    OffPlayfield,
+    /// The step limit was reached.
+    Truncated,
+    /// The driver asked to end and keep it.
+    Saved,
+    /// The driver threw it away (or asked to drive it again).
+    Discarded,
+}
+
+impl Ending {
+    pub fn keep(self) -> bool {
+        self != Ending::Discarded
+    }
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct EpisodeEnd {
+    pub seed: u64,
+    pub ending: Ending,
+    /// Frames driven (before any erasing by the recorder).
+    pub frames: u32,
+    pub score: f64,
+    pub tiles: usize,
+    pub tiles_total: usize,
+}
+
+pub trait Sink {
+    fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()>;
+    fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()>;
+    /// Forget the last `frames` frames of the open episode.
+    fn erase_last(&mut self, _frames: u32) -> anyhow::Result<()> {
+        Ok(())
+    }
+    fn episode_end(&mut self, end: &EpisodeEnd) -> anyhow::Result<()>;
+}
+
+/// Real time for a person; as fast as possible for headless runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pacing {
+    RealTime,
+    AsFastAsPossible,
+}
+
+/// Which seeds episodes use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Seeds {
+    /// `first`, `first + 1`, … (a re-recorded episode keeps its seed).
+    From(u64),
+    /// A fresh random seed per episode (recorded, so every episode can be replayed).
+    Random,
+}
+
+/// What one call of [`Session::tick`] did.
+#[derive(Clone, Debug)]
+pub enum Tick {
+    Paused,
+    Stepped,
+    Ended(EpisodeEnd),
+}
+
+struct Open {
+    seed: u64,
+    last: Step,
+    frames: u32,
+    score: f64,
+}
+
+pub struct Session {
+    env: Env,
+    driver: Box<dyn Driver>,
+    sinks: Vec<Box<dyn Sink>>,
+    pub pacing: Pacing,
+    seeds: Seeds,
+    next_seed: u64,
+    pub paused: bool,
+    /// Steps after which an episode is cut (the env truncates at 1000 anyway).
+    pub max_steps: u32,
+    open: Option<Open>,
+    /// Wall-clock deadline of the next real-time step.
+    next_due: Option<Instant>,
+}
+
+impl Session {
+    pub fn new(env: Env, driver: Box<dyn Driver>, sinks: Vec<Box<dyn Sink>>, pacing: Pacing, seeds: Seeds) -> Session {
+        let next_seed = match seeds {
+            Seeds::From(first) => first,
+            Seeds::Random => 0,
+        };
+        Session { env, driver, sinks, pacing, seeds, next_seed, paused: false, max_steps: u32::MAX, open: None, next_due: None }
+    }
+
+    pub fn driver(&self) -> &dyn Driver {
+        self.driver.as_ref()
+    }
+
+    pub fn world(&self) -> Option<&World> {
+        self.env.world()
+    }
+
+    /// The seed and frame count of the open episode.
+    pub fn open_episode(&self) -> Option<(u64, u32)> {
+        self.open.as_ref().map(|o| (o.seed, o.frames))
+    }
+
+    fn draw_seed(&mut self) -> u64 {
+        match self.seeds {
+            Seeds::From(_) => {
+                let seed = self.next_seed;
+                self.next_seed += 1;
+                seed
+            }
+            Seeds::Random => {
+                use std::hash::{BuildHasher, Hasher};
+                let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+                h.write_u128(Instant::now().elapsed().as_nanos() ^ u128::from(self.next_seed));
+                self.next_seed += 1;
+                // numpy seeds are non-negative 32-bit or larger; keep them short to type.
+                h.finish() % 1_000_000_000
+            }
+        }
+    }
+
+    /// Starts an episode on `seed` (or the next of the plan), ending an open one as discarded.
+    pub fn start_episode(&mut self, seed: Option<u64>) -> anyhow::Result<()> {
+        if self.open.is_some() {
+            self.end_episode(Ending::Discarded)?;
+        }
+        let seed = match seed {
+            Some(seed) => seed,
+            None => self.draw_seed(),
+        };
+        self.driver.reset();
+        let last = self.env.reset(Some(seed));
+        let start = EpisodeStart { seed, source: self.driver.source(), driver_settings: self.driver.settings() };
+        for sink in &mut self.sinks {
+            sink.episode_start(&start)?;
+        }
+        self.open = Some(Open { seed, last, frames: 0, score: 0.0 });
+        self.next_due = None;
+        Ok(())
+    }
+
+    fn end_episode(&mut self, ending: Ending) -> anyhow::Result<EpisodeEnd> {
+        let Some(open) = self.open.take() else {
+            anyhow::bail!("no episode is open");
+        };
+        let world = self.env.world();
+        let end = EpisodeEnd {
+            seed: open.seed,
+            ending,
+            frames: open.frames,
+            score: open.score,
+            tiles: open.last.info.tiles_visited,
+            tiles_total: world.map_or(0, |w| w.tiles.len()),
+        };
+        for sink in &mut self.sinks {
+            sink.episode_end(&end)?;
+        }
+        Ok(end)
+    }
+
+    /// One 50 Hz step of the open episode (starting one if none is open). In real time it
+    /// first waits until the step is due.
+    pub fn tick(&mut self) -> anyhow::Result<Tick> {
+        if self.open.is_none() {
+            self.start_episode(None)?;
+        }
+        if self.paused {
+            // The driver may still unpause (or save, discard) while paused.
+            let controls = self.driver.take_controls();
+            return self.handle_controls(controls).map(|ended| ended.map_or(Tick::Paused, Tick::Ended));
+        }
+        self.pace();
+        let Some(open) = self.open.as_mut() else {
+            anyhow::bail!("no episode is open");
+        };
+        let world = if self.driver.privileged() { self.env.world() } else { None };
+        let view = View { obs: &open.last.obs, sensors: &open.last.sensors, world };
+        let action = self.driver.act(&view, DT);
+        let step = self.env.step(Action::Continuous(action)).map_err(|err| anyhow::anyhow!("the {} driver gave an invalid action: {err}", self.driver.source().name()))?;
+        let Some(world) = self.env.world() else {
+            anyhow::bail!("the env lost its world after a step");
+        };
+        let done = step.terminated || step.truncated || open.frames + 1 >= self.max_steps;
+        let frame = Frame {
+            index: open.frames,
+            obs: &open.last.obs,
+            sensors: open.last.sensors,
+            action,
+            class: ActionClass::of(action),
+            reward: step.reward,
+            done,
+            source: self.driver.source(),
+            intervention: false,
+            world,
+        };
+        for sink in &mut self.sinks {
+            sink.frame(&frame)?;
+        }
+        open.frames += 1;
+        open.score += step.reward;
+        let ending = if step.terminated {
+            Some(if step.info.lap_finished == Some(true) { Ending::LapFinished } else { Ending::OffPlayfield })
+        } else if done {
+            Some(Ending::Truncated)
+        } else {
+            None
+        };
+        open.last = step;
+        if let Some(ending) = ending {
+            return self.end_episode(ending).map(Tick::Ended);
+        }
+        let controls = self.driver.take_controls();
+        Ok(self.handle_controls(controls)?.map_or(Tick::Stepped, Tick::Ended))
+    }
+
+    fn handle_controls(&mut self, controls: Vec<Control>) -> anyhow::Result<Option<EpisodeEnd>> {
+        for control in controls {
+            match control {
+                Control::TogglePause => self.paused = !self.paused,
+                Control::Pause => self.paused = true,
+                Control::NextMode => {}
+                Control::EraseLast(seconds) => self.erase_last(seconds)?,
+                Control::Save => return self.end_episode(Ending::Saved).map(Some),
+                Control::Discard => return self.end_episode(Ending::Discarded).map(Some),
+                Control::ReRecord => {
+                    let seed = self.open.as_ref().map(|o| o.seed);
+                    let end = self.end_episode(Ending::Discarded)?;
+                    self.start_episode(seed)?;
+                    return Ok(Some(end));
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Tells the sinks to drop the last `seconds` of the open episode.
+    pub fn erase_last(&mut self, seconds: f64) -> anyhow::Result<()> {
+        let frames = (seconds.max(0.0) / DT).round() as u32;
+        for sink in &mut self.sinks {
+            sink.erase_last(frames)?;
+        }
+        Ok(())
+    }
+
+    fn pace(&mut self) {
+        if self.pacing != Pacing::RealTime {
+            return;
+        }
+        let period = Duration::from_secs_f64(DT);
+        let now = Instant::now();
+        match self.next_due {
+            Some(due) if due > now => std::thread::sleep(due - now),
+            // More than a step late (a pause, a slow frame): start the clock again.
+            Some(due) if now - due > period => self.next_due = Some(now),
+            _ => {}
+        }
+        let base = self.next_due.unwrap_or(now);
+        self.next_due = Some(base + period);
+    }
+
+    /// Drives until `episodes` episodes were kept (discarded ones are driven again on a new
+    /// seed), calling `progress` after every step.
+    pub fn run(&mut self, episodes: usize, mut progress: impl FnMut(&Session, &Tick)) -> anyhow::Result<Vec<EpisodeEnd>> {
+        let mut kept = Vec::new();
+        while kept.len() < episodes {
+            let tick = self.tick()?;
+            progress(self, &tick);
+            if let Tick::Ended(end) = tick {
+                if end.ending.keep() {
+                    kept.push(end);
+                }
+            }
+        }
+        Ok(kept)
+    }
+
+    /// Ends the open episode as discarded and hands the sinks back.
+    pub fn finish(mut self) -> anyhow::Result<Vec<Box<dyn Sink>>> {
+        if self.open.is_some() {
+            self.end_episode(Ending::Discarded)?;
+        }
+        Ok(self.sinks)
+    }
+}

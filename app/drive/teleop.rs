@@ -1,0 +1,385 @@
+//! A person at the wheel: keyboard state and gamepads (gilrs) become a [`RawCommand`] and episode
+//! [`Control`]s; [`Teleop`] passes the command through the [`Assists`] and drives.
+//!
+//! Keyboard: arrows or WASD drive (digital: the assists ramp them), Enter saves the episode,
+//! Backspace discards it, R re-records it, E erases the last seconds, Space pauses, Tab switches
+//! mode. The window feeds key events; headless runs and tests replay a key script.
+//!
+//! Gamepad: left stick (with a deadzone) or d-pad steers, right trigger is gas, left trigger is
+//! brake; South (A) saves, East (B) discards, North (Y) re-records, West (X) erases the last
+//! seconds, Start pauses, Select switches mode. Pads may come and go: the pad that last moved
+//! while the driving pad was idle drives, and pulling the driving pad pauses the session.
+
+use super::assists::{AssistSettings, Assists, RawCommand};
+use super::{Control, Driver, Source, View};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Keys Pitlane listens to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Key {
+    Left,
+    Right,
+    Up,
+    Down,
+    Save,
+    Discard,
+    ReRecord,
+    Erase,
+    Pause,
+    Mode,
+}
+
+impl Key {
+    /// The key of a name as written in key scripts and shown in help: arrows and WASD drive.
+    pub fn parse(name: &str) -> Option<Key> {
+        Some(match name.to_ascii_lowercase().as_str() {
+            "left" | "a" => Key::Left,
+            "right" | "d" => Key::Right,
+            "up" | "w" => Key::Up,
+            "down" | "s" => Key::Down,
+            "enter" | "return" => Key::Save,
+            "backspace" => Key::Discard,
+            "r" => Key::ReRecord,
+            "e" => Key::Erase,
+            "space" => Key::Pause,
+            "tab" => Key::Mode,
+            _ => return None,
+        })
+    }
+}
+
+/// Which driving keys are held, and the controls pressed since last asked.
+#[derive(Clone, Debug)]
+pub struct Keyboard {
+    held: [bool; 4],
+    controls: Vec<Control>,
+    /// What the erase key drops.
+    pub erase_seconds: f64,
+}
+
+impl Keyboard {
+    pub fn new(erase_seconds: f64) -> Keyboard {
+        Keyboard { held: [false; 4], controls: Vec::new(), erase_seconds }
+    }
+
+    pub fn key(&mut self, key: Key, pressed: bool) {
+        let drive = match key {
+            Key::Left => Some(0),
+            Key::Right => Some(1),
+            Key::Up => Some(2),
+            Key::Down => Some(3),
+            _ => None,
+        };
+        if let Some(i) = drive {
+            self.held[i] = pressed;
+            return;
+        }
+        if !pressed {
+            return;
+        }
+        self.controls.push(match key {
+            Key::Save => Control::Save,
+            Key::Discard => Control::Discard,
+            Key::ReRecord => Control::ReRecord,
+            Key::Erase => Control::EraseLast(self.erase_seconds),
+            Key::Pause => Control::TogglePause,
+            _ => Control::NextMode,
+        });
+    }
+
+    /// Left and right together cancel out.
+    pub fn command(&self) -> RawCommand {
+        let [left, right, up, down] = self.held.map(|h| if h { 1.0 } else { 0.0 });
+        RawCommand { steer: right - left, gas: up, brake: down }
+    }
+
+    pub fn take_controls(&mut self) -> Vec<Control> {
+        std::mem::take(&mut self.controls)
+    }
+}
+
+/// Gamepad settings (`[gamepad]` in `pitlane.toml`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GamepadSettings {
+    /// Stick deflection below this reads as centred; above it the range is rescaled to [0, 1].
+    pub deadzone: f64,
+}
+
+impl Default for GamepadSettings {
+    fn default() -> Self {
+        GamepadSettings { deadzone: 0.12 }
+    }
+}
+
+/// A pad's input, as gilrs reports it (tests build these directly).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PadInput {
+    Connected,
+    Disconnected,
+    /// Left stick x in [−1, 1].
+    StickX(f64),
+    DpadLeft(bool),
+    DpadRight(bool),
+    /// Trigger value in [0, 1].
+    Gas(f64),
+    Brake(f64),
+    Button(PadButton),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PadButton {
+    South,
+    East,
+    North,
+    West,
+    Start,
+    Select,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct PadState {
+    stick: f64,
+    dpad_left: bool,
+    dpad_right: bool,
+    gas: f64,
+    brake: f64,
+}
+
+impl PadState {
+    fn command(&self, deadzone: f64) -> RawCommand {
+        let dpad = f64::from(u8::from(self.dpad_right)) - f64::from(u8::from(self.dpad_left));
+        let stick = if self.stick.abs() <= deadzone {
+            0.0
+        } else {
+            (self.stick.abs() - deadzone) / (1.0 - deadzone).max(1e-9) * self.stick.signum()
+        };
+        let steer = if dpad != 0.0 { dpad } else { stick.clamp(-1.0, 1.0) };
+        RawCommand { steer, gas: self.gas.clamp(0.0, 1.0), brake: self.brake.clamp(0.0, 1.0) }
+    }
+}
+
+/// Every connected pad and which one drives.
+#[derive(Clone, Debug)]
+pub struct Gamepads {
+    pub settings: GamepadSettings,
+    pads: BTreeMap<usize, PadState>,
+    active: Option<usize>,
+    controls: Vec<Control>,
+    erase_seconds: f64,
+}
+
+impl Gamepads {
+    pub fn new(settings: GamepadSettings, erase_seconds: f64) -> Gamepads {
+        Gamepads { settings, pads: BTreeMap::new(), active: None, controls: Vec::new(), erase_seconds }
+    }
+
+    pub fn connected(&self) -> usize {
+        self.pads.len()
+    }
+
+    /// The pad that drives, if any.
+    pub fn active(&self) -> Option<usize> {
+        self.active
+    }
+
+    pub fn input(&mut self, pad: usize, input: PadInput) {
+        if input == PadInput::Disconnected {
+            self.pads.remove(&pad);
+            if self.active == Some(pad) {
+                self.active = None;
+                self.controls.push(Control::Pause);
+            }
+            return;
+        }
+        let state = self.pads.entry(pad).or_default();
+        match input {
+            PadInput::Connected | PadInput::Disconnected => return,
+            PadInput::StickX(v) => state.stick = v,
+            PadInput::DpadLeft(on) => state.dpad_left = on,
+            PadInput::DpadRight(on) => state.dpad_right = on,
+            PadInput::Gas(v) => state.gas = v,
+            PadInput::Brake(v) => state.brake = v,
+            PadInput::Button(button) => {
+                self.controls.push(match button {
+                    PadButton::South => Control::Save,
+                    PadButton::East => Control::Discard,
+                    PadButton::North => Control::ReRecord,
+                    PadButton::West => Control::EraseLast(self.erase_seconds),
+                    PadButton::Start => Control::TogglePause,
+                    PadButton::Select => Control::NextMode,
+                });
+            }
+        }
+        let moved = state.command(self.settings.deadzone) != RawCommand::default();
+        let active_idle = self.active.is_none_or(|a| self.pad_command(a) == RawCommand::default());
+        if moved && active_idle {
+            self.active = Some(pad);
+        }
+    }
+
+    fn pad_command(&self, pad: usize) -> RawCommand {
+        self.pads.get(&pad).map_or_else(RawCommand::default, |s| s.command(self.settings.deadzone))
+    }
+
+    pub fn command(&self) -> RawCommand {
+        self.active.map_or_else(RawCommand::default, |a| self.pad_command(a))
+    }
+
+    pub fn take_controls(&mut self) -> Vec<Control> {
+        std::mem::take(&mut self.controls)
+    }
+
+    /// Feeds every event gilrs has queued.
+    pub fn poll(&mut self, gilrs: &mut gilrs::Gilrs) {
+        while let Some(gilrs::Event { id, event, .. }) = gilrs.next_event() {
+            if let Some(input) = pad_input(event) {
+                self.input(usize::from(id), input);
+            }
+        }
+    }
+}
+
+/// gilrs' event in Pitlane's terms (`None` for what Pitlane ignores).
+pub fn pad_input(event: gilrs::EventType) -> Option<PadInput> {
+    use gilrs::{Axis, Button, EventType};
+    let pressed_button = |b: Button| match b {
+        Button::South => Some(PadInput::Button(PadButton::South)),
+        Button::East => Some(PadInput::Button(PadButton::East)),
+        Button::North => Some(PadInput::Button(PadButton::North)),
+        Button::West => Some(PadInput::Button(PadButton::West)),
+        Button::Start => Some(PadInput::Button(PadButton::Start)),
+        Button::Select => Some(PadInput::Button(PadButton::Select)),
+        Button::DPadLeft => Some(PadInput::DpadLeft(true)),
+        Button::DPadRight => Some(PadInput::DpadRight(true)),
+        _ => None,
+    };
+    match event {
+        EventType::Connected => Some(PadInput::Connected),
+        EventType::Disconnected => Some(PadInput::Disconnected),
+        EventType::AxisChanged(Axis::LeftStickX, v, _) => Some(PadInput::StickX(f64::from(v))),
+        EventType::ButtonChanged(Button::RightTrigger2, v, _) => Some(PadInput::Gas(f64::from(v))),
+        EventType::ButtonChanged(Button::LeftTrigger2, v, _) => Some(PadInput::Brake(f64::from(v))),
+        EventType::ButtonPressed(b, _) => pressed_button(b),
+        EventType::ButtonReleased(Button::DPadLeft, _) => Some(PadInput::DpadLeft(false)),
+        EventType::ButtonReleased(Button::DPadRight, _) => Some(PadInput::DpadRight(false)),
+        _ => None,
+    }
+}
+
+/// Where a person's input comes from.
+pub enum Input {
+    /// Keys from the window (shared with its event loop).
+    Keyboard(std::sync::Arc<std::sync::Mutex<Keyboard>>),
+    /// A key script replayed step by step (headless keyboard driving, tests).
+    KeyScript { keyboard: Keyboard, script: KeyScript, step: u64 },
+    /// Gamepads through gilrs.
+    Gamepad { gilrs: gilrs::Gilrs, pads: Gamepads },
+}
+
+impl Input {
+    /// Opens gilrs; an error says why no gamepad can be read.
+    pub fn gamepad(settings: GamepadSettings, erase_seconds: f64) -> anyhow::Result<Input> {
+        let gilrs = gilrs::Gilrs::new().map_err(|err| {
+            anyhow::anyhow!("cannot read gamepads ({err}); check that /dev/input is readable, or drive with --driver keyboard")
+        })?;
+        let mut pads = Gamepads::new(settings, erase_seconds);
+        for (id, _) in gilrs.gamepads() {
+            pads.input(usize::from(id), PadInput::Connected);
+        }
+        Ok(Input::Gamepad { gilrs, pads })
+    }
+
+    fn poll(&mut self) -> (RawCommand, Vec<Control>) {
+        match self {
+            Input::Keyboard(shared) => match shared.lock() {
+                Ok(mut keyboard) => (keyboard.command(), keyboard.take_controls()),
+                // A window thread that panicked leaves no keys held.
+                Err(_) => (RawCommand::default(), Vec::new()),
+            },
+            Input::KeyScript { keyboard, script, step } => {
+                for &(key, pressed) in script.at(*step) {
+                    keyboard.key(key, pressed);
+                }
+                *step += 1;
+                (keyboard.command(), keyboard.take_controls())
+            }
+            Input::Gamepad { gilrs, pads } => {
+                pads.poll(gilrs);
+                (pads.command(), pads.take_controls())
+            }
+        }
+    }
+}
+
+/// Key events by env step: lines `STEP +KEY` (press) or `STEP -KEY` (release); `#` comments.
+#[derive(Clone, Debug, Default)]
+pub struct KeyScript {
+    events: BTreeMap<u64, Vec<(Key, bool)>>,
+}
+
+impl KeyScript {
+    pub fn parse(text: &str) -> anyhow::Result<KeyScript> {
+        let mut events: BTreeMap<u64, Vec<(Key, bool)>> = BTreeMap::new();
+        for (n, line) in text.lines().enumerate() {
+            let line = line.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            let bad = || anyhow::anyhow!("key script line {}: {line:?} is not `STEP +KEY` or `STEP -KEY` (keys: up down left right w a s d enter backspace r e space tab)", n + 1);
+            let (step, event) = line.split_once(char::is_whitespace).ok_or_else(bad)?;
+            let step: u64 = step.parse().map_err(|_| bad())?;
+            let event = event.trim();
+            let (pressed, name) = match event.split_at_checked(1) {
+                Some(("+", name)) => (true, name),
+                Some(("-", name)) => (false, name),
+                _ => return Err(bad()),
+            };
+            let key = Key::parse(name).ok_or_else(bad)?;
+            events.entry(step).or_default().push((key, pressed));
+        }
+        Ok(KeyScript { events })
+    }
+
+    fn at(&self, step: u64) -> &[(Key, bool)] {
+        self.events.get(&step).map_or(&[], Vec::as_slice)
+    }
+}
+
+/// A person driving through the assists.
+pub struct Teleop {
+    pub input: Input,
+    pub assists: Assists,
+    pending: Vec<Control>,
+}
+
+impl Teleop {
+    pub fn new(input: Input, assists: AssistSettings) -> Teleop {
+        Teleop { input, assists: Assists::new(assists), pending: Vec::new() }
+    }
+}
+
+impl Driver for Teleop {
+    fn source(&self) -> Source {
+        Source::Human
+    }
+
+    fn reset(&mut self) {
+        self.assists.reset();
+    }
+
+    fn act(&mut self, _view: &View<'_>, dt: f64) -> [f64; 3] {
+        let (command, controls) = self.input.poll();
+        self.pending.extend(controls);
+        self.assists.apply(command, dt)
+    }
+
+    fn take_controls(&mut self) -> Vec<Control> {
+        std::mem::take(&mut self.pending)
+    }
+
+    fn settings(&self) -> serde_json::Value {
+        serde_json::json!({ "assists": self.assists.settings })
+    }
+}
