@@ -17,8 +17,10 @@ deps:
 run: deps
 	cargo run --release -- parity --reference $(REFERENCE)
 
+# The Rust tests, then the datasets they wrote through lerobot 0.6.1 and Rerun 0.36.3.
 test: deps
 	cargo test
+	tests/compat.sh
 
 # Pitlane, Gymnasium and envpool side by side (needs the venvs of `make bench-venvs`).
 bench-venvs:

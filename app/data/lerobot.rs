@@ -275,7 +275,8 @@ impl Dataset {
             let names: Vec<&str> = numeric.iter().map(|(k, _)| *k).collect();
             let columns = read_columns(&path, &names)?;
             for &(name, dim) in &numeric {
-                let column = columns.get(name).ok_or_else(|| invalid(&path, format!("has no column {name:?}")))?;
+                // Datasets of other tools may lack Pitlane's extra features.
+                let Some(column) = columns.get(name) else { continue };
                 let flat = as_f64_rows(column.as_ref(), dim).map_err(|what| invalid(&path, format!("column {name:?}: {what}")))?;
                 let per_dim = values.get_mut(name).ok_or_else(|| invalid(&path, "stats table"))?;
                 for row in flat.chunks(dim) {
@@ -298,7 +299,7 @@ impl Dataset {
         let mut stats = serde_json::Map::new();
         stats.insert("observation.image".into(), image_stats(&histogram));
         for (name, _) in numeric {
-            if let Some(per_dim) = values.get_mut(name) {
+            if let Some(per_dim) = values.get_mut(name).filter(|v| v.first().is_some_and(|d| !d.is_empty())) {
                 stats.insert(name.into(), vector_stats(per_dim));
             }
         }

@@ -1,10 +1,15 @@
 //! Pitlane's integration tests: one binary, one module per capability.
 
 mod cli;
+mod codec;
+mod dataset;
+mod drive;
 mod env;
 mod physics;
 mod render;
+mod record;
 mod rng;
+mod teleop;
 mod track;
 
 use std::path::PathBuf;

@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# Compatibility of the datasets Pitlane writes with the real consumers:
+#   - lerobot 0.6.1 (`../shared/tools/lerobot/loadcheck.py`, Python 3.12) loads the dataset the
+#     kill test recovered and a fresh 3-episode expert recording;
+#   - Rerun 0.36.3 (`rerun DIR`) imports the recording with one image chunk per episode.
+# Runs after `cargo test` (it reads the kill test's dataset from target/tmp). The venvs live
+# in ~/.cache/pitlane so later runs on the same machine reuse them.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+target="${CARGO_TARGET_DIR:-target}"
+cache="${PITLANE_CACHE:-$HOME/.cache/pitlane}"
+mkdir -p "$cache"
+
+python312=""
+for candidate in python3.12 "$HOME"/.pyenv/versions/3.12*/bin/python3.12 /usr/local/bin/python3.12; do
+    # pyenv's shims exist for versions that are not selected: ask each one for its version.
+    if "$candidate" -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1; then python312="$candidate"; break; fi
+done
+if [ -z "$python312" ]; then
+    echo "compat: Python 3.12 is needed for lerobot 0.6.1 (pip on 3.11 only offers lerobot <= 0.4.4); install it (e.g. pyenv install 3.12) and rerun" >&2
+    exit 1
+fi
+
+venv_lerobot="$cache/venv-lerobot-0.6.1"
+if ! "$venv_lerobot/bin/python" -c "import lerobot.datasets.lerobot_dataset" >/dev/null 2>&1; then
+    echo "compat: creating $venv_lerobot (lerobot[dataset]==0.6.1; first time only, a few GB)"
+    rm -rf "$venv_lerobot"
+    "$python312" -m venv "$venv_lerobot"
+    "$venv_lerobot/bin/pip" install -q "lerobot[dataset]==0.6.1"
+fi
+venv_rerun="$cache/venv-rerun-0.36.3"
+if ! "$venv_rerun/bin/rerun" --version 2>/dev/null | grep -q "0.36.3"; then
+    echo "compat: creating $venv_rerun (rerun-sdk==0.36.3)"
+    rm -rf "$venv_rerun"
+    python3 -m venv "$venv_rerun"
+    "$venv_rerun/bin/pip" install -q "rerun-sdk==0.36.3"
+fi
+
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+pitlane="$target/debug/pitlane"
+[ -x "$pitlane" ] || { echo "compat: $pitlane is missing: run cargo test first" >&2; exit 1; }
+
+killed="$target/tmp/it-killed/ds"
+[ -f "$killed/meta/info.json" ] || { echo "compat: $killed is missing: the kill test did not run" >&2; exit 1; }
+"$pitlane" record --driver expert --episodes 3 --seed 0 --out "$work/demo" >/dev/null
+
+passed=0; failed=0
+check() {
+    local name="$1"; shift
+    if "$@" > "$work/$name.log" 2>&1; then
+        passed=$((passed + 1)); echo "compat: $name ok"
+    else
+        failed=$((failed + 1)); echo "compat: $name FAILED"; tail -20 "$work/$name.log"
+    fi
+}
+loadcheck() { HF_DATASETS_CACHE="$work/hf-$1" "$venv_lerobot/bin/python" ../shared/tools/lerobot/loadcheck.py "$2" --deltas | tee /dev/stderr | grep -q LOAD_OK; }
+rerun_import() {
+    # rerun exits 0 even when an import fails: count the image chunks instead.
+    RERUN_ANALYTICS=0 "$venv_rerun/bin/rerun" "$work/demo" --bind 127.0.0.1 --save "$work/demo.rrd"
+    ! grep -q -E "Failed to (import|load)" "$work/rerun_import.log"
+    local chunks; chunks=$("$venv_rerun/bin/rerun" rrd print "$work/demo.rrd" | grep -c '/observation.image')
+    echo "image chunks: $chunks"; [ "$chunks" -eq 3 ]
+}
+check lerobot_loads_killed_and_recovered loadcheck killed "$killed"
+check lerobot_loads_expert_demo loadcheck demo "$work/demo"
+check rerun_imports_expert_demo rerun_import
+echo "compat: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]
