@@ -2,19 +2,23 @@
 # Both install what is missing first (`make deps`).
 
 REFERENCE ?= ../shared/reference/reference-dev.json
-# Debian packages the build needs. None yet: the simulator core is pure Rust. The window
-# and gamepad issues add pkg-config, libudev-dev and mesa-vulkan-drivers here.
-SYSTEM_PACKAGES ?=
+# Debian packages the build needs: gilrs (gamepads) links libudev through pkg-config.
+SYSTEM_PACKAGES ?= pkg-config libudev-dev
 
-.PHONY: deps run test bench bench-venvs
+.PHONY: deps run parity test bench bench-venvs
 
 deps:
 	@command -v cargo >/dev/null || { echo "cargo is missing: install Rust with rustup (https://rustup.rs)"; exit 1; }
 	@missing=""; for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then echo "installing:$$missing"; apt-get update -qq && apt-get install -y -qq $$missing; fi
 
-# The simulator's proof of fidelity: every seed and script of a Gymnasium reference file.
+# Three episodes of the scripted expert, recorded as a LeRobot v3.0 dataset.
 run: deps
+	cargo run --release -- record --driver expert --episodes 3 --seed 0 --out recordings/demo
+	cargo run --release -q -- dataset info recordings/demo
+
+# The simulator's proof of fidelity: every seed and script of a Gymnasium reference file.
+parity: deps
 	cargo run --release -- parity --reference $(REFERENCE)
 
 # The Rust tests, then the datasets they wrote through lerobot 0.6.1 and Rerun 0.36.3.

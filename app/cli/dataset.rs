@@ -6,7 +6,13 @@ use crate::data::lerobot::{self, Dataset};
 use std::path::Path;
 
 pub fn info(root: &Path, json: bool) -> anyhow::Result<()> {
-    let dataset = Dataset::open(root)?;
+    let dataset = Dataset::open(root).map_err(|err| {
+        if journal::journal_path(root).exists() {
+            anyhow::anyhow!("{err}\nan unfinished episode waits in its journal: `pitlane dataset recover {} --keep` makes it the first episode", root.display())
+        } else {
+            err.into()
+        }
+    })?;
     let histogram = dataset.class_histogram()?;
     let scores: Vec<Option<f64>> = dataset.episodes.iter().map(|e| e.meta.as_ref().map(|m| m.score)).collect();
     let unfinished = journal::read(root).ok().flatten().map(|r| r.frames.len());

@@ -117,7 +117,17 @@ fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys:
             let input = Input::KeyScript { keyboard: crate::drive::teleop::Keyboard::new(config.record.erase_seconds), script, step: 0 };
             Box::new(Teleop::new(input, assists))
         }
-        DriverKind::Gamepad => Box::new(Teleop::new(Input::gamepad(config.gamepad, config.record.erase_seconds)?, assists)),
+        DriverKind::Gamepad => {
+            let input = Input::gamepad(config.gamepad, config.record.erase_seconds)?;
+            if let Input::Gamepad { pads, .. } = &input {
+                if pads.connected() == 0 {
+                    eprintln!("no gamepad is connected yet: plug one in (pads are picked up while recording)");
+                }
+            }
+            eprintln!("gamepad: left stick/d-pad steer, RT gas, LT brake; A save, B discard, Y re-record, X erase last seconds, Start pause/resume. Ctrl-C stops: the open episode stays in the journal.");
+            eprintln!("paused: press Start to drive");
+            Box::new(Teleop::new(input, assists))
+        }
     })
 }
 
@@ -157,6 +167,8 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     if let Some(max) = o.max_steps {
         session.max_steps = max;
     }
+    // A person with a pad starts when ready, not 1000 idle frames later.
+    session.paused = o.driver == DriverKind::Gamepad;
 
     let bar = ProgressBar::new(o.episodes as u64 * 1000);
     bar.set_style(

@@ -19,6 +19,8 @@
 //! deadzone = 0.12
 //! [record]
 //! erase_seconds = 3.0      # what the erase key/button drops
+//! [expert]                 # the scripted expert's tuning (drive::expert::ExpertConfig)
+//! lateral_accel = 180.0
 //! ```
 
 use super::assists::AssistSettings;

@@ -158,8 +158,10 @@ impl Session {
             }
             Seeds::Random => {
                 use std::hash::{BuildHasher, Hasher};
+                // RandomState is keyed randomly per process; the clock varies it per call.
                 let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-                h.write_u128(Instant::now().elapsed().as_nanos() ^ u128::from(self.next_seed));
+                let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+                h.write_u128(now ^ u128::from(self.next_seed));
                 self.next_seed += 1;
                 // numpy seeds are non-negative 32-bit or larger; keep them short to type.
                 h.finish() % 1_000_000_000
@@ -213,6 +215,10 @@ impl Session {
             self.start_episode(None)?;
         }
         if self.paused {
+            if self.pacing == Pacing::RealTime {
+                // Poll the driver at the step rate instead of spinning.
+                std::thread::sleep(Duration::from_secs_f64(DT));
+            }
             // The driver may still unpause (or save, discard) while paused.
             let controls = self.driver.take_controls();
             return self.handle_controls(controls).map(|ended| ended.map_or(Tick::Paused, Tick::Ended));
