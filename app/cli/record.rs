@@ -157,6 +157,7 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
 
     let mut dataset = Dataset::open_or_create(&o.out)?;
     settle_journal(&mut dataset, o.discard_unfinished)?;
+    let episodes_before = dataset.episodes.len();
     let recorder = Recorder::new(dataset, o.driver.name(), o.erase_last)?;
     let realtime = o.realtime.unwrap_or(o.driver != DriverKind::Expert);
     let pacing = if realtime { Pacing::RealTime } else { Pacing::AsFastAsPossible };
@@ -198,9 +199,13 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     let sinks = session.finish()?;
     drop(sinks);
     let dataset = Dataset::open(&o.out)?;
+    let saved = dataset.episodes.len() - episodes_before;
+    if saved < ended.len() {
+        eprintln!("{} episode(s) were shorter than --erase-last {} s and left nothing to save", ended.len() - saved, o.erase_last);
+    }
     let summary = serde_json::json!({
         "out": o.out,
-        "episodes_recorded": ended.len(),
+        "episodes_recorded": saved,
         "dataset_episodes": dataset.episodes.len(),
         "dataset_frames": dataset.total_frames(),
         "scores": ended.iter().map(|e| e.score).collect::<Vec<_>>(),
@@ -210,7 +215,7 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     } else {
         println!(
             "recorded {} episode(s) into {} ({} episodes, {} frames in all); inspect with `pitlane dataset info {}`",
-            ended.len(),
+            saved,
             o.out.display(),
             dataset.episodes.len(),
             dataset.total_frames(),

@@ -125,6 +125,8 @@ pub struct Session {
     open: Option<Open>,
     /// Wall-clock deadline of the next real-time step.
     next_due: Option<Instant>,
+    /// The driver asked for the next mode; whoever owns the session decides what that is.
+    mode_requested: bool,
 }
 
 impl Session {
@@ -133,11 +135,22 @@ impl Session {
             Seeds::From(first) => first,
             Seeds::Random => 0,
         };
-        Session { env, driver, sinks, pacing, seeds, next_seed, paused: false, max_steps: u32::MAX, open: None, next_due: None }
+        Session { env, driver, sinks, pacing, seeds, next_seed, paused: false, max_steps: u32::MAX, open: None, next_due: None, mode_requested: false }
     }
 
     pub fn driver(&self) -> &dyn Driver {
         self.driver.as_ref()
+    }
+
+    /// Hands the wheel to another driver (a mode switch); the open episode goes on.
+    pub fn set_driver(&mut self, mut driver: Box<dyn Driver>) {
+        driver.reset();
+        self.driver = driver;
+    }
+
+    /// Whether the driver asked for the next mode since the last call.
+    pub fn take_mode_request(&mut self) -> bool {
+        std::mem::take(&mut self.mode_requested)
     }
 
     pub fn world(&self) -> Option<&World> {
@@ -272,7 +285,7 @@ impl Session {
             match control {
                 Control::TogglePause => self.paused = !self.paused,
                 Control::Pause => self.paused = true,
-                Control::NextMode => {}
+                Control::NextMode => self.mode_requested = true,
                 Control::EraseLast(seconds) => self.erase_last(seconds)?,
                 Control::Save => return self.end_episode(Ending::Saved).map(Some),
                 Control::Discard => return self.end_episode(Ending::Discarded).map(Some),

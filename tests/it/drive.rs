@@ -99,6 +99,21 @@ fn re_record_discards_and_drives_the_same_seed_again() {
 }
 
 #[test]
+fn a_mode_switch_hands_the_wheel_over_mid_episode() {
+    let (mut s, log) = session(vec![(3, Control::NextMode)]);
+    for _ in 0..3 {
+        s.tick().unwrap();
+    }
+    assert!(s.take_mode_request());
+    assert!(!s.take_mode_request(), "asked once");
+    s.set_driver(Box::new(Expert::new(ExpertConfig::default())));
+    assert_eq!(s.driver().source(), Source::Expert);
+    s.tick().unwrap();
+    assert_eq!(s.open_episode(), Some((7, 4)), "the same episode goes on");
+    assert_eq!(log.lock().unwrap().iter().filter(|e| matches!(e, Event::Start(_))).count(), 1);
+}
+
+#[test]
 fn pause_stops_the_clock_and_erase_reaches_the_sinks() {
     let (mut s, log) = session(vec![(4, Control::EraseLast(0.04)), (6, Control::TogglePause)]);
     for _ in 0..6 {
