@@ -6,3 +6,4 @@ pub mod drive;
 pub mod parity;
 pub mod render;
 pub mod sim;
+pub mod telemetry;

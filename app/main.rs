@@ -106,9 +106,25 @@ enum Command {
         /// End episodes after this many steps (the env's limit is 1000).
         #[arg(long)]
         max_steps: Option<u32>,
+        /// Stream to Rerun: `spawn`, `connect[=URL]`, `save=FILE.rrd` (may be repeated).
+        #[arg(long, value_name = "TARGET")]
+        rerun: Vec<pitlane::telemetry::RerunTarget>,
         /// Print the summary as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Show a recorded dataset in Rerun (the world is replayed from the seed and actions).
+    View {
+        dir: PathBuf,
+        /// Only this episode.
+        #[arg(long)]
+        episode: Option<i64>,
+        /// Write an .rrd file instead of spawning a viewer.
+        #[arg(long)]
+        save: Option<PathBuf>,
+        /// Stream to a running viewer (default URL if none given).
+        #[arg(long, num_args = 0..=1, default_missing_value = "")]
+        connect: Option<String>,
     },
     /// Evaluate a driver headless under the Gymnasium protocol (score = summed reward).
     Eval {
@@ -204,7 +220,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let (w, h) = parse_size(&size)?;
             cli::render(seed, &script, steps, &out, (w, h), render)
         }
-        Command::Record { driver, episodes, seed, out, realtime, no_realtime, erase_last, keys, config, assists, discard_unfinished, render, max_steps, json } => {
+        Command::Record { driver, episodes, seed, out, realtime, no_realtime, erase_last, keys, config, assists, discard_unfinished, render, max_steps, rerun, json } => {
             let realtime = if realtime { Some(true) } else if no_realtime { Some(false) } else { None };
             cli::record::record(cli::record::RecordOptions {
                 driver,
@@ -219,8 +235,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 discard_unfinished,
                 render,
                 max_steps,
+                rerun,
                 json,
             })
+        }
+        Command::View { dir, episode, save, connect } => {
+            use pitlane::telemetry::RerunTarget;
+            let mut targets: Vec<RerunTarget> = save.into_iter().map(RerunTarget::Save).collect();
+            match connect.as_deref() {
+                Some("") => targets.push("connect".parse().map_err(anyhow::Error::msg)?),
+                Some(url) => targets.push(RerunTarget::Connect(url.to_string())),
+                None => {}
+            }
+            cli::record::view(&dir, episode, &targets)
         }
         Command::Eval { driver, episodes, seeds, steps, config, json } => cli::record::eval_cmd(driver, episodes, seeds.as_deref(), steps, config.as_deref(), json),
         Command::Dataset { what } => match what {

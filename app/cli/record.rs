@@ -11,6 +11,7 @@ use crate::drive::session::{Pacing, Seeds, Session, Sink, Tick};
 use crate::drive::teleop::{Input, KeyScript, Teleop};
 use crate::drive::Driver;
 use crate::render::{ObsMode, new_env};
+use crate::telemetry::sink::Telemetry;
 use crate::sim::EnvConfig;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -102,6 +103,7 @@ pub struct RecordOptions {
     pub discard_unfinished: bool,
     pub render: ObsMode,
     pub max_steps: Option<u32>,
+    pub rerun: Vec<crate::telemetry::RerunTarget>,
     pub json: bool,
 }
 
@@ -158,12 +160,24 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     let mut dataset = Dataset::open_or_create(&o.out)?;
     settle_journal(&mut dataset, o.discard_unfinished)?;
     let episodes_before = dataset.episodes.len();
+    let streams = crate::telemetry::Streams::open(&o.rerun)?;
+    let telemetry = (!streams.is_empty()).then(|| -> anyhow::Result<Telemetry> {
+        let name = o.out.file_name().map_or_else(|| "recording".to_string(), |n| n.to_string_lossy().into_owned());
+        let erase_at_end = (o.erase_last * f64::from(crate::data::lerobot::FPS)).round() as u32;
+        Ok(Telemetry::new(streams, &name, dataset.episodes.len() as u64, dataset.class_histogram()?, erase_at_end))
+    });
+    let telemetry = telemetry.transpose()?;
     let recorder = Recorder::new(dataset, o.driver.name(), o.erase_last)?;
     let realtime = o.realtime.unwrap_or(o.driver != DriverKind::Expert);
     let pacing = if realtime { Pacing::RealTime } else { Pacing::AsFastAsPossible };
     let seeds = o.seed.map_or(Seeds::Random, Seeds::From);
     let env = new_env(EnvConfig::default(), o.render);
-    let sinks: Vec<Box<dyn Sink>> = vec![Box::new(recorder)];
+    // The telemetry is shared with the session so it can be finished (flushed) afterwards.
+    let telemetry = telemetry.map(|t| std::rc::Rc::new(std::cell::RefCell::new(t)));
+    let mut sinks: Vec<Box<dyn Sink>> = vec![Box::new(recorder)];
+    if let Some(t) = &telemetry {
+        sinks.push(Box::new(SharedSink(t.clone())));
+    }
     let mut session = Session::new(env, driver, sinks, pacing, seeds);
     if let Some(max) = o.max_steps {
         session.max_steps = max;
@@ -196,8 +210,11 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     let ended = ended?;
-    let sinks = session.finish()?;
-    drop(sinks);
+    drop(session.finish()?);
+    let rrd = match telemetry.and_then(|t| std::rc::Rc::try_unwrap(t).ok()) {
+        Some(t) => t.into_inner().finish()?,
+        None => None,
+    };
     let dataset = Dataset::open(&o.out)?;
     let saved = dataset.episodes.len() - episodes_before;
     if saved < ended.len() {
@@ -210,6 +227,9 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
         "dataset_frames": dataset.total_frames(),
         "scores": ended.iter().map(|e| e.score).collect::<Vec<_>>(),
     });
+    if let Some(rrd) = &rrd {
+        eprintln!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display());
+    }
     if o.json {
         println!("{summary}");
     } else {
@@ -221,6 +241,39 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
             dataset.total_frames(),
             o.out.display()
         );
+    }
+    Ok(())
+}
+
+/// A sink behind a shared handle (the caller keeps one to finish it after the session).
+struct SharedSink<S: Sink>(std::rc::Rc<std::cell::RefCell<S>>);
+
+impl<S: Sink> Sink for SharedSink<S> {
+    fn episode_start(&mut self, start: &crate::drive::session::EpisodeStart) -> anyhow::Result<()> {
+        self.0.borrow_mut().episode_start(start)
+    }
+    fn frame(&mut self, frame: &crate::drive::session::Frame<'_>) -> anyhow::Result<()> {
+        self.0.borrow_mut().frame(frame)
+    }
+    fn erase_last(&mut self, frames: u32) -> anyhow::Result<()> {
+        self.0.borrow_mut().erase_last(frames)
+    }
+    fn episode_end(&mut self, end: &crate::drive::session::EpisodeEnd) -> anyhow::Result<()> {
+        self.0.borrow_mut().episode_end(end)
+    }
+}
+
+pub fn view(dir: &Path, episode: Option<i64>, rerun: &[crate::telemetry::RerunTarget]) -> anyhow::Result<()> {
+    let dataset = Dataset::open(dir)?;
+    let targets = if rerun.is_empty() { vec![crate::telemetry::RerunTarget::Spawn] } else { rerun.to_vec() };
+    let streams = crate::telemetry::Streams::open(&targets)?;
+    let viewed = crate::telemetry::view::view(&dataset, episode, &streams)?;
+    let rrd = streams.finish()?;
+    for v in &viewed {
+        println!("episode {}: {} frames, world replayed for {}", v.episode, v.frames, v.replayed);
+    }
+    if let Some(rrd) = rrd {
+        println!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display());
     }
     Ok(())
 }
@@ -261,7 +314,7 @@ pub fn eval_cmd(driver: DriverKind, episodes: Option<usize>, seeds: Option<&str>
     }
     let seeds: Vec<u64> = range.take(n).collect();
     let (config, _) = Config::load(config)?;
-    let report = eval::evaluate(&seeds, steps, ObsMode::Off, || Expert::new(config.expert));
+    let report = eval::evaluate(&seeds, steps, ObsMode::Off, || Expert::new(config.expert))?;
     print_report(&report, json)
 }
 

@@ -1,3 +1,4 @@
 pub mod codec;
 pub mod journal;
 pub mod lerobot;
+pub mod stats;

@@ -1,9 +1,10 @@
 //! Headless evaluation under the Gymnasium protocol: reset(seed), drive until terminated or
 //! truncated (1000 steps, or fewer when asked), score = the summed reward.
 
-use super::{Driver, View};
+use super::Driver;
+use super::session::{Ending, Pacing, Seeds, Session};
 use crate::render::{ObsMode, new_env};
-use crate::sim::env::{Action, EnvConfig};
+use crate::sim::env::EnvConfig;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -37,44 +38,27 @@ impl EvalReport {
     }
 }
 
-/// One episode of `driver` from `reset(seed)`, at most `max_steps` steps.
-pub fn episode(driver: &mut dyn Driver, seed: u64, max_steps: u32, obs: ObsMode) -> EpisodeScore {
-    let mut env = new_env(EnvConfig::default(), obs);
-    driver.reset();
-    let mut last = env.reset(Some(seed));
-    let mut score = 0.0;
-    let mut steps = 0;
-    let mut lap_finished = false;
-    while steps < max_steps {
-        let world = if driver.privileged() { env.world() } else { None };
-        let view = View { obs: &last.obs, sensors: &last.sensors, world };
-        let action = driver.act(&view, crate::sim::consts::DT);
-        let step = match env.step(Action::Continuous(action)) {
-            Ok(step) => step,
-            // A driver that produces a non-number ends its episode where it is.
-            Err(_) => break,
-        };
-        steps += 1;
-        score += step.reward;
-        lap_finished = step.info.lap_finished == Some(true);
-        let done = step.terminated || step.truncated;
-        last = step;
-        if done {
-            break;
-        }
-    }
-    let tiles_total = env.world().map_or(0, |w| w.tiles.len());
-    EpisodeScore { seed, score, steps, tiles: last.info.tiles_visited, tiles_total, lap_finished }
+/// One episode of `driver` from `reset(seed)`, at most `max_steps` steps, through the drive loop.
+pub fn episode(driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: ObsMode) -> anyhow::Result<EpisodeScore> {
+    let env = new_env(EnvConfig::default(), obs);
+    let mut session = Session::new(env, driver, Vec::new(), Pacing::AsFastAsPossible, Seeds::From(seed));
+    session.max_steps = max_steps;
+    let ended = session.run(1, |_, _| {})?;
+    let Some(end) = ended.into_iter().next() else {
+        anyhow::bail!("the episode of seed {seed} did not end");
+    };
+    Ok(EpisodeScore {
+        seed,
+        score: end.score,
+        steps: end.frames,
+        tiles: end.tiles,
+        tiles_total: end.tiles_total,
+        lap_finished: end.ending == Ending::LapFinished,
+    })
 }
 
 /// Every seed in parallel, each with its own driver from `make_driver`.
-pub fn evaluate<D: Driver + Send>(seeds: &[u64], max_steps: u32, obs: ObsMode, make_driver: impl Fn() -> D + Sync) -> EvalReport {
-    let episodes = seeds
-        .par_iter()
-        .map(|&seed| {
-            let mut driver = make_driver();
-            episode(&mut driver, seed, max_steps, obs)
-        })
-        .collect();
-    EvalReport::new(episodes)
+pub fn evaluate<D: Driver + 'static>(seeds: &[u64], max_steps: u32, obs: ObsMode, make_driver: impl Fn() -> D + Sync) -> anyhow::Result<EvalReport> {
+    let episodes = seeds.par_iter().map(|&seed| episode(Box::new(make_driver()), seed, max_steps, obs)).collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(EvalReport::new(episodes))
 }

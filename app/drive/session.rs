@@ -242,7 +242,8 @@ impl Session {
         };
         let world = if self.driver.privileged() { self.env.world() } else { None };
         let view = View { obs: &open.last.obs, sensors: &open.last.sensors, world };
-        let action = self.driver.act(&view, DT);
+        // Rounded to the f32 that datasets store, so a recorded episode replays bit for bit.
+        let action = self.driver.act(&view, DT).map(|v| v as f32 as f64);
         let step = self.env.step(Action::Continuous(action)).map_err(|err| anyhow::anyhow!("the {} driver gave an invalid action: {err}", self.driver.source().name()))?;
         let Some(world) = self.env.world() else {
             anyhow::bail!("the env lost its world after a step");

@@ -145,7 +145,7 @@ fn real_time_pacing_runs_at_50_hz() {
 fn the_expert_finishes_laps_above_900_on_unseen_seeds() {
     // Seeds far from the 0..100 it was tuned on.
     let seeds: Vec<u64> = (5000..5008).collect();
-    let report = eval::evaluate(&seeds, 1000, ObsMode::Off, || Expert::new(ExpertConfig::default()));
+    let report = eval::evaluate(&seeds, 1000, ObsMode::Off, || Expert::new(ExpertConfig::default())).unwrap();
     assert_eq!(report.laps_finished, seeds.len(), "{:?}", report.episodes);
     assert!(report.mean >= 900.0, "mean {} ({:?})", report.mean, report.episodes);
     for e in &report.episodes {
@@ -156,8 +156,8 @@ fn the_expert_finishes_laps_above_900_on_unseen_seeds() {
 
 #[test]
 fn evaluation_is_deterministic_and_matches_a_session() {
-    let a = eval::evaluate(&[3], 1000, ObsMode::Off, || Expert::new(ExpertConfig::default()));
-    let b = eval::evaluate(&[3], 1000, ObsMode::Fast, || Expert::new(ExpertConfig::default()));
+    let a = eval::evaluate(&[3], 1000, ObsMode::Off, || Expert::new(ExpertConfig::default())).unwrap();
+    let b = eval::evaluate(&[3], 1000, ObsMode::Fast, || Expert::new(ExpertConfig::default())).unwrap();
     assert_eq!(a.episodes[0].score, b.episodes[0].score, "pictures do not change physics");
     let env = new_env(EnvConfig::default(), ObsMode::Off);
     let mut s = Session::new(env, Box::new(Expert::new(ExpertConfig::default())), vec![], Pacing::AsFastAsPossible, Seeds::From(3));

@@ -9,6 +9,7 @@ mod physics;
 mod render;
 mod record;
 mod rng;
+mod telemetry;
 mod teleop;
 mod track;
 
