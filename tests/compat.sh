@@ -2,7 +2,8 @@
 # Compatibility of the datasets Pitlane writes with the real consumers:
 #   - lerobot 0.6.1 (`../shared/tools/lerobot/loadcheck.py`, Python 3.12) loads the dataset the
 #     kill test recovered and a fresh 3-episode expert recording;
-#   - Rerun 0.36.3 (`rerun DIR`) imports the recording with one image chunk per episode.
+#   - Rerun 0.36.3 (`rerun DIR`) imports the recording with one image chunk per episode, and
+#     `rerun rrd verify` accepts the .rrd the telemetry test wrote.
 # Runs after `cargo test` (it reads the kill test's dataset from target/tmp). The venvs live
 # in ~/.cache/pitlane so later runs on the same machine reuse them.
 set -euo pipefail
@@ -62,6 +63,9 @@ rerun_import() {
     local chunks; chunks=$("$venv_rerun/bin/rerun" rrd print "$work/demo.rrd" | grep -c '/observation.image')
     echo "image chunks: $chunks"; [ "$chunks" -eq 3 ]
 }
+rrd="$target/tmp/it-rerun-record/demo.rrd"
+[ -f "$rrd" ] || { echo "compat: $rrd is missing: the Rerun test did not run" >&2; exit 1; }
+check rerun_verifies_recorded_rrd "$venv_rerun/bin/rerun" rrd verify "$rrd"
 check lerobot_loads_killed_and_recovered loadcheck killed "$killed"
 check lerobot_loads_expert_demo loadcheck demo "$work/demo"
 check rerun_imports_expert_demo rerun_import
