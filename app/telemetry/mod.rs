@@ -72,8 +72,38 @@ impl<S: LogSink> LogSink for Shared<S> {
     }
 }
 
+/// Messages waiting for the live viewer; beyond this they are dropped (a few seconds of driving).
+const LIVE_QUEUE: usize = 4096;
+
+/// The live viewer's side of the run. gRPC sends block when the viewer is gone or slow, so they
+/// happen on a thread of their own behind a bounded queue; the drive loop only ever `try_send`s.
+struct Forwarder {
+    queue: std::sync::mpsc::SyncSender<re_sdk::log::LogMsg>,
+    dropped: std::sync::atomic::AtomicU64,
+}
+
+impl LogSink for Forwarder {
+    fn send(&self, msg: re_sdk::log::LogMsg) {
+        if self.queue.try_send(msg).is_err() {
+            self.dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+
+    fn flush_blocking(&self, _timeout: Duration) -> Result<(), SinkFlushError> {
+        // Never wait for a viewer: the end of an episode must not stall on it.
+        Ok(())
+    }
+
+    fn default_batcher_config(&self) -> re_sdk::log::ChunkBatcherConfig {
+        re_sdk::log::ChunkBatcherConfig::LOW_LATENCY
+    }
+}
+
 struct Live {
     sink: Arc<GrpcSink>,
+    forwarder: Arc<Forwarder>,
+    /// Signals when the forwarding thread has sent everything queued.
+    drained: std::sync::mpsc::Receiver<()>,
     url: String,
     since: Instant,
     warned: bool,
@@ -121,7 +151,21 @@ impl Streams {
             bail!("one live viewer per run: give --rerun spawn or --rerun connect once");
         }
         let uri = url.parse().map_err(|err| anyhow::anyhow!("--rerun connect={url}: not a Rerun URL ({err}); e.g. {}", re_sdk::DEFAULT_CONNECT_URL))?;
-        self.live = Some(Live { sink: Arc::new(GrpcSink::new(uri)), url: url.to_string(), since: Instant::now(), warned: false });
+        let sink = Arc::new(GrpcSink::new(uri));
+        let (queue, pending) = std::sync::mpsc::sync_channel(LIVE_QUEUE);
+        let (done, drained) = std::sync::mpsc::channel();
+        let grpc = sink.clone();
+        std::thread::Builder::new()
+            .name("rerun-live".into())
+            .spawn(move || {
+                for msg in pending {
+                    grpc.send(msg);
+                }
+                done.send(()).ok();
+            })
+            .context("cannot start the thread that feeds the viewer")?;
+        let forwarder = Arc::new(Forwarder { queue, dropped: std::sync::atomic::AtomicU64::new(0) });
+        self.live = Some(Live { sink, forwarder, drained, url: url.to_string(), since: Instant::now(), warned: false });
         Ok(())
     }
 
@@ -136,7 +180,7 @@ impl Streams {
             sinks.push(Box::new(Shared { sink: file.clone(), wait_on_flush: true }));
         }
         if let Some(live) = &self.live {
-            sinks.push(Box::new(Shared { sink: live.sink.clone(), wait_on_flush: false }));
+            sinks.push(Box::new(Shared { sink: live.forwarder.clone(), wait_on_flush: false }));
         }
         let rec = RecordingStreamBuilder::new(APPLICATION_ID)
             .recording_id(recording_id)
@@ -155,7 +199,7 @@ impl Streams {
             return;
         }
         let gone = match live.sink.status() {
-            State::Connected => false,
+            State::Connected => live.forwarder.dropped.load(std::sync::atomic::Ordering::Relaxed) > 0,
             State::Connecting { .. } => live.since.elapsed() > Duration::from_secs(3),
             State::Disconnected(_) => true,
         };
@@ -168,8 +212,13 @@ impl Streams {
     /// Flushes what can be flushed: the file fully, a live viewer for at most two seconds.
     pub fn finish(mut self) -> anyhow::Result<Option<PathBuf>> {
         self.check_viewer();
-        if let Some(live) = &self.live {
-            if live.sink.flush_blocking(Duration::from_secs(2)).is_err() && !live.warned {
+        if let Some(live) = self.live.take() {
+            // Hand over what is queued if the viewer is there; a gone viewer is not waited for
+            // (its thread ends with the process).
+            let connected = matches!(live.sink.status(), re_sdk::sink::GrpcSinkConnectionState::Connected);
+            drop(live.forwarder);
+            let drained = connected && live.drained.recv_timeout(Duration::from_secs(5)).is_ok();
+            if !(drained && live.sink.flush_blocking(Duration::from_secs(2)).is_ok()) && !live.warned {
                 eprintln!("rerun: the viewer at {} did not take all data before the end", live.url);
             }
         }

@@ -88,9 +88,30 @@ fn a_recorded_episode_streams_every_entity_of_the_map() {
 #[test]
 fn a_viewer_that_is_not_there_does_not_stop_recording() {
     let out = scratch("rerun-closed").join("ds");
-    // Port 9 (discard) on loopback: nothing listens there.
-    ok(&["record", "--episodes", "1", "--seed", "1", "--max-steps", "30", "--out", out.to_str().unwrap(), "--rerun", "connect=rerun+http://127.0.0.1:9/proxy"]);
-    assert_eq!(Dataset::open(&out).unwrap().total_frames(), 30);
+    // Port 9 (discard) on loopback: nothing listens there. Enough frames to fill every queue
+    // between the drive loop and the (never answering) viewer.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pitlane"))
+        .args(["record", "--episodes", "3", "--seed", "1", "--max-steps", "300", "--out", out.to_str().unwrap(), "--rerun", "connect=rerun+http://127.0.0.1:9/proxy"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if std::time::Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("record hung on a viewer that is not there");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "{err}");
+    assert_eq!(Dataset::open(&out).unwrap().total_frames(), 900);
+    assert_eq!(err.matches("rerun:").count(), 1, "said once: {err}");
 }
 
 #[test]
