@@ -12,9 +12,9 @@ deps:
 	@missing=""; for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then echo "installing:$$missing"; apt-get update -qq && apt-get install -y -qq $$missing; fi
 
-# Three episodes of the scripted expert, recorded as a LeRobot v3.0 dataset.
+# Three episodes of the scripted expert, recorded as a LeRobot v3.0 dataset and a Rerun file.
 run: deps
-	cargo run --release -- record --driver expert --episodes 3 --seed 0 --out recordings/demo
+	cargo run --release -- record --driver expert --episodes 3 --seed 0 --out recordings/demo --rerun save=recordings/demo.rrd
 	cargo run --release -q -- dataset info recordings/demo
 
 # The simulator's proof of fidelity: every seed and script of a Gymnasium reference file.
