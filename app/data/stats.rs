@@ -4,7 +4,7 @@ use super::codec::{ActionClass, ClassHistogram};
 
 /// The paper balances its data by dropping half of the Accelerate frames (the class a driver
 /// uses most); the others are kept whole.
-pub const ACCELERATE_KEEP_FRACTION: f64 = 0.5;
+pub const PAPER_ACCELERATE_DROP: f64 = 0.5;
 
 pub fn histogram(classes: impl IntoIterator<Item = ActionClass>) -> ClassHistogram {
     let mut h = [0u64; ActionClass::COUNT];
@@ -14,10 +14,11 @@ pub fn histogram(classes: impl IntoIterator<Item = ActionClass>) -> ClassHistogr
     h
 }
 
-/// The histogram after balancing: Accelerate keeps every second frame (rounded up).
-pub fn balanced(raw: &ClassHistogram) -> ClassHistogram {
+/// The histogram after dropping `floor(n · accelerate_drop)` of the n Accelerate frames (what
+/// `data::pipeline` drops).
+pub fn balanced(raw: &ClassHistogram, accelerate_drop: f64) -> ClassHistogram {
     let mut h = *raw;
     let a = ActionClass::Accelerate.index();
-    h[a] = (raw[a] as f64 * ACCELERATE_KEEP_FRACTION).ceil() as u64;
+    h[a] = raw[a] - (raw[a] as f64 * accelerate_drop).floor() as u64;
     h
 }

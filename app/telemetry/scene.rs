@@ -155,7 +155,7 @@ pub fn log_policy(rec: &RecordingStream, probs: &[f32; 7]) -> Result {
 pub fn log_balance(rec: &RecordingStream, raw: &ClassHistogram) -> Result {
     let as_f64 = |h: &ClassHistogram| h.iter().map(|&v| v as f64).collect::<Vec<f64>>();
     rec.log(paths::BALANCE_RAW, &BarChart::new(as_f64(raw)).with_color([120, 120, 120]))?;
-    rec.log(paths::BALANCE_BALANCED, &BarChart::new(as_f64(&stats::balanced(raw))).with_color([0, 150, 80]))?;
+    rec.log(paths::BALANCE_BALANCED, &BarChart::new(as_f64(&stats::balanced(raw, stats::PAPER_ACCELERATE_DROP))).with_color([0, 150, 80]))?;
     Ok(())
 }
 

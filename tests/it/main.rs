@@ -6,6 +6,7 @@ mod dataset;
 mod drive;
 mod env;
 mod physics;
+mod pipeline;
 mod render;
 mod record;
 mod rng;
