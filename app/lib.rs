@@ -3,6 +3,7 @@
 pub mod cli;
 pub mod data;
 pub mod drive;
+pub mod learn;
 pub mod parity;
 pub mod render;
 pub mod sim;

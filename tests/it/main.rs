@@ -3,6 +3,7 @@
 mod cli;
 mod codec;
 mod dataset;
+mod nets;
 mod drive;
 mod env;
 mod physics;

@@ -1,0 +1,233 @@
+//! The paper's networks in candle: MyNet (the mixed CNN of Table 2) and AlexNet and VGG16
+//! adapted to 96x96 inputs. Every net takes a batch of images `(N, C, 96, 96)` in [0, 1]
+//! (C = 3 for RGB, 1 for grayscale) and, unless it runs image-only, the 7 normalised sensors
+//! `(N, 7)`; it returns the 7 class logits `(N, 7)` (softmax is applied by the loss and the
+//! policy).
+//!
+//! MyNet (Table 2): Conv 5x5×16 stride 4 + ReLU → Dropout 0.2 → Conv 3x3×32 stride 2 + ReLU →
+//! Dropout 0.2 → Flatten (32×11×11) ⊕ sensors through Dense 7→[`SENSOR_FEATURES`] + ReLU →
+//! Dense 128 (linear) → Dense 7. The paper does not give the sensor layer's width; 32 it is.
+//!
+//! AlexNet-96 and VGG16-96 keep their convolution stacks (AlexNet's first stride 4, VGG's five
+//! 2x2 pools, so 96 → 2 and 96 → 3) and shrink the heads to 1024 units for the small input; the
+//! sensor branch joins before the head, as in MyNet.
+
+use candle_core::{D, Module, Result, Tensor};
+use candle_nn::{Conv2d, Conv2dConfig, Dropout, Linear, VarBuilder, conv2d, linear};
+use serde::{Deserialize, Serialize};
+
+pub const CLASSES: usize = 7;
+pub const SENSORS: usize = 7;
+/// Width of the sensors' fully connected layer.
+pub const SENSOR_FEATURES: usize = 32;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Arch {
+    Mynet,
+    Alexnet,
+    Vgg16,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum InputMode {
+    Rgb,
+    Gray,
+}
+
+impl InputMode {
+    pub fn channels(self) -> usize {
+        match self {
+            InputMode::Rgb => 3,
+            InputMode::Gray => 1,
+        }
+    }
+}
+
+/// What a net is: enough to rebuild it from a checkpoint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NetSpec {
+    pub arch: Arch,
+    pub input: InputMode,
+    /// Whether the sensors join the image (false: the image-only ablation).
+    pub sensors: bool,
+}
+
+fn conv(cin: usize, cout: usize, k: usize, stride: usize, padding: usize, vb: VarBuilder) -> Result<Conv2d> {
+    conv2d(cin, cout, k, Conv2dConfig { padding, stride, ..Conv2dConfig::default() }, vb)
+}
+
+/// The sensor branch shared by the three nets.
+struct SensorBranch(Linear);
+
+impl SensorBranch {
+    fn new(vb: VarBuilder) -> Result<SensorBranch> {
+        Ok(SensorBranch(linear(SENSORS, SENSOR_FEATURES, vb)?))
+    }
+
+    fn join(&self, features: Tensor, sensors: Option<&Tensor>) -> Result<Tensor> {
+        match sensors {
+            Some(s) => Tensor::cat(&[features, self.0.forward(s)?.relu()?], D::Minus1),
+            None => candle_core::bail!("this net was built with sensors: pass the 7 sensors"),
+        }
+    }
+}
+
+pub struct MyNet {
+    conv1: Conv2d,
+    conv2: Conv2d,
+    dropout: Dropout,
+    sensors: Option<SensorBranch>,
+    dense: Linear,
+    out: Linear,
+}
+
+impl MyNet {
+    pub fn new(input: InputMode, with_sensors: bool, vb: VarBuilder) -> Result<MyNet> {
+        let flat = 32 * 11 * 11;
+        let joined = flat + if with_sensors { SENSOR_FEATURES } else { 0 };
+        Ok(MyNet {
+            conv1: conv(input.channels(), 16, 5, 4, 0, vb.pp("conv1"))?,
+            conv2: conv(16, 32, 3, 2, 0, vb.pp("conv2"))?,
+            dropout: Dropout::new(0.2),
+            sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
+            dense: linear(joined, 128, vb.pp("dense"))?,
+            out: linear(128, CLASSES, vb.pp("out"))?,
+        })
+    }
+}
+
+pub struct AlexNet {
+    convs: Vec<Conv2d>,
+    sensors: Option<SensorBranch>,
+    fc1: Linear,
+    fc2: Linear,
+    out: Linear,
+}
+
+impl AlexNet {
+    pub fn new(input: InputMode, with_sensors: bool, vb: VarBuilder) -> Result<AlexNet> {
+        let c = input.channels();
+        let convs = vec![
+            conv(c, 64, 11, 4, 2, vb.pp("conv1"))?,
+            conv(64, 192, 5, 1, 2, vb.pp("conv2"))?,
+            conv(192, 384, 3, 1, 1, vb.pp("conv3"))?,
+            conv(384, 256, 3, 1, 1, vb.pp("conv4"))?,
+            conv(256, 256, 3, 1, 1, vb.pp("conv5"))?,
+        ];
+        let flat = 256 * 2 * 2;
+        let joined = flat + if with_sensors { SENSOR_FEATURES } else { 0 };
+        Ok(AlexNet {
+            convs,
+            sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
+            fc1: linear(joined, 1024, vb.pp("fc1"))?,
+            fc2: linear(1024, 1024, vb.pp("fc2"))?,
+            out: linear(1024, CLASSES, vb.pp("out"))?,
+        })
+    }
+}
+
+/// VGG16's 13 convolutions; `0` is a 2x2 max pool.
+const VGG16: [usize; 18] = [64, 64, 0, 128, 128, 0, 256, 256, 256, 0, 512, 512, 512, 0, 512, 512, 512, 0];
+
+pub struct Vgg16 {
+    convs: Vec<Option<Conv2d>>,
+    sensors: Option<SensorBranch>,
+    fc1: Linear,
+    fc2: Linear,
+    out: Linear,
+}
+
+impl Vgg16 {
+    pub fn new(input: InputMode, with_sensors: bool, vb: VarBuilder) -> Result<Vgg16> {
+        let mut convs = Vec::new();
+        let mut cin = input.channels();
+        for (i, &width) in VGG16.iter().enumerate() {
+            if width == 0 {
+                convs.push(None);
+            } else {
+                convs.push(Some(conv(cin, width, 3, 1, 1, vb.pp(format!("conv{i}")))?));
+                cin = width;
+            }
+        }
+        let flat = 512 * 3 * 3;
+        let joined = flat + if with_sensors { SENSOR_FEATURES } else { 0 };
+        Ok(Vgg16 {
+            convs,
+            sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
+            fc1: linear(joined, 1024, vb.pp("fc1"))?,
+            fc2: linear(1024, 1024, vb.pp("fc2"))?,
+            out: linear(1024, CLASSES, vb.pp("out"))?,
+        })
+    }
+}
+
+/// Dropout of AlexNet's and VGG's fully connected heads.
+const HEAD_DROPOUT: f32 = 0.5;
+
+/// One of the three nets.
+pub enum Net {
+    MyNet(MyNet),
+    AlexNet(AlexNet),
+    Vgg16(Vgg16),
+}
+
+impl Net {
+    /// A net with fresh (or, from a checkpoint's VarBuilder, stored) weights.
+    pub fn new(spec: NetSpec, vb: VarBuilder) -> Result<Net> {
+        Ok(match spec.arch {
+            Arch::Mynet => Net::MyNet(MyNet::new(spec.input, spec.sensors, vb)?),
+            Arch::Alexnet => Net::AlexNet(AlexNet::new(spec.input, spec.sensors, vb)?),
+            Arch::Vgg16 => Net::Vgg16(Vgg16::new(spec.input, spec.sensors, vb)?),
+        })
+    }
+
+    /// Class logits `(N, 7)`; `train` switches dropout on.
+    pub fn forward(&self, images: &Tensor, sensors: Option<&Tensor>, train: bool) -> Result<Tensor> {
+        let head = |features: Tensor, branch: &Option<SensorBranch>| -> Result<Tensor> {
+            match branch {
+                Some(b) => b.join(features, sensors),
+                None => Ok(features),
+            }
+        };
+        match self {
+            Net::MyNet(n) => {
+                let x = n.conv1.forward(images)?.relu()?;
+                let x = n.dropout.forward(&x, train)?;
+                let x = n.conv2.forward(&x)?.relu()?;
+                let x = n.dropout.forward(&x, train)?;
+                let x = head(x.flatten_from(1)?, &n.sensors)?;
+                n.out.forward(&n.dense.forward(&x)?)
+            }
+            Net::AlexNet(n) => {
+                let mut x = images.clone();
+                for (i, c) in n.convs.iter().enumerate() {
+                    x = c.forward(&x)?.relu()?;
+                    if matches!(i, 0 | 1 | 4) {
+                        x = x.max_pool2d_with_stride(3, 2)?;
+                    }
+                }
+                let x = head(x.flatten_from(1)?, &n.sensors)?;
+                let drop = Dropout::new(HEAD_DROPOUT);
+                let x = drop.forward(&n.fc1.forward(&x)?.relu()?, train)?;
+                let x = drop.forward(&n.fc2.forward(&x)?.relu()?, train)?;
+                n.out.forward(&x)
+            }
+            Net::Vgg16(n) => {
+                let mut x = images.clone();
+                for c in &n.convs {
+                    x = match c {
+                        Some(c) => c.forward(&x)?.relu()?,
+                        None => x.max_pool2d(2)?,
+                    };
+                }
+                let x = head(x.flatten_from(1)?, &n.sensors)?;
+                let drop = Dropout::new(HEAD_DROPOUT);
+                let x = drop.forward(&n.fc1.forward(&x)?.relu()?, train)?;
+                let x = drop.forward(&n.fc2.forward(&x)?.relu()?, train)?;
+                n.out.forward(&x)
+            }
+        }
+    }
+}
