@@ -145,6 +145,48 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Train MyNet, AlexNet or VGG16 on recorded datasets (the paper's pipeline on read).
+    Train {
+        /// A dataset directory (repeat for several).
+        #[arg(long, required = true)]
+        data: Vec<PathBuf>,
+        #[arg(long, value_enum, default_value_t = pitlane::learn::nets::Arch::Mynet)]
+        arch: pitlane::learn::nets::Arch,
+        #[arg(long, value_enum, default_value_t = pitlane::learn::nets::InputMode::Rgb)]
+        input: pitlane::learn::nets::InputMode,
+        /// Image only (the ablation): no sensor branch.
+        #[arg(long)]
+        no_sensors: bool,
+        #[arg(long, default_value_t = 100)]
+        epochs: usize,
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        #[arg(long, default_value_t = 1e-5)]
+        lr: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Checkpoint to write (the best epoch is kept).
+        #[arg(long)]
+        out: PathBuf,
+        /// Start from this checkpoint's weights.
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// Training copies per sample (1 = no augmentation).
+        #[arg(long, default_value_t = 4)]
+        augment: usize,
+        /// Share of Accelerate samples dropped.
+        #[arg(long, default_value_t = 0.5)]
+        accelerate_drop: f64,
+        /// Frames skipped at the start of each episode (the zoom-in).
+        #[arg(long, default_value_t = 50)]
+        skip_first: usize,
+        /// Share of episodes held out for validation.
+        #[arg(long, default_value_t = 0.1)]
+        validation: f64,
+        /// Print each epoch's report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Inspect, validate and repair datasets.
     Dataset {
         #[command(subcommand)]
@@ -250,6 +292,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cli::record::view(&dir, episode, &targets)
         }
         Command::Eval { driver, episodes, seeds, steps, config, json } => cli::record::eval_cmd(driver, episodes, seeds.as_deref(), steps, config.as_deref(), json),
+        Command::Train { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, json } => {
+            cli::learn::train(cli::learn::TrainOptions { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, json })
+        }
         Command::Dataset { what } => match what {
             DatasetCommand::Info { dir, json } => cli::dataset::info(&dir, json),
             DatasetCommand::Check { dir, json } => {

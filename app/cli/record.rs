@@ -203,7 +203,8 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
                 // An episode shorter than 1000 frames gives its unused frames back.
                 bar.set_length(bar.length().unwrap_or(0).saturating_sub(1000 - u64::from(end.frames.min(1000))));
             }
-            bar.println(format!("seed {}: {:?}, {} frames, score {:.1}", end.seed, end.ending, end.frames, end.score));
+            let line = format!("seed {}: {:?}, {} frames, score {:.1}", end.seed, end.ending, end.frames, end.score);
+            if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
         }
         let seed = session.open_episode().map_or(String::from("-"), |(s, _)| s.to_string());
         bar.set_message(format!("{}/{total} (seed {seed})", (kept + 1).min(total)));

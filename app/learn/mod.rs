@@ -1,3 +1,5 @@
-//! Models (candle): the paper's nets. Training and the policy build on them.
+//! Models (candle): the paper's nets, their training, and checkpoints.
 
+pub mod checkpoint;
 pub mod nets;
+pub mod train;

@@ -14,6 +14,7 @@ mod rng;
 mod telemetry;
 mod teleop;
 mod track;
+mod train;
 
 use std::path::PathBuf;
 

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 /// Four short expert episodes, recorded once for all tests of this module.
-fn dataset() -> &'static PathBuf {
+pub fn dataset() -> &'static PathBuf {
     static DATASET: OnceLock<PathBuf> = OnceLock::new();
     DATASET.get_or_init(|| {
         let out = scratch("pipeline").join("ds");

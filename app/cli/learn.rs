@@ -1,0 +1,123 @@
+//! `pitlane train`.
+
+use crate::data::codec::ActionClass;
+use crate::data::pipeline::{self, Loaded, PipelineSettings};
+use crate::learn::nets::{Arch, InputMode, NetSpec};
+use crate::learn::train::{self, Progress, TrainSettings};
+use anyhow::bail;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+pub struct TrainOptions {
+    pub data: Vec<PathBuf>,
+    pub arch: Arch,
+    pub input: InputMode,
+    pub no_sensors: bool,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub seed: u64,
+    pub out: PathBuf,
+    pub resume: Option<PathBuf>,
+    pub augment: usize,
+    pub accelerate_drop: f64,
+    pub skip_first: usize,
+    pub validation: f64,
+    pub json: bool,
+}
+
+pub fn train(o: TrainOptions) -> anyhow::Result<()> {
+    if o.data.is_empty() {
+        bail!("give at least one --data DIR (a dataset recorded with `pitlane record`)");
+    }
+    if o.epochs == 0 || o.batch == 0 {
+        bail!("--epochs and --batch must be at least 1");
+    }
+    if !(o.lr.is_finite() && o.lr > 0.0) {
+        bail!("--lr {} must be a positive number", o.lr);
+    }
+    let settings = PipelineSettings {
+        skip_first: o.skip_first,
+        accelerate_drop: o.accelerate_drop,
+        augment_copies: o.augment,
+        grayscale: o.input == InputMode::Gray,
+        validation_fraction: o.validation,
+        seed: o.seed,
+        ..PipelineSettings::default()
+    };
+    settings.validate().map_err(|e| anyhow::anyhow!("pipeline settings: {e}"))?;
+
+    let decoding = ProgressBar::new(0);
+    decoding.set_style(ProgressStyle::with_template("decoding {pos} frames, {per_sec}").map_or_else(|_| ProgressStyle::default_spinner(), |s| s));
+    let loaded = Loaded::read(&o.data, &|n| decoding.inc(n as u64))?;
+    decoding.finish_and_clear();
+    let plan = pipeline::plan(&loaded, &settings);
+    eprintln!(
+        "{} episodes ({} frames): {} training samples from {} episodes, {} validation samples from {} episodes",
+        loaded.episodes.len(),
+        loaded.frames(),
+        plan.train.len(),
+        plan.train_episodes.len(),
+        plan.validation.len(),
+        plan.validation_episodes.len()
+    );
+    let names: Vec<&str> = ActionClass::ALL.iter().map(|c| c.name()).collect();
+    eprintln!("classes {names:?}\n  raw {:?}\n  balanced {:?}\n  augmented {:?}", plan.histograms.raw, plan.histograms.balanced, plan.histograms.augmented);
+
+    let t = TrainSettings {
+        spec: NetSpec { arch: o.arch, input: o.input, sensors: !o.no_sensors },
+        epochs: o.epochs,
+        batch: o.batch,
+        lr: o.lr,
+        seed: o.seed,
+        pipeline: settings,
+        resume: o.resume.clone(),
+        out: o.out.clone(),
+        dataset_fingerprint: train::fingerprint(&o.data)?,
+        datasets: o.data.iter().map(|d| d.display().to_string()).collect(),
+    };
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} batches {msg} eta {eta}").map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
+    );
+    let json = o.json;
+    let reports = train::train(&loaded, &plan, &t, &mut |p| match p {
+        Progress::Batch { epoch, done, total, loss, accuracy, samples_per_second } => {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_prefix(format!("{epoch}/{}", t.epochs));
+            bar.set_message(format!("loss {loss:.4} acc {:.1}% {samples_per_second:.0} samples/s", 100.0 * accuracy));
+        }
+        Progress::Epoch(r) => {
+            let val = match (r.validation_loss, r.validation_accuracy) {
+                (Some(l), Some(a)) => format!("validation loss {l:.4} acc {:.1}%", 100.0 * a),
+                _ => "no validation split".into(),
+            };
+            let line = format!(
+                "epoch {}: train loss {:.4} acc {:.1}%, {val}, {:.0} samples/s{}",
+                r.epoch,
+                r.train_loss,
+                100.0 * r.train_accuracy,
+                r.samples_per_second,
+                if r.saved { " — saved" } else { "" }
+            );
+            let line = if json { serde_json::to_string(r).unwrap_or(line) } else { line };
+            if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
+        }
+    })?;
+    bar.finish_and_clear();
+    if let Some(last) = reports.iter().rev().find(|r| r.validation_accuracy.is_some()) {
+        eprintln!("validation confusion (rows: true class, columns: predicted) of epoch {}:", last.epoch);
+        for (class, row) in ActionClass::ALL.iter().zip(last.confusion) {
+            eprintln!("  {:<12} {:?}", class.name(), row);
+        }
+    }
+    let best = reports.iter().filter(|r| r.saved).last();
+    println!(
+        "wrote {} (epoch {}, validation accuracy {})",
+        o.out.display(),
+        best.map_or(0, |b| b.epoch),
+        best.and_then(|b| b.validation_accuracy).map_or("n/a".into(), |a| format!("{:.1}%", 100.0 * a))
+    );
+    Ok(())
+}

@@ -1,0 +1,191 @@
+//! The training loop: Adam on cross-entropy over the pipeline's samples, validation with a
+//! per-class confusion matrix every epoch, and the best checkpoint kept. Progress goes through
+//! a callback (the CLI draws a progress bar; `learn` knows no terminal or Rerun).
+
+use super::checkpoint::{self, CheckpointMeta};
+use super::nets::{CLASSES, Net, NetSpec};
+use crate::data::pipeline::{self, Loaded, PipelineSettings, Plan, Sample};
+use crate::sim::rng::Pcg64;
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{Optimizer, VarBuilder, VarMap};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Clone, Debug)]
+pub struct TrainSettings {
+    pub spec: NetSpec,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub seed: u64,
+    pub pipeline: PipelineSettings,
+    /// Continue from these weights.
+    pub resume: Option<PathBuf>,
+    pub out: PathBuf,
+    pub dataset_fingerprint: String,
+    pub datasets: Vec<String>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct EpochReport {
+    pub epoch: usize,
+    pub train_loss: f64,
+    pub train_accuracy: f64,
+    pub validation_loss: Option<f64>,
+    pub validation_accuracy: Option<f64>,
+    /// `confusion[true][predicted]` on the validation split.
+    pub confusion: [[u64; CLASSES]; CLASSES],
+    pub samples_per_second: f64,
+    /// This epoch's checkpoint is the best so far (and was written).
+    pub saved: bool,
+}
+
+pub enum Progress<'a> {
+    Batch { epoch: usize, done: usize, total: usize, loss: f64, accuracy: f64, samples_per_second: f64 },
+    Epoch(&'a EpochReport),
+}
+
+/// Images, sensors and labels of a batch as tensors.
+pub fn batch(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+    let c = s.channels();
+    let plane = c * pipeline::SIDE * pipeline::SIDE;
+    let mut images = vec![0f32; samples.len() * plane];
+    images.par_chunks_mut(plane).zip(samples.par_iter()).for_each(|(out, sample)| {
+        let mut buf = Vec::with_capacity(plane);
+        pipeline::picture(loaded, sample, s.grayscale, &mut buf);
+        out.copy_from_slice(&buf);
+    });
+    let sensors: Vec<f32> = samples
+        .iter()
+        .flat_map(|x| {
+            let raw = pipeline::sensors(loaded, x);
+            if s.normalise_sensors { loaded.normalisation.apply(&raw) } else { raw }
+        })
+        .collect();
+    let labels: Vec<u32> = samples.iter().map(|x| pipeline::label(loaded, x).index() as u32).collect();
+    let n = samples.len();
+    Ok((
+        Tensor::from_vec(images, (n, c, pipeline::SIDE, pipeline::SIDE), device)?,
+        Tensor::from_vec(sensors, (n, 7), device)?,
+        Tensor::from_vec(labels, n, device)?,
+    ))
+}
+
+fn shuffle(v: &mut [Sample], rng: &mut Pcg64) {
+    for i in (1..v.len()).rev() {
+        v.swap(i, rng.integers(i as u32 + 1) as usize);
+    }
+}
+
+/// Loss, accuracy and confusion of `net` on `samples` (no dropout).
+pub fn evaluate(net: &Net, spec: NetSpec, loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, batch_size: usize) -> candle_core::Result<(f64, f64, [[u64; CLASSES]; CLASSES])> {
+    let mut confusion = [[0u64; CLASSES]; CLASSES];
+    let (mut loss_sum, mut correct) = (0.0, 0usize);
+    for chunk in samples.chunks(batch_size.max(1)) {
+        let (images, sensors, labels) = batch(loaded, chunk, s, &Device::Cpu)?;
+        let logits = net.forward(&images, spec.sensors.then_some(&sensors), false)?;
+        loss_sum += f64::from(candle_nn::loss::cross_entropy(&logits, &labels)?.to_scalar::<f32>()?) * chunk.len() as f64;
+        let predicted = logits.argmax(1)?.to_vec1::<u32>()?;
+        for (p, t) in predicted.iter().zip(labels.to_vec1::<u32>()?) {
+            confusion[t as usize][*p as usize] += 1;
+            correct += usize::from(*p == t);
+        }
+    }
+    let n = samples.len().max(1) as f64;
+    Ok((loss_sum / n, correct as f64 / n, confusion))
+}
+
+pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn FnMut(Progress<'_>)) -> anyhow::Result<Vec<EpochReport>> {
+    if plan.train.is_empty() {
+        anyhow::bail!("the pipeline left no training samples (too few frames after the zoom-in skip?)");
+    }
+    let device = Device::Cpu;
+    let (net, vars) = match &t.resume {
+        Some(path) => {
+            let (net, vars, _) = checkpoint::load(path, Some(t.spec))?;
+            (net, vars)
+        }
+        None => {
+            let vars = VarMap::new();
+            let net = Net::new(t.spec, VarBuilder::from_varmap(&vars, DType::F32, &device))?;
+            (net, vars)
+        }
+    };
+    let params = candle_nn::ParamsAdamW { lr: t.lr, weight_decay: 0.0, ..Default::default() };
+    let mut opt = candle_nn::AdamW::new(vars.all_vars(), params)?;
+    let mut rng = Pcg64::from_seed(t.seed);
+    let mut order = plan.train.clone();
+    let mut best: Option<f64> = None;
+    let mut reports = Vec::new();
+    for epoch in 1..=t.epochs {
+        shuffle(&mut order, &mut rng);
+        let started = Instant::now();
+        let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
+        let total = order.len().div_ceil(t.batch);
+        for (k, chunk) in order.chunks(t.batch).enumerate() {
+            let (images, sensors, labels) = batch(loaded, chunk, &t.pipeline, &device)?;
+            let logits = net.forward(&images, t.spec.sensors.then_some(&sensors), true)?;
+            let loss = candle_nn::loss::cross_entropy(&logits, &labels)?;
+            opt.backward_step(&loss)?;
+            let predicted = logits.argmax(1)?.to_vec1::<u32>()?;
+            correct += predicted.iter().zip(labels.to_vec1::<u32>()?).filter(|(p, l)| **p == *l).count();
+            loss_sum += f64::from(loss.to_scalar::<f32>()?) * chunk.len() as f64;
+            seen += chunk.len();
+            progress(Progress::Batch {
+                epoch,
+                done: k + 1,
+                total,
+                loss: loss_sum / seen as f64,
+                accuracy: correct as f64 / seen as f64,
+                samples_per_second: seen as f64 / started.elapsed().as_secs_f64().max(1e-9),
+            });
+        }
+        let samples_per_second = seen as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let train_loss = loss_sum / seen.max(1) as f64;
+        let (validation_loss, validation_accuracy, confusion) = if plan.validation.is_empty() {
+            (None, None, [[0; CLASSES]; CLASSES])
+        } else {
+            let (l, a, c) = evaluate(&net, t.spec, loaded, &plan.validation, &t.pipeline, t.batch)?;
+            (Some(l), Some(a), c)
+        };
+        // Best by validation accuracy, or by training loss when nothing is held out.
+        let score = validation_accuracy.unwrap_or(-train_loss);
+        let saved = best.is_none_or(|b| score > b);
+        if saved {
+            best = Some(score);
+            let meta = CheckpointMeta {
+                format: checkpoint::FORMAT.into(),
+                spec: t.spec,
+                classes: CheckpointMeta::classes(),
+                normalisation: if t.pipeline.normalise_sensors { loaded.normalisation } else { Default::default() },
+                pipeline: t.pipeline,
+                dataset_fingerprint: t.dataset_fingerprint.clone(),
+                datasets: t.datasets.clone(),
+                epoch,
+                validation_accuracy,
+                validation_loss,
+                train_loss,
+            };
+            checkpoint::save(&t.out, &vars, &meta)?;
+        }
+        let report = EpochReport { epoch, train_loss, train_accuracy: correct as f64 / seen.max(1) as f64, validation_loss, validation_accuracy, confusion, samples_per_second, saved };
+        progress(Progress::Epoch(&report));
+        reports.push(report);
+    }
+    Ok(reports)
+}
+
+/// sha256 over each dataset's `meta/info.json` and episode index: which data a model saw.
+pub fn fingerprint(datasets: &[PathBuf]) -> anyhow::Result<String> {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for root in datasets {
+        for file in ["meta/info.json", "meta/episodes/chunk-000/file-000.parquet"] {
+            let path: PathBuf = Path::new(root).join(file);
+            h.update(std::fs::read(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?);
+        }
+    }
+    Ok(format!("{:x}", h.finalize()))
+}
