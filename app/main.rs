@@ -226,6 +226,23 @@ enum DatasetCommand {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Training samples/s and single-sample inference latency of a net, on random data
+    /// (compare with ../shared/tools/torch/bench_torch.py; benches/train_side_by_side.sh runs both).
+    Train {
+        #[arg(long, value_enum, default_value_t = pitlane::learn::nets::Arch::Mynet)]
+        arch: pitlane::learn::nets::Arch,
+        #[arg(long, value_enum, default_value_t = pitlane::learn::nets::InputMode::Rgb)]
+        input: pitlane::learn::nets::InputMode,
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        /// Minimum timed seconds of the training measurement.
+        #[arg(long, default_value_t = 4.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 500)]
+        latency_calls: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Env steps per second (observation rendered every step) and reset time, one thread.
     Env {
         #[arg(long, default_value_t = 20_000)]
@@ -306,6 +323,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             DatasetCommand::Recover { dir, keep, discard: _ } => cli::dataset::recover(&dir, keep),
         },
+        Command::Bench { what: BenchCommand::Train { arch, input, batch, seconds, latency_calls, json } } => {
+            if batch == 0 || !(seconds.is_finite() && seconds > 0.0) {
+                bail!("--batch must be at least 1 and --seconds positive");
+            }
+            let spec = pitlane::learn::nets::NetSpec { arch, input, sensors: true };
+            let r = pitlane::learn::train::bench(spec, batch, seconds, latency_calls)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{arch:?} {input:?}: training {:.0} samples/s (batch {batch}), inference {:.3} ms per sample (batch 1), {:.0} samples/s (batch {batch})",
+                    r.train_samples_per_second, r.inference_ms, r.inference_samples_per_second
+                );
+            }
+            Ok(())
+        }
         Command::Bench { what: BenchCommand::Env { steps, render, resets, json } } => {
             if steps == 0 {
                 bail!("--steps must be at least 1");

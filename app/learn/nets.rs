@@ -6,11 +6,12 @@
 //!
 //! MyNet (Table 2): Conv 5x5×16 stride 4 + ReLU → Dropout 0.2 → Conv 3x3×32 stride 2 + ReLU →
 //! Dropout 0.2 → Flatten (32×11×11) ⊕ sensors through Dense 7→[`SENSOR_FEATURES`] + ReLU →
-//! Dense 128 (linear) → Dense 7. The paper does not give the sensor layer's width; 32 it is.
+//! Dense 128 (linear) → Dense 7. The paper does not give the sensor layer's width; 16 it is, as
+//! in the PyTorch anchor `../shared/tools/torch/bench_torch.py`, so the two measure the same nets.
 //!
-//! AlexNet-96 and VGG16-96 keep their convolution stacks (AlexNet's first stride 4, VGG's five
-//! 2x2 pools, so 96 → 2 and 96 → 3) and shrink the heads to 1024 units for the small input; the
-//! sensor branch joins before the head, as in MyNet.
+//! AlexNet-96 and VGG16-96 are torchvision's stacks fed 96x96 (AlexNet: 96 → 2, 256×2×2 features;
+//! VGG16 configuration D: 96 → 3, 512×3×3) with their 4096-unit heads and dropout 0.5; the sensor
+//! branch joins before the head, as in MyNet.
 
 use candle_core::{D, Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, Dropout, Linear, VarBuilder, conv2d, linear};
@@ -19,7 +20,9 @@ use serde::{Deserialize, Serialize};
 pub const CLASSES: usize = 7;
 pub const SENSORS: usize = 7;
 /// Width of the sensors' fully connected layer.
-pub const SENSOR_FEATURES: usize = 32;
+pub const SENSOR_FEATURES: usize = 16;
+/// Width of AlexNet's and VGG16's fully connected layers.
+pub const HEAD: usize = 4096;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -121,9 +124,9 @@ impl AlexNet {
         Ok(AlexNet {
             convs,
             sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
-            fc1: linear(joined, 1024, vb.pp("fc1"))?,
-            fc2: linear(1024, 1024, vb.pp("fc2"))?,
-            out: linear(1024, CLASSES, vb.pp("out"))?,
+            fc1: linear(joined, HEAD, vb.pp("fc1"))?,
+            fc2: linear(HEAD, HEAD, vb.pp("fc2"))?,
+            out: linear(HEAD, CLASSES, vb.pp("out"))?,
         })
     }
 }
@@ -156,9 +159,9 @@ impl Vgg16 {
         Ok(Vgg16 {
             convs,
             sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
-            fc1: linear(joined, 1024, vb.pp("fc1"))?,
-            fc2: linear(1024, 1024, vb.pp("fc2"))?,
-            out: linear(1024, CLASSES, vb.pp("out"))?,
+            fc1: linear(joined, HEAD, vb.pp("fc1"))?,
+            fc2: linear(HEAD, HEAD, vb.pp("fc2"))?,
+            out: linear(HEAD, CLASSES, vb.pp("out"))?,
         })
     }
 }
@@ -209,9 +212,10 @@ impl Net {
                     }
                 }
                 let x = head(x.flatten_from(1)?, &n.sensors)?;
+                // torchvision's AlexNet: dropout before each of the two hidden layers.
                 let drop = Dropout::new(HEAD_DROPOUT);
-                let x = drop.forward(&n.fc1.forward(&x)?.relu()?, train)?;
-                let x = drop.forward(&n.fc2.forward(&x)?.relu()?, train)?;
+                let x = n.fc1.forward(&drop.forward(&x, train)?)?.relu()?;
+                let x = n.fc2.forward(&drop.forward(&x, train)?)?.relu()?;
                 n.out.forward(&x)
             }
             Net::Vgg16(n) => {

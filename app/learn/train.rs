@@ -189,3 +189,58 @@ pub fn fingerprint(datasets: &[PathBuf]) -> anyhow::Result<String> {
     }
     Ok(format!("{:x}", h.finalize()))
 }
+
+/// What `pitlane bench train` measures, on random data as the PyTorch anchor does.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainBench {
+    pub spec: NetSpec,
+    pub batch: usize,
+    /// Forward + backward + Adam step, samples per second.
+    pub train_samples_per_second: f64,
+    /// Median latency of one sample through the net (no dropout), milliseconds.
+    pub inference_ms: f64,
+    /// Batched inference throughput, samples per second.
+    pub inference_samples_per_second: f64,
+}
+
+pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usize) -> candle_core::Result<TrainBench> {
+    let device = Device::Cpu;
+    let vars = VarMap::new();
+    let net = Net::new(spec, VarBuilder::from_varmap(&vars, DType::F32, &device))?;
+    let mut opt = candle_nn::AdamW::new(vars.all_vars(), candle_nn::ParamsAdamW { lr: 1e-5, weight_decay: 0.0, ..Default::default() })?;
+    let c = spec.input.channels();
+    let images = Tensor::rand(0f32, 1f32, (batch_size, c, 96, 96), &device)?;
+    let sensors = Tensor::rand(-1f32, 1f32, (batch_size, 7), &device)?;
+    let labels = Tensor::from_vec((0..batch_size as u32).map(|i| i % CLASSES as u32).collect::<Vec<_>>(), batch_size, &device)?;
+    let s = spec.sensors.then_some(&sensors);
+    let step = |opt: &mut candle_nn::AdamW| -> candle_core::Result<()> { opt.backward_step(&candle_nn::loss::cross_entropy(&net.forward(&images, s, true)?, &labels)?) };
+    for _ in 0..3 {
+        step(&mut opt)?;
+    }
+    let started = Instant::now();
+    let mut steps = 0;
+    while started.elapsed().as_secs_f64() < seconds || steps < 3 {
+        step(&mut opt)?;
+        steps += 1;
+    }
+    let train_samples_per_second = (steps * batch_size) as f64 / started.elapsed().as_secs_f64();
+
+    let one = images.narrow(0, 0, 1)?;
+    let one_s = sensors.narrow(0, 0, 1)?;
+    let mut times = Vec::with_capacity(latency_calls);
+    for _ in 0..latency_calls.max(1) {
+        let t = Instant::now();
+        net.forward(&one, spec.sensors.then_some(&one_s), false)?.to_vec2::<f32>()?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    let inference_ms = times[times.len() / 2];
+    let started = Instant::now();
+    let mut batches = 0;
+    while started.elapsed().as_secs_f64() < seconds / 2.0 || batches < 3 {
+        net.forward(&images, s, false)?.to_vec2::<f32>()?;
+        batches += 1;
+    }
+    let inference_samples_per_second = (batches * batch_size) as f64 / started.elapsed().as_secs_f64();
+    Ok(TrainBench { spec, batch: batch_size, train_samples_per_second, inference_ms, inference_samples_per_second })
+}

@@ -32,8 +32,8 @@ fn every_net_maps_96x96_images_and_sensors_to_7_logits() {
 #[test]
 fn mynet_is_table_2_and_runs_image_only_for_the_ablation() {
     let (with, vars) = net(NetSpec { arch: Arch::Mynet, input: InputMode::Rgb, sensors: true });
-    // conv1 5·5·3·16+16, conv2 3·3·16·32+32, sensors 7·32+32, dense (3872+32)·128+128, out 128·7+7.
-    assert_eq!(params(&vars), 1216 + 4640 + 256 + 499_840 + 903);
+    // conv1 5·5·3·16+16, conv2 3·3·16·32+32, sensors 7·16+16, dense (3872+16)·128+128, out 128·7+7.
+    assert_eq!(params(&vars), 1216 + 4640 + 128 + 497_792 + 903);
     let (without, vars) = net(NetSpec { arch: Arch::Mynet, input: InputMode::Gray, sensors: false });
     assert_eq!(params(&vars), 416 + 4640 + 3872 * 128 + 128 + 903);
     let images = Tensor::zeros((3, 1, 96, 96), DType::F32, &Device::Cpu).unwrap();
