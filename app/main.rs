@@ -183,6 +183,9 @@ enum Command {
         /// Share of episodes held out for validation.
         #[arg(long, default_value_t = 0.1)]
         validation: f64,
+        /// Training curves to Rerun: `spawn`, `connect[=URL]`, `save=FILE.rrd`.
+        #[arg(long, value_name = "TARGET")]
+        rerun: Vec<pitlane::telemetry::RerunTarget>,
         /// Print each epoch's report as JSON.
         #[arg(long)]
         json: bool,
@@ -309,8 +312,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cli::record::view(&dir, episode, &targets)
         }
         Command::Eval { driver, episodes, seeds, steps, config, json } => cli::record::eval_cmd(driver, episodes, seeds.as_deref(), steps, config.as_deref(), json),
-        Command::Train { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, json } => {
-            cli::learn::train(cli::learn::TrainOptions { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, json })
+        Command::Train { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, rerun, json } => {
+            cli::learn::train(cli::learn::TrainOptions { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, rerun, json })
         }
         Command::Dataset { what } => match what {
             DatasetCommand::Info { dir, json } => cli::dataset::info(&dir, json),

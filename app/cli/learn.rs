@@ -23,7 +23,64 @@ pub struct TrainOptions {
     pub accelerate_drop: f64,
     pub skip_first: usize,
     pub validation: f64,
+    pub rerun: Vec<crate::telemetry::RerunTarget>,
     pub json: bool,
+}
+
+fn report(bar: &ProgressBar, t: &TrainSettings, json: bool, p: Progress<'_>) {
+    match p {
+        Progress::Batch { epoch, done, total, loss, accuracy, samples_per_second } => {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_prefix(format!("{epoch}/{}", t.epochs));
+            bar.set_message(format!("loss {loss:.4} acc {:.1}% {samples_per_second:.0} samples/s", 100.0 * accuracy));
+        }
+        Progress::Epoch(r) => {
+            let val = match (r.validation_loss, r.validation_accuracy) {
+                (Some(l), Some(a)) => format!("validation loss {l:.4} acc {:.1}%", 100.0 * a),
+                _ => "no validation split".into(),
+            };
+            let line = format!(
+                "epoch {}: train loss {:.4} acc {:.1}%, {val}, {:.0} samples/s{}",
+                r.epoch,
+                r.train_loss,
+                100.0 * r.train_accuracy,
+                r.samples_per_second,
+                if r.saved { " — saved" } else { "" }
+            );
+            let line = if json { serde_json::to_string(r).unwrap_or(line) } else { line };
+            if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
+        }
+    }
+}
+
+/// Training curves and the dataset's balance in Rerun (`train/*`, `dataset/balance/*`).
+struct Curves {
+    rec: re_sdk::RecordingStream,
+    batches: i64,
+}
+
+impl Curves {
+    fn log(&mut self, p: &Progress<'_>) -> re_sdk::RecordingStreamResult<()> {
+        use crate::telemetry::paths;
+        use re_sdk_types::archetypes::Scalars;
+        match p {
+            Progress::Batch { loss, accuracy, .. } => {
+                self.batches += 1;
+                self.rec.set_time_sequence(paths::BATCH, self.batches);
+                self.rec.log(paths::TRAIN_LOSS, &Scalars::single(*loss))?;
+                self.rec.log(paths::TRAIN_ACCURACY, &Scalars::single(*accuracy))?;
+            }
+            Progress::Epoch(r) => {
+                self.rec.set_time_sequence(paths::EPOCH, r.epoch as i64);
+                if let (Some(l), Some(a)) = (r.validation_loss, r.validation_accuracy) {
+                    self.rec.log(paths::VALIDATION_LOSS, &Scalars::single(l))?;
+                    self.rec.log(paths::VALIDATION_ACCURACY, &Scalars::single(a))?;
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 pub fn train(o: TrainOptions) -> anyhow::Result<()> {
@@ -76,35 +133,33 @@ pub fn train(o: TrainOptions) -> anyhow::Result<()> {
         dataset_fingerprint: train::fingerprint(&o.data)?,
         datasets: o.data.iter().map(|d| d.display().to_string()).collect(),
     };
+    let streams = crate::telemetry::Streams::open(&o.rerun)?;
+    let mut curves = if streams.is_empty() {
+        None
+    } else {
+        let name = o.out.file_stem().map_or_else(|| "model".to_string(), |n| n.to_string_lossy().into_owned());
+        let rec = streams.recording(&format!("train/{name}"), &format!("training {name}"))?;
+        crate::telemetry::scene::log_balance(&rec, &plan.histograms.raw)?;
+        Some(Curves { rec, batches: 0 })
+    };
     let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} batches {msg} eta {eta}").map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
     );
     let json = o.json;
-    let reports = train::train(&loaded, &plan, &t, &mut |p| match p {
-        Progress::Batch { epoch, done, total, loss, accuracy, samples_per_second } => {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-            bar.set_prefix(format!("{epoch}/{}", t.epochs));
-            bar.set_message(format!("loss {loss:.4} acc {:.1}% {samples_per_second:.0} samples/s", 100.0 * accuracy));
+    let reports = train::train(&loaded, &plan, &t, &mut |p| {
+        if let Some(c) = curves.as_mut() {
+            // A viewer that fails is not a reason to stop training.
+            if c.log(&p).is_err() {
+                curves = None;
+            }
         }
-        Progress::Epoch(r) => {
-            let val = match (r.validation_loss, r.validation_accuracy) {
-                (Some(l), Some(a)) => format!("validation loss {l:.4} acc {:.1}%", 100.0 * a),
-                _ => "no validation split".into(),
-            };
-            let line = format!(
-                "epoch {}: train loss {:.4} acc {:.1}%, {val}, {:.0} samples/s{}",
-                r.epoch,
-                r.train_loss,
-                100.0 * r.train_accuracy,
-                r.samples_per_second,
-                if r.saved { " — saved" } else { "" }
-            );
-            let line = if json { serde_json::to_string(r).unwrap_or(line) } else { line };
-            if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
-        }
+        report(&bar, &t, json, p)
     })?;
+    drop(curves);
+    if let Some(rrd) = streams.finish()? {
+        eprintln!("wrote {}", rrd.display());
+    }
     bar.finish_and_clear();
     if let Some(last) = reports.iter().rev().find(|r| r.validation_accuracy.is_some()) {
         eprintln!("validation confusion (rows: true class, columns: predicted) of epoch {}:", last.epoch);

@@ -21,6 +21,14 @@ pub const EVENTS: &str = "events";
 pub const BALANCE_RAW: &str = "dataset/balance/raw";
 pub const BALANCE_BALANCED: &str = "dataset/balance/balanced";
 
+pub const TRAIN_LOSS: &str = "train/loss";
+pub const TRAIN_ACCURACY: &str = "train/accuracy";
+pub const VALIDATION_LOSS: &str = "train/validation_loss";
+pub const VALIDATION_ACCURACY: &str = "train/validation_accuracy";
+/// Timelines of a training run.
+pub const EPOCH: &str = "epoch";
+pub const BATCH: &str = "batch";
+
 /// The wheel `i` (0 front left, 1 front right, 2 rear left, 3 rear right).
 pub fn wheel(i: usize) -> String {
     format!("world/car/wheel/{i}")

@@ -20,12 +20,12 @@ fn ok(args: &[&str]) -> String {
 /// Per recording id: entity path → (archetypes logged there, rows logged on the `step` timeline,
 /// static rows). Plus the number of blueprint stores.
 #[derive(Default, Debug)]
-struct Rrd {
-    recordings: BTreeMap<String, BTreeMap<String, (BTreeSet<String>, usize, usize)>>,
+pub struct Rrd {
+    pub recordings: BTreeMap<String, BTreeMap<String, (BTreeSet<String>, usize, usize)>>,
     blueprints: usize,
 }
 
-fn read_rrd(path: &Path) -> Rrd {
+pub fn read_rrd(path: &Path) -> Rrd {
     let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
     let mut rrd = Rrd::default();
     let mut blueprint_ids = BTreeSet::new();
@@ -45,7 +45,7 @@ fn read_rrd(path: &Path) -> Rrd {
         }
         if chunk.is_static() {
             entry.2 += chunk.num_rows();
-        } else if chunk.timelines().keys().any(|t| t.as_str() == "step") {
+        } else if chunk.timelines().keys().any(|t| ["step", "batch", "epoch"].contains(&t.as_str())) {
             entry.1 += chunk.num_rows();
         }
     }

@@ -88,3 +88,27 @@ fn broken_or_mismatched_checkpoints_are_refused_with_reasons() {
     assert!(err(&plain, None).contains("pitlane train"), "{}", err(&plain, None));
     assert!(err(&dir.join("missing.safetensors"), None).contains("missing.safetensors"));
 }
+
+#[test]
+fn pitlane_train_writes_a_checkpoint_and_curves_to_rerun() {
+    let dir = crate::dataset::scratch("train-cli");
+    let data = crate::pipeline::dataset();
+    let (ckpt, rrd) = (dir.join("m.safetensors"), dir.join("train.rrd"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pitlane"))
+        .args(["train", "--data", data.to_str().unwrap(), "--arch", "mynet", "--input", "gray", "--epochs", "2", "--batch", "64", "--lr", "1e-3", "--augment", "1", "--validation", "0.25"])
+        .args(["--out", ckpt.to_str().unwrap(), "--rerun", &format!("save={}", rrd.display())])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("epoch 2: train loss") && err.contains("validation confusion"), "{err}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("validation accuracy"));
+    let (_, _, meta) = checkpoint::load(&ckpt, None).unwrap();
+    assert_eq!(meta.spec, SPEC);
+    let rrd = crate::telemetry::read_rrd(&rrd);
+    let run = &rrd.recordings["train/m"];
+    let batches = 2 * 300usize.div_ceil(64); // 3 training episodes × 100 frames, before the Accelerate drop
+    assert!(run["train/loss"].1 <= batches && run["train/loss"].1 >= 2, "{run:?}");
+    assert_eq!(run["train/validation_accuracy"].1, 2, "one point per epoch");
+    assert!(run["dataset/balance/balanced"].0.contains("BarChart"));
+}
