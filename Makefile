@@ -13,9 +13,10 @@ deps:
 	if [ -n "$$missing" ]; then echo "installing:$$missing"; apt-get update -qq && apt-get install -y -qq $$missing; fi
 
 # Three episodes of the scripted expert, recorded as a LeRobot v3.0 dataset and a Rerun file.
+# The dev profile is optimised (see Cargo.toml) and shares its build with `make test`.
 run: deps
-	cargo run --release -- record --driver expert --episodes 3 --seed 0 --out recordings/demo --rerun save=recordings/demo.rrd
-	cargo run --release -q -- dataset info recordings/demo
+	cargo run -q -- record --driver expert --episodes 3 --seed 0 --out recordings/demo --rerun save=recordings/demo.rrd
+	cargo run -q -- dataset info recordings/demo
 
 # The simulator's proof of fidelity: every seed and script of a Gymnasium reference file.
 parity: deps
