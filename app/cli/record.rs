@@ -163,8 +163,7 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     let streams = crate::telemetry::Streams::open(&o.rerun)?;
     let telemetry = (!streams.is_empty()).then(|| -> anyhow::Result<Telemetry> {
         let name = o.out.file_name().map_or_else(|| "recording".to_string(), |n| n.to_string_lossy().into_owned());
-        let erase_at_end = (o.erase_last * f64::from(crate::data::lerobot::FPS)).round() as u32;
-        Ok(Telemetry::new(streams, &name, dataset.episodes.len() as u64, dataset.class_histogram()?, erase_at_end))
+        Ok(Telemetry::new(streams, &name, dataset.episodes.len() as u64, dataset.class_histogram()?, crate::drive::session::frames_in(o.erase_last)))
     });
     let telemetry = telemetry.transpose()?;
     let recorder = Recorder::new(dataset, o.driver.name(), o.erase_last)?;

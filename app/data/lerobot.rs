@@ -632,14 +632,10 @@ fn read_columns(path: &Path, names: &[&str]) -> Result<HashMap<String, ArrayRef>
     };
     for (i, field) in first.schema().fields().iter().enumerate() {
         let parts: Vec<&dyn Array> = batches.iter().map(|b| b.column(i).as_ref()).collect();
-        let joined = arrow_select_concat(&parts).map_err(|source| DatasetError::Arrow { path: path.to_path_buf(), source })?;
+        let joined = arrow_select::concat::concat(&parts).map_err(|source| DatasetError::Arrow { path: path.to_path_buf(), source })?;
         out.insert(field.name().clone(), joined);
     }
     Ok(out)
-}
-
-fn arrow_select_concat(parts: &[&dyn Array]) -> std::result::Result<ArrayRef, arrow_schema::ArrowError> {
-    arrow_select::concat::concat(parts)
 }
 
 fn int64_column<'a>(columns: &'a HashMap<String, ArrayRef>, name: &str, path: &Path) -> Result<&'a [i64]> {

@@ -220,7 +220,7 @@ pub struct Plan {
 }
 
 /// Shuffles `v` in place with the env's PCG64 (Fisher–Yates).
-fn shuffle<T>(v: &mut [T], rng: &mut Pcg64) {
+pub fn shuffle<T>(v: &mut [T], rng: &mut Pcg64) {
     for i in (1..v.len()).rev() {
         let j = rng.integers(i as u32 + 1) as usize;
         v.swap(i, j);

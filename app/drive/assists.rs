@@ -6,24 +6,13 @@
 use serde::{Deserialize, Serialize};
 
 /// All assists; `Default` is what a person gets without a config file.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AssistSettings {
     pub brake_boost: BrakeBoost,
     pub gas_cut: GasCut,
     pub steering: SteeringRate,
     pub throttle: ThrottleRate,
-}
-
-impl Default for AssistSettings {
-    fn default() -> Self {
-        AssistSettings {
-            brake_boost: BrakeBoost::default(),
-            gas_cut: GasCut::default(),
-            steering: SteeringRate::default(),
-            throttle: ThrottleRate::default(),
-        }
-    }
 }
 
 /// Brake strength is multiplied by `gain` (clamped to 1). At 0.9 and above CarRacing locks the

@@ -41,7 +41,7 @@ impl Recorder {
                 dataset.root.display()
             );
         }
-        let erase_at_end = (erase_last_seconds.max(0.0) * f64::from(lerobot::FPS)).round() as u32;
+        let erase_at_end = super::session::frames_in(erase_last_seconds);
         Ok(Recorder { dataset, driver: driver.to_string(), erase_at_end, open: None, saved: Vec::new() })
     }
 }

@@ -10,6 +10,11 @@ use crate::sim::consts::DT;
 use crate::sim::env::{Action, Env, Step, World};
 use std::time::{Duration, Instant};
 
+/// Frames that `seconds` of driving make at the env's 50 Hz.
+pub fn frames_in(seconds: f64) -> u32 {
+    (seconds.max(0.0) / DT).round() as u32
+}
+
 /// What a sink learns when an episode starts.
 #[derive(Clone, Debug)]
 pub struct EpisodeStart {
@@ -169,16 +174,8 @@ impl Session {
                 self.next_seed += 1;
                 seed
             }
-            Seeds::Random => {
-                use std::hash::{BuildHasher, Hasher};
-                // RandomState is keyed randomly per process; the clock varies it per call.
-                let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-                let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-                h.write_u128(now ^ u128::from(self.next_seed));
-                self.next_seed += 1;
-                // numpy seeds are non-negative 32-bit or larger; keep them short to type.
-                h.finish() % 1_000_000_000
-            }
+            // Kept short to type when replaying an episode.
+            Seeds::Random => crate::sim::env::entropy_seed() % 1_000_000_000,
         }
     }
 
@@ -303,7 +300,7 @@ impl Session {
 
     /// Tells the sinks to drop the last `seconds` of the open episode.
     pub fn erase_last(&mut self, seconds: f64) -> anyhow::Result<()> {
-        let frames = (seconds.max(0.0) / DT).round() as u32;
+        let frames = frames_in(seconds);
         for sink in &mut self.sinks {
             sink.erase_last(frames)?;
         }

@@ -101,12 +101,59 @@ impl MyNet {
     }
 }
 
-pub struct AlexNet {
-    convs: Vec<Conv2d>,
+/// Where the dropout of a fully connected head sits: torchvision's AlexNet drops before each
+/// hidden layer, VGG after it.
+#[derive(Clone, Copy)]
+enum DropoutAt {
+    Before,
+    After,
+}
+
+/// AlexNet's and VGG16's head: sensors joined, two 4096-unit layers with dropout, 7 logits.
+struct Head {
     sensors: Option<SensorBranch>,
     fc1: Linear,
     fc2: Linear,
     out: Linear,
+    dropout_at: DropoutAt,
+}
+
+impl Head {
+    fn new(flat: usize, with_sensors: bool, dropout_at: DropoutAt, vb: VarBuilder) -> Result<Head> {
+        let joined = flat + if with_sensors { SENSOR_FEATURES } else { 0 };
+        Ok(Head {
+            sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
+            fc1: linear(joined, HEAD, vb.pp("fc1"))?,
+            fc2: linear(HEAD, HEAD, vb.pp("fc2"))?,
+            out: linear(HEAD, CLASSES, vb.pp("out"))?,
+            dropout_at,
+        })
+    }
+
+    fn forward(&self, features: Tensor, sensors: Option<&Tensor>, train: bool) -> Result<Tensor> {
+        let mut x = join(&self.sensors, features, sensors)?;
+        let drop = Dropout::new(HEAD_DROPOUT);
+        for fc in [&self.fc1, &self.fc2] {
+            x = match self.dropout_at {
+                DropoutAt::Before => fc.forward(&drop.forward(&x, train)?)?.relu()?,
+                DropoutAt::After => drop.forward(&fc.forward(&x)?.relu()?, train)?,
+            };
+        }
+        self.out.forward(&x)
+    }
+}
+
+/// Image features joined by the sensor branch, if the net has one.
+fn join(branch: &Option<SensorBranch>, features: Tensor, sensors: Option<&Tensor>) -> Result<Tensor> {
+    match branch {
+        Some(b) => b.join(features, sensors),
+        None => Ok(features),
+    }
+}
+
+pub struct AlexNet {
+    convs: Vec<Conv2d>,
+    head: Head,
 }
 
 impl AlexNet {
@@ -119,15 +166,7 @@ impl AlexNet {
             conv(384, 256, 3, 1, 1, vb.pp("conv4"))?,
             conv(256, 256, 3, 1, 1, vb.pp("conv5"))?,
         ];
-        let flat = 256 * 2 * 2;
-        let joined = flat + if with_sensors { SENSOR_FEATURES } else { 0 };
-        Ok(AlexNet {
-            convs,
-            sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
-            fc1: linear(joined, HEAD, vb.pp("fc1"))?,
-            fc2: linear(HEAD, HEAD, vb.pp("fc2"))?,
-            out: linear(HEAD, CLASSES, vb.pp("out"))?,
-        })
+        Ok(AlexNet { convs, head: Head::new(256 * 2 * 2, with_sensors, DropoutAt::Before, vb)? })
     }
 }
 
@@ -136,10 +175,7 @@ const VGG16: [usize; 18] = [64, 64, 0, 128, 128, 0, 256, 256, 256, 0, 512, 512, 
 
 pub struct Vgg16 {
     convs: Vec<Option<Conv2d>>,
-    sensors: Option<SensorBranch>,
-    fc1: Linear,
-    fc2: Linear,
-    out: Linear,
+    head: Head,
 }
 
 impl Vgg16 {
@@ -154,15 +190,7 @@ impl Vgg16 {
                 cin = width;
             }
         }
-        let flat = 512 * 3 * 3;
-        let joined = flat + if with_sensors { SENSOR_FEATURES } else { 0 };
-        Ok(Vgg16 {
-            convs,
-            sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
-            fc1: linear(joined, HEAD, vb.pp("fc1"))?,
-            fc2: linear(HEAD, HEAD, vb.pp("fc2"))?,
-            out: linear(HEAD, CLASSES, vb.pp("out"))?,
-        })
+        Ok(Vgg16 { convs, head: Head::new(512 * 3 * 3, with_sensors, DropoutAt::After, vb)? })
     }
 }
 
@@ -188,19 +216,13 @@ impl Net {
 
     /// Class logits `(N, 7)`; `train` switches dropout on.
     pub fn forward(&self, images: &Tensor, sensors: Option<&Tensor>, train: bool) -> Result<Tensor> {
-        let head = |features: Tensor, branch: &Option<SensorBranch>| -> Result<Tensor> {
-            match branch {
-                Some(b) => b.join(features, sensors),
-                None => Ok(features),
-            }
-        };
         match self {
             Net::MyNet(n) => {
                 let x = n.conv1.forward(images)?.relu()?;
                 let x = n.dropout.forward(&x, train)?;
                 let x = n.conv2.forward(&x)?.relu()?;
                 let x = n.dropout.forward(&x, train)?;
-                let x = head(x.flatten_from(1)?, &n.sensors)?;
+                let x = join(&n.sensors, x.flatten_from(1)?, sensors)?;
                 n.out.forward(&n.dense.forward(&x)?)
             }
             Net::AlexNet(n) => {
@@ -211,12 +233,7 @@ impl Net {
                         x = x.max_pool2d_with_stride(3, 2)?;
                     }
                 }
-                let x = head(x.flatten_from(1)?, &n.sensors)?;
-                // torchvision's AlexNet: dropout before each of the two hidden layers.
-                let drop = Dropout::new(HEAD_DROPOUT);
-                let x = n.fc1.forward(&drop.forward(&x, train)?)?.relu()?;
-                let x = n.fc2.forward(&drop.forward(&x, train)?)?.relu()?;
-                n.out.forward(&x)
+                n.head.forward(x.flatten_from(1)?, sensors, train)
             }
             Net::Vgg16(n) => {
                 let mut x = images.clone();
@@ -226,11 +243,7 @@ impl Net {
                         None => x.max_pool2d(2)?,
                     };
                 }
-                let x = head(x.flatten_from(1)?, &n.sensors)?;
-                let drop = Dropout::new(HEAD_DROPOUT);
-                let x = drop.forward(&n.fc1.forward(&x)?.relu()?, train)?;
-                let x = drop.forward(&n.fc2.forward(&x)?.relu()?, train)?;
-                n.out.forward(&x)
+                n.head.forward(x.flatten_from(1)?, sensors, train)
             }
         }
     }

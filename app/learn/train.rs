@@ -73,12 +73,6 @@ pub fn batch(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, device: 
     ))
 }
 
-fn shuffle(v: &mut [Sample], rng: &mut Pcg64) {
-    for i in (1..v.len()).rev() {
-        v.swap(i, rng.integers(i as u32 + 1) as usize);
-    }
-}
-
 /// Loss, accuracy and confusion of `net` on `samples` (no dropout).
 pub fn evaluate(net: &Net, spec: NetSpec, loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, batch_size: usize) -> candle_core::Result<(f64, f64, [[u64; CLASSES]; CLASSES])> {
     let mut confusion = [[0u64; CLASSES]; CLASSES];
@@ -120,7 +114,7 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
     let mut best: Option<f64> = None;
     let mut reports = Vec::new();
     for epoch in 1..=t.epochs {
-        shuffle(&mut order, &mut rng);
+        pipeline::shuffle(&mut order, &mut rng);
         let started = Instant::now();
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
         let total = order.len().div_ceil(t.batch);

@@ -344,7 +344,8 @@ pub fn transform(poly: &[[f64; 2]], x: f64, y: f64, angle: f64) -> Vec<[f64; 2]>
     poly.iter().map(|&[px, py]| [c * px - s * py + x, s * px + c * py + y]).collect()
 }
 
-fn entropy_seed() -> u64 {
+/// A seed from the clock and a randomly keyed hash (for runs that ask for no seed).
+pub fn entropy_seed() -> u64 {
     use std::hash::{BuildHasher, Hasher};
     let mut h = std::collections::hash_map::RandomState::new().build_hasher();
     h.write_u128(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos()));

@@ -47,28 +47,24 @@ impl std::str::FromStr for RerunTarget {
     }
 }
 
-/// A sink shared by the recordings of a run. Flushing a live connection is not waited for
-/// (a gone viewer must not stall the end of an episode); files are flushed for real.
-struct Shared<S: LogSink> {
-    sink: Arc<S>,
-    wait_on_flush: bool,
-}
+/// A sink shared by the recordings of a run (one file, one viewer queue).
+struct Shared<S: LogSink>(Arc<S>);
 
 impl<S: LogSink> LogSink for Shared<S> {
     fn send(&self, msg: re_sdk::log::LogMsg) {
-        self.sink.send(msg);
+        self.0.send(msg);
     }
 
     fn flush_blocking(&self, timeout: Duration) -> Result<(), SinkFlushError> {
-        if self.wait_on_flush { self.sink.flush_blocking(timeout) } else { Ok(()) }
+        self.0.flush_blocking(timeout)
     }
 
     fn default_batcher_config(&self) -> re_sdk::log::ChunkBatcherConfig {
-        self.sink.default_batcher_config()
+        self.0.default_batcher_config()
     }
 
     fn defers_finalization_to_shutdown(&self) -> bool {
-        self.sink.defers_finalization_to_shutdown()
+        self.0.defers_finalization_to_shutdown()
     }
 }
 
@@ -177,10 +173,10 @@ impl Streams {
     pub fn recording(&self, recording_id: &str, name: &str) -> anyhow::Result<RecordingStream> {
         let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
         if let Some((file, _)) = &self.file {
-            sinks.push(Box::new(Shared { sink: file.clone(), wait_on_flush: true }));
+            sinks.push(Box::new(Shared(file.clone())));
         }
         if let Some(live) = &self.live {
-            sinks.push(Box::new(Shared { sink: live.forwarder.clone(), wait_on_flush: false }));
+            sinks.push(Box::new(Shared(live.forwarder.clone())));
         }
         let rec = RecordingStreamBuilder::new(APPLICATION_ID)
             .recording_id(recording_id)

@@ -105,6 +105,15 @@ pub fn log_car(rec: &RecordingStream, world: &World) -> Result {
     Ok(())
 }
 
+/// Frames between two updates of the trail (the whole path is re-sent each time).
+pub const TRAIL_EVERY: u32 = 10;
+
+/// Where the car is, as a point of the trail.
+pub fn trail_point(world: &World) -> [f32; 2] {
+    let hull = world.car.hull_pose();
+    flip([hull.x, hull.y])
+}
+
 /// The path driven so far.
 pub fn log_trail(rec: &RecordingStream, trail: &[[f32; 2]]) -> Result {
     rec.log(paths::WORLD_TRAIL, &LineStrips2D::new([trail.to_vec()]).with_colors([[0, 120, 255]]).with_radii([0.4]).with_draw_order(5.0))?;

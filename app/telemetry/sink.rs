@@ -7,9 +7,6 @@ use crate::data::stats;
 use crate::drive::session::{Ending, EpisodeEnd, EpisodeStart, Frame, Sink};
 use re_sdk::RecordingStream;
 
-/// Frames between two updates of the trail (the whole path is re-sent each time).
-const TRAIL_EVERY: u32 = 10;
-
 pub struct Telemetry {
     streams: Streams,
     /// Recording ids are `NAME/episode_K`.
@@ -82,9 +79,8 @@ impl Sink for Telemetry {
         self.total += frame.reward;
         scene::log_values(rec, Picture::Rgb(frame.obs), &frame.sensors, &frame.action, frame.class, frame.reward, self.total)?;
         scene::log_car(rec, frame.world)?;
-        let hull = frame.world.car.hull_pose();
-        self.trail.push([hull.x as f32, -hull.y as f32]);
-        if frame.index % TRAIL_EVERY == 0 || frame.done {
+        self.trail.push(scene::trail_point(frame.world));
+        if frame.index % scene::TRAIL_EVERY == 0 || frame.done {
             scene::log_trail(rec, &self.trail)?;
         }
         let off = frame.world.car.wheels.iter().all(|w| w.tiles.is_empty());

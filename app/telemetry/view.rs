@@ -63,9 +63,8 @@ pub fn view(dataset: &Dataset, episode: Option<i64>, streams: &Streams) -> anyho
                     diverged = true;
                 } else if let Some(world) = sim.world() {
                     scene::log_car(&rec, world)?;
-                    let hull = world.car.hull_pose();
-                    trail.push([hull.x as f32, -hull.y as f32]);
-                    if i % 10 == 0 || i + 1 == frames.len() {
+                    trail.push(scene::trail_point(world));
+                    if i as u32 % scene::TRAIL_EVERY == 0 || i + 1 == frames.len() {
                         scene::log_trail(&rec, &trail)?;
                     }
                     replayed += 1;

@@ -1,8 +1,4 @@
-use std::process::Command;
-
-fn pitlane(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_pitlane")).args(args).output().expect("pitlane runs")
-}
+use crate::pitlane;
 
 fn stdout_json(args: &[&str]) -> serde_json::Value {
     let out = pitlane(args);

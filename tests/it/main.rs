@@ -18,6 +18,11 @@ mod train;
 
 use std::path::PathBuf;
 
+/// Runs the `pitlane` binary with `args`.
+pub fn pitlane(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_pitlane")).args(args).output().expect("pitlane runs")
+}
+
 /// `../shared/reference/NAME` relative to the project root.
 pub fn reference(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/reference").join(name)

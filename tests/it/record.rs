@@ -4,11 +4,8 @@ use crate::dataset::scratch;
 use pitlane::data::journal;
 use pitlane::data::lerobot::{self, Dataset};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn pitlane(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pitlane")).args(args).output().expect("pitlane runs")
-}
+use crate::pitlane;
+use std::process::Command;
 
 fn ok(args: &[&str]) -> String {
     let out = pitlane(args);

@@ -5,11 +5,8 @@ use pitlane::data::lerobot::Dataset;
 use re_sdk::log::{Chunk, LogMsg};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
+use crate::pitlane;
 use std::process::Command;
-
-fn pitlane(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_pitlane")).args(args).output().expect("pitlane runs")
-}
 
 fn ok(args: &[&str]) -> String {
     let out = pitlane(args);
