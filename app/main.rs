@@ -260,6 +260,7 @@ enum BenchCommand {
 }
 
 fn main() -> std::process::ExitCode {
+    pitlane::learn::keep_freed_memory();
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {

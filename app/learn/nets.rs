@@ -14,7 +14,9 @@
 //! branch joins before the head, as in MyNet.
 
 use candle_core::{D, Module, Result, Tensor};
-use candle_nn::{Conv2d, Conv2dConfig, Dropout, Linear, VarBuilder, conv2d, linear};
+use super::conv::{ConvRelu, ConvShape};
+use super::dropout::Dropout;
+use candle_nn::{Linear, VarBuilder, linear};
 use serde::{Deserialize, Serialize};
 
 pub const CLASSES: usize = 7;
@@ -57,8 +59,9 @@ pub struct NetSpec {
     pub sensors: bool,
 }
 
-fn conv(cin: usize, cout: usize, k: usize, stride: usize, padding: usize, vb: VarBuilder) -> Result<Conv2d> {
-    conv2d(cin, cout, k, Conv2dConfig { padding, stride, ..Conv2dConfig::default() }, vb)
+/// A convolution and its ReLU.
+fn conv(cin: usize, cout: usize, kernel: usize, stride: usize, padding: usize, vb: VarBuilder) -> Result<ConvRelu> {
+    ConvRelu::new(cin, cout, ConvShape { kernel, stride, padding }, vb)
 }
 
 /// The sensor branch shared by the three nets.
@@ -78,9 +81,10 @@ impl SensorBranch {
 }
 
 pub struct MyNet {
-    conv1: Conv2d,
-    conv2: Conv2d,
-    dropout: Dropout,
+    conv1: ConvRelu,
+    conv2: ConvRelu,
+    dropout1: Dropout,
+    dropout2: Dropout,
     sensors: Option<SensorBranch>,
     dense: Linear,
     out: Linear,
@@ -93,7 +97,8 @@ impl MyNet {
         Ok(MyNet {
             conv1: conv(input.channels(), 16, 5, 4, 0, vb.pp("conv1"))?,
             conv2: conv(16, 32, 3, 2, 0, vb.pp("conv2"))?,
-            dropout: Dropout::new(0.2),
+            dropout1: Dropout::new(0.2, 1),
+            dropout2: Dropout::new(0.2, 2),
             sensors: if with_sensors { Some(SensorBranch::new(vb.pp("sensors"))?) } else { None },
             dense: linear(joined, 128, vb.pp("dense"))?,
             out: linear(128, CLASSES, vb.pp("out"))?,
@@ -109,6 +114,9 @@ enum DropoutAt {
     After,
 }
 
+/// Dropout of AlexNet's and VGG's fully connected heads.
+const HEAD_DROPOUT: f32 = 0.5;
+
 /// AlexNet's and VGG16's head: sensors joined, two 4096-unit layers with dropout, 7 logits.
 struct Head {
     sensors: Option<SensorBranch>,
@@ -116,6 +124,7 @@ struct Head {
     fc2: Linear,
     out: Linear,
     dropout_at: DropoutAt,
+    dropout: [Dropout; 2],
 }
 
 impl Head {
@@ -127,13 +136,13 @@ impl Head {
             fc2: linear(HEAD, HEAD, vb.pp("fc2"))?,
             out: linear(HEAD, CLASSES, vb.pp("out"))?,
             dropout_at,
+            dropout: [Dropout::new(HEAD_DROPOUT, 1), Dropout::new(HEAD_DROPOUT, 2)],
         })
     }
 
     fn forward(&self, features: Tensor, sensors: Option<&Tensor>, train: bool) -> Result<Tensor> {
         let mut x = join(&self.sensors, features, sensors)?;
-        let drop = Dropout::new(HEAD_DROPOUT);
-        for fc in [&self.fc1, &self.fc2] {
+        for (fc, drop) in [&self.fc1, &self.fc2].into_iter().zip(&self.dropout) {
             x = match self.dropout_at {
                 DropoutAt::Before => fc.forward(&drop.forward(&x, train)?)?.relu()?,
                 DropoutAt::After => drop.forward(&fc.forward(&x)?.relu()?, train)?,
@@ -152,7 +161,7 @@ fn join(branch: &Option<SensorBranch>, features: Tensor, sensors: Option<&Tensor
 }
 
 pub struct AlexNet {
-    convs: Vec<Conv2d>,
+    convs: Vec<ConvRelu>,
     head: Head,
 }
 
@@ -174,7 +183,7 @@ impl AlexNet {
 const VGG16: [usize; 18] = [64, 64, 0, 128, 128, 0, 256, 256, 256, 0, 512, 512, 512, 0, 512, 512, 512, 0];
 
 pub struct Vgg16 {
-    convs: Vec<Option<Conv2d>>,
+    convs: Vec<Option<ConvRelu>>,
     head: Head,
 }
 
@@ -194,8 +203,6 @@ impl Vgg16 {
     }
 }
 
-/// Dropout of AlexNet's and VGG's fully connected heads.
-const HEAD_DROPOUT: f32 = 0.5;
 
 /// One of the three nets.
 pub enum Net {
@@ -218,17 +225,15 @@ impl Net {
     pub fn forward(&self, images: &Tensor, sensors: Option<&Tensor>, train: bool) -> Result<Tensor> {
         match self {
             Net::MyNet(n) => {
-                let x = n.conv1.forward(images)?.relu()?;
-                let x = n.dropout.forward(&x, train)?;
-                let x = n.conv2.forward(&x)?.relu()?;
-                let x = n.dropout.forward(&x, train)?;
+                let x = n.dropout1.forward(&n.conv1.forward(images)?, train)?;
+                let x = n.dropout2.forward(&n.conv2.forward(&x)?, train)?;
                 let x = join(&n.sensors, x.flatten_from(1)?, sensors)?;
                 n.out.forward(&n.dense.forward(&x)?)
             }
             Net::AlexNet(n) => {
                 let mut x = images.clone();
                 for (i, c) in n.convs.iter().enumerate() {
-                    x = c.forward(&x)?.relu()?;
+                    x = c.forward(&x)?;
                     if matches!(i, 0 | 1 | 4) {
                         x = x.max_pool2d_with_stride(3, 2)?;
                     }
@@ -239,7 +244,7 @@ impl Net {
                 let mut x = images.clone();
                 for c in &n.convs {
                     x = match c {
-                        Some(c) => c.forward(&x)?.relu()?,
+                        Some(c) => c.forward(&x)?,
                         None => x.max_pool2d(2)?,
                     };
                 }

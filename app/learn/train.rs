@@ -2,12 +2,13 @@
 //! per-class confusion matrix every epoch, and the best checkpoint kept. Progress goes through
 //! a callback (the CLI draws a progress bar; `learn` knows no terminal or Rerun).
 
+use super::adam::Adam;
 use super::checkpoint::{self, CheckpointMeta};
 use super::nets::{CLASSES, Net, NetSpec};
 use crate::data::pipeline::{self, Loaded, PipelineSettings, Plan, Sample};
 use crate::sim::rng::Pcg64;
 use candle_core::{DType, Device, Tensor};
-use candle_nn::{Optimizer, VarBuilder, VarMap};
+use candle_nn::{VarBuilder, VarMap};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -107,8 +108,7 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
             (net, vars)
         }
     };
-    let params = candle_nn::ParamsAdamW { lr: t.lr, weight_decay: 0.0, ..Default::default() };
-    let mut opt = candle_nn::AdamW::new(vars.all_vars(), params)?;
+    let mut opt = Adam::new(vars.all_vars(), t.lr);
     let mut rng = Pcg64::from_seed(t.seed);
     let mut order = plan.train.clone();
     let mut best: Option<f64> = None;
@@ -189,7 +189,7 @@ pub fn fingerprint(datasets: &[PathBuf]) -> anyhow::Result<String> {
 pub struct TrainBench {
     pub spec: NetSpec,
     pub batch: usize,
-    /// Forward + backward + Adam step, samples per second.
+    /// Forward + backward + Adam step: batch / median step time, samples per second.
     pub train_samples_per_second: f64,
     /// Median latency of one sample through the net (no dropout), milliseconds.
     pub inference_ms: f64,
@@ -201,23 +201,26 @@ pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usiz
     let device = Device::Cpu;
     let vars = VarMap::new();
     let net = Net::new(spec, VarBuilder::from_varmap(&vars, DType::F32, &device))?;
-    let mut opt = candle_nn::AdamW::new(vars.all_vars(), candle_nn::ParamsAdamW { lr: 1e-5, weight_decay: 0.0, ..Default::default() })?;
+    let mut opt = Adam::new(vars.all_vars(), 1e-5);
     let c = spec.input.channels();
     let images = Tensor::rand(0f32, 1f32, (batch_size, c, 96, 96), &device)?;
     let sensors = Tensor::rand(-1f32, 1f32, (batch_size, 7), &device)?;
     let labels = Tensor::from_vec((0..batch_size as u32).map(|i| i % CLASSES as u32).collect::<Vec<_>>(), batch_size, &device)?;
     let s = spec.sensors.then_some(&sensors);
-    let step = |opt: &mut candle_nn::AdamW| -> candle_core::Result<()> { opt.backward_step(&candle_nn::loss::cross_entropy(&net.forward(&images, s, true)?, &labels)?) };
+    let step = |opt: &mut Adam| -> candle_core::Result<()> { opt.backward_step(&candle_nn::loss::cross_entropy(&net.forward(&images, s, true)?, &labels)?) };
     for _ in 0..3 {
         step(&mut opt)?;
     }
+    // As the PyTorch anchor counts: batch / median step time.
     let started = Instant::now();
-    let mut steps = 0;
-    while started.elapsed().as_secs_f64() < seconds || steps < 3 {
+    let mut step_times = Vec::new();
+    while started.elapsed().as_secs_f64() < seconds || step_times.len() < 3 {
+        let t = Instant::now();
         step(&mut opt)?;
-        steps += 1;
+        step_times.push(t.elapsed().as_secs_f64());
     }
-    let train_samples_per_second = (steps * batch_size) as f64 / started.elapsed().as_secs_f64();
+    step_times.sort_by(f64::total_cmp);
+    let train_samples_per_second = batch_size as f64 / step_times[step_times.len() / 2];
 
     let one = images.narrow(0, 0, 1)?;
     let one_s = sensors.narrow(0, 0, 1)?;

@@ -1,7 +1,11 @@
 //! The paper's nets: shapes, the sensor switch, and learning on a tiny batch.
 
 use candle_core::{DType, Device, Tensor};
+use candle_core::{Module, Var};
 use candle_nn::{Optimizer, VarBuilder, VarMap};
+use pitlane::learn::adam::Adam;
+use pitlane::learn::conv::{ConvRelu, ConvShape};
+use pitlane::learn::dropout::Dropout;
 use pitlane::learn::nets::{Arch, InputMode, Net, NetSpec};
 
 fn net(spec: NetSpec) -> (Net, VarMap) {
@@ -53,7 +57,7 @@ fn mynet_overfits_a_small_batch() {
     let images = Tensor::rand(0f32, 1f32, (16, 1, 96, 96), &dev).unwrap();
     let sensors = Tensor::rand(-1f32, 1f32, (16, 7), &dev).unwrap();
     let labels = Tensor::new(&[0u32, 1, 2, 3, 4, 5, 6, 0, 1, 2, 3, 4, 5, 6, 5, 5], &dev).unwrap();
-    let mut opt = candle_nn::AdamW::new(vars.all_vars(), candle_nn::ParamsAdamW { lr: 1e-3, weight_decay: 0.0, ..Default::default() }).unwrap();
+    let mut opt = Adam::new(vars.all_vars(), 1e-3);
     let loss = |train: bool| candle_nn::loss::cross_entropy(&n.forward(&images, Some(&sensors), train).unwrap(), &labels).unwrap();
     let first = loss(false).to_scalar::<f32>().unwrap();
     for _ in 0..60 {
@@ -63,4 +67,96 @@ fn mynet_overfits_a_small_batch() {
     assert!(last < first * 0.2, "loss {first} → {last}");
     let predicted = n.forward(&images, Some(&sensors), false).unwrap().argmax(1).unwrap().to_vec1::<u32>().unwrap();
     assert_eq!(predicted, labels.to_vec1::<u32>().unwrap(), "the batch is learnt by heart");
+}
+
+fn max_diff(a: &Tensor, b: &Tensor) -> f32 {
+    assert_eq!(a.dims(), b.dims());
+    (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
+}
+
+#[test]
+fn the_im2col_convolution_matches_candles_conv2d_forward_and_backward() {
+    let dev = Device::Cpu;
+    // Odd sizes, strides and padding. In the unpadded cases the stride leaves the last rows or
+    // columns uncovered, as 96x96 does for MyNet's first layer (5x5, stride 4): candle's backward
+    // cannot size that input gradient, so it runs on the covered part, and ours must give the
+    // uncovered pixels a zero gradient.
+    for (cin, cout, h, w, shape) in [
+        (3, 4, 13, 11, ConvShape { kernel: 3, stride: 2, padding: 1 }),
+        (2, 5, 17, 19, ConvShape { kernel: 5, stride: 4, padding: 0 }),
+        (3, 2, 9, 9, ConvShape { kernel: 3, stride: 1, padding: 1 }),
+        (1, 3, 12, 9, ConvShape { kernel: 4, stride: 3, padding: 2 }),
+        (3, 16, 96, 96, ConvShape { kernel: 5, stride: 4, padding: 0 }),
+    ] {
+        let vars = VarMap::new();
+        let layer = ConvRelu::new(cin, cout, shape, VarBuilder::from_varmap(&vars, DType::F32, &dev)).unwrap();
+        let input = Var::from_tensor(&Tensor::randn(0f32, 1f32, (3, cin, h, w), &dev).unwrap()).unwrap();
+        let covered = |size: usize| if shape.padding == 0 { (size - shape.kernel) / shape.stride * shape.stride + shape.kernel } else { size };
+        let (hc, wc) = (covered(h), covered(w));
+        let cropped = Var::from_tensor(&input.narrow(2, 0, hc).unwrap().narrow(3, 0, wc).unwrap()).unwrap();
+
+        let ours = layer.forward(&input).unwrap();
+        let theirs = cropped.conv2d(layer.weight(), shape.padding, shape.stride, 1, 1).unwrap().broadcast_add(&layer.bias().reshape((1, cout, 1, 1)).unwrap()).unwrap().relu().unwrap();
+        assert!(max_diff(&ours, &theirs) < 1e-4, "forward {shape:?}");
+
+        let r = Tensor::randn(0f32, 1f32, ours.dims(), &dev).unwrap();
+        let g_ours = (&ours * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let g_theirs = (&theirs * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        for (what, t) in [("kernel", layer.weight()), ("bias", layer.bias())] {
+            let (a, b) = (g_ours.get(t).unwrap(), g_theirs.get(t).unwrap());
+            assert!(max_diff(a, b) < 1e-3, "{what} gradient {shape:?}: {}", max_diff(a, b));
+        }
+        let g_input = g_ours.get(&input).unwrap();
+        let inside = g_input.narrow(2, 0, hc).unwrap().narrow(3, 0, wc).unwrap();
+        assert!(max_diff(&inside, g_theirs.get(&cropped).unwrap()) < 1e-3, "input gradient {shape:?}");
+        let zero = |t: Tensor| t.abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap() == 0.0;
+        assert!(hc == h || zero(g_input.narrow(2, hc, h - hc).unwrap()), "uncovered rows have no gradient {shape:?}");
+        assert!(wc == w || zero(g_input.narrow(3, wc, w - wc).unwrap()), "uncovered columns have no gradient {shape:?}");
+    }
+}
+
+#[test]
+fn the_first_convolution_skips_the_gradient_of_its_data() {
+    let dev = Device::Cpu;
+    let vars = VarMap::new();
+    let layer = ConvRelu::new(3, 4, ConvShape { kernel: 5, stride: 4, padding: 0 }, VarBuilder::from_varmap(&vars, DType::F32, &dev)).unwrap();
+    let images = Tensor::rand(0f32, 1f32, (2, 3, 96, 96), &dev).unwrap();
+    let grads = layer.forward(&images).unwrap().sum_all().unwrap().backward().unwrap();
+    assert!(grads.get(&images).is_none(), "no gradient for the data");
+    assert!(grads.get(layer.weight()).is_some() && grads.get(layer.bias()).is_some());
+}
+
+#[test]
+fn dropout_drops_its_share_scales_the_rest_and_masks_the_gradient_alike() {
+    let dev = Device::Cpu;
+    let drop = Dropout::new(0.2, 7);
+    let x = Var::from_tensor(&Tensor::ones((64, 16, 23, 23), DType::F32, &dev).unwrap()).unwrap();
+    let y = drop.forward(&x, true).unwrap();
+    let values = y.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let dropped = values.iter().filter(|v| **v == 0.0).count() as f64 / values.len() as f64;
+    assert!((dropped - 0.2).abs() < 0.005, "dropped {dropped}");
+    assert!(values.iter().all(|v| *v == 0.0 || (*v - 1.25).abs() < 1e-6), "kept values scaled by 1/(1-p)");
+    // d(sum y)/dx is the mask itself: the same elements, the same scale.
+    let grad = y.sum_all().unwrap().backward().unwrap().get(&x).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_eq!(grad, values);
+    // A second call draws a different mask; evaluation is the identity.
+    assert_ne!(drop.forward(&x, true).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap(), values);
+    assert_eq!(max_diff(&drop.forward(&x, false).unwrap(), &x), 0.0);
+}
+
+#[test]
+fn adam_takes_the_same_steps_as_candles_adamw_without_decay() {
+    let dev = Device::Cpu;
+    let start = Tensor::randn(0f32, 1f32, (5, 3), &dev).unwrap();
+    let target = Tensor::randn(0f32, 1f32, (5, 3), &dev).unwrap();
+    let (a, b) = (Var::from_tensor(&start).unwrap(), Var::from_tensor(&start).unwrap());
+    let mut ours = Adam::new(vec![a.clone()], 0.05);
+    let mut theirs = candle_nn::AdamW::new(vec![b.clone()], candle_nn::ParamsAdamW { lr: 0.05, weight_decay: 0.0, ..Default::default() }).unwrap();
+    let loss = |v: &Var| (v.as_tensor() - &target).unwrap().sqr().unwrap().sum_all().unwrap();
+    for _ in 0..20 {
+        ours.backward_step(&loss(&a)).unwrap();
+        theirs.backward_step(&loss(&b)).unwrap();
+    }
+    assert!(max_diff(a.as_tensor(), b.as_tensor()) < 1e-5);
+    assert!(loss(&a).to_scalar::<f32>().unwrap() < 0.5 * start.sub(&target).unwrap().sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap());
 }

@@ -1,0 +1,367 @@
+//! 2-D convolution as im2col + one matrix product per image, forward and backward, as a candle
+//! custom op.
+//!
+//! Why not candle's `conv2d`: on the CPU its backward pass goes through a naive transposed
+//! convolution for the input gradient, and computes that gradient even for the first layer,
+//! whose input is data. That dominated MyNet's training step (DEPENDENCIES.md: 127–165 ms of a
+//! 190 ms step). Here the kernel gradient and the input gradient are each one `gemm` per image
+//! (the images of a batch in parallel on rayon), and the input gradient is skipped when the input
+//! does not track gradients. The weights are candle's (`(out, in, k, k)`, same names and
+//! initialisation as `candle_nn::conv2d`), so checkpoints do not depend on which path ran.
+
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, CustomOp3, Layout, Module, Result, Shape, Tensor, bail};
+use candle_nn::VarBuilder;
+use rayon::prelude::*;
+use std::sync::{Arc, Mutex};
+
+/// A square-kernel convolution: kernel size, stride and zero padding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvShape {
+    pub kernel: usize,
+    pub stride: usize,
+    pub padding: usize,
+}
+
+/// The sizes of one convolution applied to one input.
+#[derive(Clone, Copy, Debug)]
+struct Geometry {
+    batch: usize,
+    cin: usize,
+    h: usize,
+    w: usize,
+    cout: usize,
+    k: usize,
+    stride: usize,
+    pad: usize,
+    ho: usize,
+    wo: usize,
+}
+
+impl Geometry {
+    fn new(input: &[usize], weight: &[usize], s: ConvShape) -> Result<Geometry> {
+        let (&[batch, cin, h, w], &[cout, wcin, k1, k2]) = (input, weight) else {
+            bail!("conv: expected a (N, C, H, W) input and a (O, C, k, k) kernel, got {input:?} and {weight:?}");
+        };
+        if wcin != cin || k1 != s.kernel || k2 != s.kernel {
+            bail!("conv: kernel {weight:?} does not fit input {input:?} with kernel size {}", s.kernel);
+        }
+        if h + 2 * s.padding < s.kernel || w + 2 * s.padding < s.kernel || s.stride == 0 {
+            bail!("conv: input {input:?} is smaller than the {}x{} kernel", s.kernel, s.kernel);
+        }
+        let ho = (h + 2 * s.padding - s.kernel) / s.stride + 1;
+        let wo = (w + 2 * s.padding - s.kernel) / s.stride + 1;
+        Ok(Geometry { batch, cin, h, w, cout, k: s.kernel, stride: s.stride, pad: s.padding, ho, wo })
+    }
+
+    /// Rows of the column matrix: one per (input channel, kernel row, kernel column).
+    fn patch(&self) -> usize {
+        self.cin * self.k * self.k
+    }
+
+    /// Output positions per image.
+    fn positions(&self) -> usize {
+        self.ho * self.wo
+    }
+
+    fn image(&self) -> usize {
+        self.cin * self.h * self.w
+    }
+
+    /// The input coordinate under kernel tap `tap` of output position `out` along one axis, or
+    /// `None` in the padding.
+    fn source(&self, out: usize, tap: usize, size: usize) -> Option<usize> {
+        (out * self.stride + tap).checked_sub(self.pad).filter(|&i| i < size)
+    }
+
+    /// The output columns `lo..hi` whose kernel tap `kx` lands inside the image (not in the
+    /// padding), and the input column of `lo`.
+    fn inside(&self, kx: usize) -> (usize, usize, usize) {
+        let lo = self.pad.saturating_sub(kx).div_ceil(self.stride);
+        let hi = ((self.w + self.pad).saturating_sub(kx).div_ceil(self.stride)).min(self.wo);
+        (lo, hi.max(lo), (lo * self.stride + kx).saturating_sub(self.pad))
+    }
+
+    /// The column matrix of one image, `(C·k·k) × (Ho·Wo)` row-major:
+    /// `cols[(c, ky, kx), (oy, ox)] = image[c, oy*s + ky - p, ox*s + kx - p]` (0 in the padding).
+    /// Built by appending, so no pass is spent zeroing it first.
+    fn im2col(&self, image: &[f32]) -> Vec<f32> {
+        let s = self.stride;
+        let mut cols = Vec::with_capacity(self.patch() * self.positions());
+        let zeros = |cols: &mut Vec<f32>, n: usize| cols.extend(std::iter::repeat_n(0.0, n));
+        for c in 0..self.cin {
+            let plane = &image[c * self.h * self.w..(c + 1) * self.h * self.w];
+            for ky in 0..self.k {
+                for kx in 0..self.k {
+                    let (lo, hi, x0) = self.inside(kx);
+                    for oy in 0..self.ho {
+                        let Some(y) = self.source(oy, ky, self.h) else {
+                            zeros(&mut cols, self.wo);
+                            continue;
+                        };
+                        zeros(&mut cols, lo);
+                        if hi > lo {
+                            // Every s-th pixel of row y from x0.
+                            let src = &plane[y * self.w + x0..y * self.w + x0 + (hi - lo - 1) * s + 1];
+                            cols.extend((0..hi - lo).map(|i| src[i * s]));
+                        }
+                        zeros(&mut cols, self.wo - hi);
+                    }
+                }
+            }
+        }
+        cols
+    }
+
+    /// The adjoint of [`Geometry::im2col`]: adds each column entry back onto its pixel.
+    fn col2im(&self, cols: &[f32], image: &mut [f32]) {
+        let l = self.positions();
+        image.fill(0.0);
+        for c in 0..self.cin {
+            let plane = &mut image[c * self.h * self.w..(c + 1) * self.h * self.w];
+            for ky in 0..self.k {
+                for kx in 0..self.k {
+                    let row = &cols[((c * self.k + ky) * self.k + kx) * l..][..l];
+                    for oy in 0..self.ho {
+                        let Some(y) = self.source(oy, ky, self.h) else { continue };
+                        let line = &mut plane[y * self.w..(y + 1) * self.w];
+                        let (lo, hi, x0) = self.inside(kx);
+                        let part = &row[oy * self.wo + lo..oy * self.wo + hi];
+                        for (v, x) in part.iter().zip(line[x0..].iter_mut().step_by(self.stride)) {
+                            *x += v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A row-major or transposed view of a matrix in a slice: element (i, j) at `i*rs + j*cs`.
+#[derive(Clone, Copy)]
+struct Mat<'a> {
+    data: &'a [f32],
+    rs: usize,
+    cs: usize,
+}
+
+impl Mat<'_> {
+    /// The slice holds every element of a `rows × cols` view.
+    fn covers(&self, rows: usize, cols: usize) -> bool {
+        rows == 0 || cols == 0 || (rows - 1) * self.rs + (cols - 1) * self.cs < self.data.len()
+    }
+}
+
+/// `dst (m×n, row-major) = [dst +] lhs (m×k) · rhs (k×n)`, on this thread.
+fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: Mat<'_>, rhs: Mat<'_>) {
+    assert!(dst.len() >= m * n && lhs.covers(m, k) && rhs.covers(k, n), "conv: matmul operands out of bounds");
+    // SAFETY: the assert above checks that every element the product reads or writes lies in
+    // its slice; `dst` is borrowed mutably, so it aliases neither operand.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            lhs.data.as_ptr(),
+            lhs.cs as isize,
+            lhs.rs as isize,
+            rhs.data.as_ptr(),
+            rhs.cs as isize,
+            rhs.rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
+    let CpuStorage::F32(data) = s else { bail!("conv: {what} must be f32") };
+    match l.contiguous_offsets() {
+        Some((start, end)) => Ok(&data[start..end]),
+        None => bail!("conv: {what} must be contiguous"),
+    }
+}
+
+/// The convolution with its bias and the ReLU that follows it in every net:
+/// `relu((N, C, H, W) ⊛ (O, C, k, k) + (O)) → (N, O, Ho, Wo)`. The column matrices of the forward
+/// pass are kept for the kernel gradient of the backward pass.
+struct ConvReluOp {
+    shape: ConvShape,
+    cols: Mutex<Option<Arc<Vec<Vec<f32>>>>>,
+}
+
+fn poisoned<T>(_: T) -> candle_core::Error {
+    candle_core::Error::Msg("conv: a thread panicked while holding the column cache".into())
+}
+
+impl CustomOp3 for ConvReluOp {
+    fn name(&self) -> &'static str {
+        "pitlane-conv2d-relu"
+    }
+
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout, s3: &CpuStorage, l3: &Layout) -> Result<(CpuStorage, Shape)> {
+        let g = Geometry::new(l1.dims(), l2.dims(), self.shape)?;
+        let (input, weight, bias) = (contiguous(s1, l1, "input")?, contiguous(s2, l2, "kernel")?, contiguous(s3, l3, "bias")?);
+        if bias.len() != g.cout {
+            bail!("conv: {} biases for {} output channels", bias.len(), g.cout);
+        }
+        let (kk, l) = (g.patch(), g.positions());
+        let mut out = vec![0f32; g.batch * g.cout * l];
+        let each = |(image, out): (&[f32], &mut [f32])| {
+            let cols = g.im2col(image);
+            for (row, b) in out.chunks_mut(l).zip(bias) {
+                row.fill(*b);
+            }
+            matmul(g.cout, l, kk, out, true, Mat { data: weight, rs: kk, cs: 1 }, Mat { data: &cols, rs: l, cs: 1 });
+            out.iter_mut().for_each(|v| *v = v.max(0.0));
+            cols
+        };
+        let cols: Vec<Vec<f32>> = if g.batch == 1 {
+            // A single image (the autopilot's step): no thread hand-off.
+            vec![each((input, &mut out))]
+        } else {
+            input.par_chunks(g.image()).zip(out.par_chunks_mut(g.cout * l)).map(each).collect()
+        };
+        *self.cols.lock().map_err(poisoned)? = Some(Arc::new(cols));
+        Ok((CpuStorage::F32(out), Shape::from((g.batch, g.cout, g.ho, g.wo))))
+    }
+
+    fn bwd(&self, input: &Tensor, weight: &Tensor, _bias: &Tensor, out: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let geometry = Geometry::new(input.dims(), weight.dims(), self.shape)?;
+        let Some(cols) = self.cols.lock().map_err(poisoned)?.clone() else {
+            bail!("conv: backward pass without a forward pass");
+        };
+        // Through the ReLU: the gradient where the output was positive.
+        let grad = grad.contiguous()?.apply_op2_no_bwd(out, &ReluGrad)?;
+        let (kk, o) = (geometry.patch(), geometry.cout);
+        let both = grad.apply_op1_no_bwd(&KernelGrad { geometry, cols })?;
+        let kernel_grad = both.narrow(1, 0, kk)?.reshape(weight.dims())?;
+        let bias_grad = both.narrow(1, kk, 1)?.reshape(o)?;
+        // The first layer's input is data: nothing upstream wants its gradient.
+        let input_grad = if input.track_op() { Some(grad.apply_op2_no_bwd(weight, &InputGrad { shape: self.shape, input: input.dims().to_vec() })?) } else { None };
+        Ok((input_grad, Some(kernel_grad), Some(bias_grad)))
+    }
+}
+
+/// `grad ⊙ (out > 0)`.
+struct ReluGrad;
+
+impl CustomOp2 for ReluGrad {
+    fn name(&self) -> &'static str {
+        "pitlane-relu-grad"
+    }
+
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (grad, out) = (contiguous(s1, l1, "gradient")?, contiguous(s2, l2, "output")?);
+        if grad.len() != out.len() {
+            bail!("conv: gradient {:?} does not match output {:?}", l1.dims(), l2.dims());
+        }
+        let masked = grad.iter().zip(out).map(|(g, o)| if *o > 0.0 { *g } else { 0.0 }).collect();
+        Ok((CpuStorage::F32(masked), l1.shape().clone()))
+    }
+}
+
+/// `∂L/∂kernel` and `∂L/∂bias` from `∂L/∂(pre-activation)` and the forward pass's columns:
+/// `(O, CKK + 1)`, the kernel gradient Σ over images of `grad (O×L) · colsᵀ (L×CKK)`, then the
+/// bias gradient (the sum of each output channel's gradient) as the last column.
+struct KernelGrad {
+    geometry: Geometry,
+    cols: Arc<Vec<Vec<f32>>>,
+}
+
+impl CustomOp1 for KernelGrad {
+    fn name(&self) -> &'static str {
+        "pitlane-conv2d-kernel-grad"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (g, grad) = (self.geometry, contiguous(s, layout, "gradient")?);
+        let (kk, l) = (g.patch(), g.positions());
+        if grad.len() != g.batch * g.cout * l || self.cols.len() != g.batch {
+            bail!("conv: gradient {:?} does not match the forward pass", layout.dims());
+        }
+        let zero = || (vec![0f32; g.cout * kk], vec![0f32; g.cout]);
+        let (kernel, bias) = grad
+            .par_chunks(g.cout * l)
+            .zip(self.cols.par_iter())
+            .fold(zero, |(mut kernel, mut bias), (grad, cols)| {
+                matmul(g.cout, kk, l, &mut kernel, true, Mat { data: grad, rs: l, cs: 1 }, Mat { data: cols, rs: 1, cs: l });
+                for (b, row) in bias.iter_mut().zip(grad.chunks(l)) {
+                    *b += row.iter().sum::<f32>();
+                }
+                (kernel, bias)
+            })
+            .reduce(zero, |(mut k1, mut b1), (k2, b2)| {
+                k1.iter_mut().zip(k2).for_each(|(x, y)| *x += y);
+                b1.iter_mut().zip(b2).for_each(|(x, y)| *x += y);
+                (k1, b1)
+            });
+        let both: Vec<f32> = kernel.chunks(kk).zip(bias).flat_map(|(row, b)| row.iter().copied().chain([b])).collect();
+        Ok((CpuStorage::F32(both), Shape::from((g.cout, kk + 1))))
+    }
+}
+
+/// `∂L/∂input` from `∂L/∂out` and the kernel: col2im of `kernelᵀ (CKK×O) · grad (O×L)`.
+struct InputGrad {
+    shape: ConvShape,
+    input: Vec<usize>,
+}
+
+impl CustomOp2 for InputGrad {
+    fn name(&self) -> &'static str {
+        "pitlane-conv2d-input-grad"
+    }
+
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (grad, weight) = (contiguous(s1, l1, "gradient")?, contiguous(s2, l2, "kernel")?);
+        let g = Geometry::new(&self.input, l2.dims(), self.shape)?;
+        let (kk, l) = (g.patch(), g.positions());
+        let mut out = vec![0f32; g.batch * g.image()];
+        out.par_chunks_mut(g.image()).zip(grad.par_chunks(g.cout * l)).for_each_init(Vec::new, |cols, (image, grad)| {
+            cols.resize(kk * l, 0.0);
+            matmul(kk, l, g.cout, cols, false, Mat { data: weight, rs: 1, cs: kk }, Mat { data: grad, rs: l, cs: 1 });
+            g.col2im(cols, image);
+        });
+        Ok((CpuStorage::F32(out), Shape::from(self.input.as_slice())))
+    }
+}
+
+/// A convolution layer with bias, followed by a ReLU; its weights are stored as
+/// `candle_nn::Conv2d` stores them.
+pub struct ConvRelu {
+    weight: Tensor,
+    bias: Tensor,
+    shape: ConvShape,
+}
+
+impl ConvRelu {
+    /// Weights named `weight` and `bias` under `vb`, initialised as `candle_nn::conv2d` does.
+    pub fn new(cin: usize, cout: usize, shape: ConvShape, vb: VarBuilder) -> Result<ConvRelu> {
+        let weight = vb.get_with_hints((cout, cin, shape.kernel, shape.kernel), "weight", candle_nn::init::DEFAULT_KAIMING_NORMAL)?;
+        let bound = 1. / (cin as f64).sqrt();
+        let bias = vb.get_with_hints(cout, "bias", candle_nn::Init::Uniform { lo: -bound, up: bound })?;
+        Ok(ConvRelu { weight, bias, shape })
+    }
+
+    pub fn weight(&self) -> &Tensor {
+        &self.weight
+    }
+
+    pub fn bias(&self) -> &Tensor {
+        &self.bias
+    }
+}
+
+impl Module for ConvRelu {
+    /// `relu(conv(input) + bias)`, differentiable.
+    fn forward(&self, input: &Tensor) -> Result<Tensor> {
+        input.contiguous()?.apply_op3(&self.weight, &self.bias, ConvReluOp { shape: self.shape, cols: Mutex::new(None) })
+    }
+}

@@ -1,0 +1,84 @@
+//! Dropout as one pass over the activations, forward and backward.
+//!
+//! candle's `Dropout` draws a uniform tensor, compares, converts and multiplies: four passes and
+//! a full-size random tensor per call, 5 ms of MyNet's 27 ms forward pass. Here the keep decision
+//! of element `i` is a hash of (call key, `i`), so the backward pass recomputes the same mask
+//! instead of storing it, and both directions are a single multiply.
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor, bail};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Inverted dropout: zeroes each activation with probability `p` while training and scales the
+/// rest by `1 / (1 - p)`; the identity otherwise.
+pub struct Dropout {
+    p: f32,
+    /// Distinguishes the masks of successive calls (and of layers, through the seed).
+    calls: AtomicU64,
+}
+
+impl Dropout {
+    /// `seed` separates the masks of layers that are called in step.
+    pub fn new(p: f32, seed: u64) -> Dropout {
+        Dropout { p, calls: AtomicU64::new(seed.wrapping_mul(0xD1B5_4A32_D192_ED03)) }
+    }
+
+    pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        if !train || self.p <= 0.0 {
+            return Ok(x.clone());
+        }
+        if self.p >= 1.0 {
+            return x.zeros_like();
+        }
+        let key = self.calls.fetch_add(1, Ordering::Relaxed);
+        x.contiguous()?.apply_op1(Mask { p: self.p, key })
+    }
+}
+
+/// Multiplies by the mask of call `key`; its own derivative.
+struct Mask {
+    p: f32,
+    key: u64,
+}
+
+/// SplitMix64's output function: a well-mixed 64-bit hash of the element index and call key.
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Mask {
+    fn apply(&self, data: &[f32]) -> Vec<f32> {
+        // Keep when the top 24 bits of the hash, as a fraction, are at least p.
+        let threshold = (f64::from(self.p) * f64::from(1u32 << 24)) as u64;
+        let scale = 1.0 / (1.0 - self.p);
+        let base = mix(self.key);
+        let mut out = vec![0f32; data.len()];
+        const CHUNK: usize = 1 << 14;
+        out.par_chunks_mut(CHUNK).zip(data.par_chunks(CHUNK)).enumerate().for_each(|(c, (out, data))| {
+            for (i, (o, x)) in out.iter_mut().zip(data).enumerate() {
+                let index = (c * CHUNK + i) as u64;
+                let keep = mix(base ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15)) >> 40 >= threshold;
+                *o = if keep { x * scale } else { 0.0 };
+            }
+        });
+        out
+    }
+}
+
+impl CustomOp1 for Mask {
+    fn name(&self) -> &'static str {
+        "pitlane-dropout"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let CpuStorage::F32(data) = s else { bail!("dropout: activations must be f32") };
+        let Some((start, end)) = layout.contiguous_offsets() else { bail!("dropout: activations must be contiguous") };
+        Ok((CpuStorage::F32(self.apply(&data[start..end])), layout.shape().clone()))
+    }
+
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(grad.contiguous()?.apply_op1_no_bwd(&Mask { p: self.p, key: self.key })?))
+    }
+}
