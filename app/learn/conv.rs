@@ -81,38 +81,36 @@ impl Geometry {
         (lo, hi.max(lo), (lo * self.stride + kx).saturating_sub(self.pad))
     }
 
-    /// The column matrix of one image, `(C·k·k) × (Ho·Wo)` row-major:
-    /// `cols[(c, ky, kx), (oy, ox)] = image[c, oy*s + ky - p, ox*s + kx - p]` (0 in the padding).
-    /// Built by appending, so no pass is spent zeroing it first.
-    fn im2col(&self, image: &[f32]) -> Vec<f32> {
-        let s = self.stride;
-        let mut cols = Vec::with_capacity(self.patch() * self.positions());
-        let zeros = |cols: &mut Vec<f32>, n: usize| cols.extend(std::iter::repeat_n(0.0, n));
-        for c in 0..self.cin {
-            let plane = &image[c * self.h * self.w..(c + 1) * self.h * self.w];
-            for ky in 0..self.k {
-                for kx in 0..self.k {
-                    let (lo, hi, x0) = self.inside(kx);
-                    for oy in 0..self.ho {
+    /// The patch matrix of one image, `(Ho·Wo) × (C·k·k)` row-major: row `(oy, ox)` is the
+    /// receptive field of that output, `patches[(oy, ox), (c, ky, kx)] =
+    /// image[c, oy*s + ky - p, ox*s + kx - p]` (0 in the padding). Built by appending whole
+    /// kernel rows, so no pass is spent zeroing it first and the copies are contiguous.
+    fn patches(&self, image: &[f32]) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.patch() * self.positions());
+        for oy in 0..self.ho {
+            for ox in 0..self.wo {
+                let x0 = (ox * self.stride).checked_sub(self.pad).filter(|x| x + self.k <= self.w);
+                for c in 0..self.cin {
+                    let plane = &image[c * self.h * self.w..(c + 1) * self.h * self.w];
+                    for ky in 0..self.k {
                         let Some(y) = self.source(oy, ky, self.h) else {
-                            zeros(&mut cols, self.wo);
+                            out.extend(std::iter::repeat_n(0.0, self.k));
                             continue;
                         };
-                        zeros(&mut cols, lo);
-                        if hi > lo {
-                            // Every s-th pixel of row y from x0.
-                            let src = &plane[y * self.w + x0..y * self.w + x0 + (hi - lo - 1) * s + 1];
-                            cols.extend((0..hi - lo).map(|i| src[i * s]));
+                        let line = &plane[y * self.w..(y + 1) * self.w];
+                        match x0 {
+                            Some(x0) => out.extend_from_slice(&line[x0..x0 + self.k]),
+                            None => out.extend((0..self.k).map(|kx| self.source(ox, kx, self.w).map_or(0.0, |x| line[x]))),
                         }
-                        zeros(&mut cols, self.wo - hi);
                     }
                 }
             }
         }
-        cols
+        out
     }
 
-    /// The adjoint of [`Geometry::im2col`]: adds each column entry back onto its pixel.
+    /// Adds each entry of a column matrix — the transpose of [`Geometry::patches`], `(C·k·k) ×
+    /// (Ho·Wo)` — back onto its pixel.
     fn col2im(&self, cols: &[f32], image: &mut [f32]) {
         let l = self.positions();
         image.fill(0.0);
@@ -191,7 +189,7 @@ fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]
 
 /// The convolution with its bias and the ReLU that follows it in every net:
 /// `relu((N, C, H, W) ⊛ (O, C, k, k) + (O)) → (N, O, Ho, Wo)`. The column matrices of the forward
-/// pass are kept for the kernel gradient of the backward pass.
+/// pass (patches) are kept for the kernel gradient of the backward pass.
 struct ConvReluOp {
     shape: ConvShape,
     cols: Mutex<Option<Arc<Vec<Vec<f32>>>>>,
@@ -215,11 +213,12 @@ impl CustomOp3 for ConvReluOp {
         let (kk, l) = (g.patch(), g.positions());
         let mut out = vec![0f32; g.batch * g.cout * l];
         let each = |(image, out): (&[f32], &mut [f32])| {
-            let cols = g.im2col(image);
+            let cols = g.patches(image);
             for (row, b) in out.chunks_mut(l).zip(bias) {
                 row.fill(*b);
             }
-            matmul(g.cout, l, kk, out, true, Mat { data: weight, rs: kk, cs: 1 }, Mat { data: &cols, rs: l, cs: 1 });
+            // out (O×L) = kernel (O×CKK) · patchesᵀ (CKK×L)
+            matmul(g.cout, l, kk, out, true, Mat { data: weight, rs: kk, cs: 1 }, Mat { data: &cols, rs: 1, cs: kk });
             out.iter_mut().for_each(|v| *v = v.max(0.0));
             cols
         };
@@ -269,7 +268,7 @@ impl CustomOp2 for ReluGrad {
 }
 
 /// `∂L/∂kernel` and `∂L/∂bias` from `∂L/∂(pre-activation)` and the forward pass's columns:
-/// `(O, CKK + 1)`, the kernel gradient Σ over images of `grad (O×L) · colsᵀ (L×CKK)`, then the
+/// `(O, CKK + 1)`, the kernel gradient Σ over images of `grad (O×L) · patches (L×CKK)`, then the
 /// bias gradient (the sum of each output channel's gradient) as the last column.
 struct KernelGrad {
     geometry: Geometry,
@@ -292,7 +291,7 @@ impl CustomOp1 for KernelGrad {
             .par_chunks(g.cout * l)
             .zip(self.cols.par_iter())
             .fold(zero, |(mut kernel, mut bias), (grad, cols)| {
-                matmul(g.cout, kk, l, &mut kernel, true, Mat { data: grad, rs: l, cs: 1 }, Mat { data: cols, rs: 1, cs: l });
+                matmul(g.cout, kk, l, &mut kernel, true, Mat { data: grad, rs: l, cs: 1 }, Mat { data: cols, rs: kk, cs: 1 });
                 for (b, row) in bias.iter_mut().zip(grad.chunks(l)) {
                     *b += row.iter().sum::<f32>();
                 }
