@@ -72,6 +72,13 @@ enum Command {
     Record {
         #[arg(long, value_enum, default_value_t = cli::record::DriverKind::Expert)]
         driver: cli::record::DriverKind,
+        /// Checkpoint for --driver autopilot (default: the bundled one).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// With --driver autopilot and --keys: `full` (any key takes over) or `steer-only` (the
+        /// model steers, the keys work gas and brake).
+        #[arg(long, value_enum, default_value_t = pitlane::drive::autopilot::Split::Full)]
+        split: pitlane::drive::autopilot::Split,
         /// Episodes to keep (discarded ones are driven again).
         #[arg(long, default_value_t = 1)]
         episodes: usize,
@@ -90,7 +97,8 @@ enum Command {
         /// Drop the last SECONDS of every kept episode (a crash at the end, say).
         #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
         erase_last: f64,
-        /// Key script for --driver keyboard without a window: lines `STEP +KEY` / `STEP -KEY`.
+        /// Key script for --driver keyboard without a window (or the person beside
+        /// --driver autopilot): lines `STEP +KEY` / `STEP -KEY`.
         #[arg(long)]
         keys: Option<PathBuf>,
         /// Settings file (default: ./pitlane.toml if it exists).
@@ -126,24 +134,112 @@ enum Command {
         #[arg(long, num_args = 0..=1, default_missing_value = "")]
         connect: Option<String>,
     },
-    /// Evaluate a driver headless under the Gymnasium protocol (score = summed reward).
+    /// Evaluate the autopilot (or a scripted expert) headless, in parallel (score = summed reward).
     Eval {
-        #[arg(long, value_enum, default_value_t = cli::record::DriverKind::Expert)]
+        /// Who drives: the autopilot (a trained model, the default), or a scripted expert.
+        #[arg(long, value_enum, default_value_t = cli::record::DriverKind::Autopilot)]
         driver: cli::record::DriverKind,
-        /// Episodes (the first N seeds of --seeds; default: all of them).
+        /// Checkpoint of the autopilot (default: the bundled assets/models/mynet.safetensors).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// `gymnasium`: seeds 0..N, 1000 steps; `paper`: the paper's ten seeds, 600 steps.
+        #[arg(long, value_enum, default_value_t = cli::record::Protocol::Gymnasium)]
+        protocol: cli::record::Protocol,
+        /// Episodes (the first N seeds; default 100, or all of --seeds / the paper's ten).
         #[arg(long)]
         episodes: Option<usize>,
         /// Seeds START..END (END exclusive); default 0..N.
         #[arg(long)]
         seeds: Option<String>,
-        /// Step limit of an episode.
-        #[arg(long, default_value_t = 1000)]
-        steps: u32,
+        /// Step limit of an episode (default: the protocol's).
+        #[arg(long)]
+        steps: Option<u32>,
+        /// How the autopilot's observation is drawn (as in `record`; the scripted experts need none).
+        #[arg(long, value_enum, default_value_t = pitlane::render::ObsMode::Fast)]
+        render: pitlane::render::ObsMode,
+        /// Stream every episode to Rerun (then episodes run one after another).
+        #[arg(long, value_name = "TARGET")]
+        rerun: Vec<pitlane::telemetry::RerunTarget>,
         #[arg(long)]
         config: Option<PathBuf>,
         /// Print {"mean", "std", "episodes": [{"seed", "score", "steps", "tiles", "lap_finished"}]}.
         #[arg(long)]
         json: bool,
+    },
+    /// Behaviour cloning from the scripted class expert, then DAgger: the learner drives, the
+    /// expert labels every visited state, the data is aggregated and the learner retrained.
+    Dagger {
+        /// Who labels the learner's states.
+        #[arg(long, value_enum, default_value_t = cli::dagger::Teacher::Scripted)]
+        expert: cli::dagger::Teacher,
+        /// DAgger iterations after the behaviour-cloning start.
+        #[arg(long, default_value_t = 4)]
+        iterations: usize,
+        /// Directory for the datasets, one checkpoint per iteration, dagger.md/json and best.safetensors.
+        #[arg(long)]
+        out: PathBuf,
+        /// Expert datasets to start from (default: record --initial-episodes with the class expert).
+        #[arg(long)]
+        data: Vec<PathBuf>,
+        #[arg(long, default_value_t = 40)]
+        initial_episodes: usize,
+        /// Rollout episodes per iteration.
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// The expert drives a step with probability beta^iteration (1: always; 0: the learner alone).
+        #[arg(long, default_value_t = 0.5)]
+        beta: f64,
+        /// Epochs of the behaviour-cloning start.
+        #[arg(long, default_value_t = 6)]
+        epochs: usize,
+        /// Epochs of each retraining (from the previous weights, on all the data).
+        #[arg(long, default_value_t = 2)]
+        iteration_epochs: usize,
+        #[arg(long, default_value_t = 3e-4)]
+        lr: f64,
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        /// Training copies per sample (flip + shift).
+        #[arg(long, default_value_t = 2)]
+        augment: usize,
+        #[arg(long, value_enum, default_value_t = pitlane::learn::nets::Arch::Mynet)]
+        arch: pitlane::learn::nets::Arch,
+        #[arg(long, value_enum, default_value_t = pitlane::learn::nets::InputMode::Rgb)]
+        input: pitlane::learn::nets::InputMode,
+        /// Seeds the learner is scored on after each iteration (Gymnasium protocol).
+        #[arg(long, default_value = "2000..2100")]
+        eval_seeds: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// The paper's Table 3: VGG16, AlexNet and MyNet on RGB and grayscale, trained with the same
+    /// pipeline and evaluated, beside the paper's scores (writes table3.md and table3.json).
+    Table3 {
+        /// A dataset directory (repeat for several).
+        #[arg(long, required = true)]
+        data: Vec<PathBuf>,
+        /// Where the six checkpoints and the table go.
+        #[arg(long, default_value = "recordings/table3")]
+        out: PathBuf,
+        /// Epochs per net (the paper: 100).
+        #[arg(long, default_value_t = 100)]
+        epochs: usize,
+        /// Training time per net in minutes (VGG16 takes days at 100 epochs on a CPU).
+        #[arg(long)]
+        minutes: Option<f64>,
+        #[arg(long, default_value_t = 1e-5)]
+        lr: f64,
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        #[arg(long, value_enum, default_value_t = cli::record::Protocol::Paper)]
+        protocol: cli::record::Protocol,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Only these nets (repeat; default all three).
+        #[arg(long, value_enum)]
+        arch: Vec<pitlane::learn::nets::Arch>,
     },
     /// Train MyNet, AlexNet or VGG16 on recorded datasets (the paper's pipeline on read).
     Train {
@@ -283,10 +379,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let (w, h) = parse_size(&size)?;
             cli::render(seed, &script, steps, &out, (w, h), render)
         }
-        Command::Record { driver, episodes, seed, out, realtime, no_realtime, erase_last, keys, config, assists, discard_unfinished, render, max_steps, rerun, json } => {
+        Command::Record { driver, model, split, episodes, seed, out, realtime, no_realtime, erase_last, keys, config, assists, discard_unfinished, render, max_steps, rerun, json } => {
             let realtime = if realtime { Some(true) } else if no_realtime { Some(false) } else { None };
             cli::record::record(cli::record::RecordOptions {
                 driver,
+                model,
+                split,
                 episodes,
                 seed,
                 out,
@@ -312,7 +410,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             cli::record::view(&dir, episode, &targets)
         }
-        Command::Eval { driver, episodes, seeds, steps, config, json } => cli::record::eval_cmd(driver, episodes, seeds.as_deref(), steps, config.as_deref(), json),
+        Command::Eval { driver, model, protocol, episodes, seeds, steps, render, rerun, config, json } => {
+            cli::record::eval_cmd(cli::record::EvalOptions { driver, model, episodes, seeds, steps, protocol, render, config, rerun, json })
+        }
+        Command::Dagger { expert, iterations, out, data, initial_episodes, episodes, beta, epochs, iteration_epochs, lr, batch, augment, arch, input, eval_seeds, seed, config } => {
+            cli::dagger::dagger(cli::dagger::DaggerOptions { expert, iterations, out, data, initial_episodes, episodes, beta, epochs, iteration_epochs, lr, batch, augment, arch, input, eval_seeds, seed, config })
+        }
+        Command::Table3 { data, out, epochs, minutes, lr, batch, protocol, seed, arch } => cli::table3::table3(cli::table3::Table3Options { data, out, epochs, minutes, lr, batch, protocol, seed, arch }),
         Command::Train { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, rerun, json } => {
             cli::learn::train(cli::learn::TrainOptions { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, rerun, json })
         }

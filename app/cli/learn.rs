@@ -27,7 +27,7 @@ pub struct TrainOptions {
     pub json: bool,
 }
 
-fn report(bar: &ProgressBar, t: &TrainSettings, json: bool, p: Progress<'_>) {
+fn report(bar: &ProgressBar, t: &TrainSettings, json: bool, verbose: bool, p: Progress<'_>) {
     match p {
         Progress::Batch { epoch, done, total, loss, accuracy, samples_per_second } => {
             bar.set_length(total as u64);
@@ -35,6 +35,7 @@ fn report(bar: &ProgressBar, t: &TrainSettings, json: bool, p: Progress<'_>) {
             bar.set_prefix(format!("{epoch}/{}", t.epochs));
             bar.set_message(format!("loss {loss:.4} acc {:.1}% {samples_per_second:.0} samples/s", 100.0 * accuracy));
         }
+        Progress::Epoch(_) if !verbose => {}
         Progress::Epoch(r) => {
             let val = match (r.validation_loss, r.validation_accuracy) {
                 (Some(l), Some(a)) => format!("validation loss {l:.4} acc {:.1}%", 100.0 * a),
@@ -83,6 +84,67 @@ impl Curves {
     }
 }
 
+/// Trains `t` on `data` with a progress bar (and curves to `rerun`); `verbose` prints the
+/// dataset summary, every epoch and the final confusion matrix.
+pub fn fit(data: &[PathBuf], t: &TrainSettings, rerun: &[crate::telemetry::RerunTarget], json: bool, verbose: bool) -> anyhow::Result<Vec<train::EpochReport>> {
+    let decoding = ProgressBar::new(0);
+    decoding.set_style(ProgressStyle::with_template("decoding {pos} frames, {per_sec}").map_or_else(|_| ProgressStyle::default_spinner(), |s| s));
+    let loaded = Loaded::read(data, &|n| decoding.inc(n as u64))?;
+    decoding.finish_and_clear();
+    let plan = pipeline::plan(&loaded, &t.pipeline);
+    let say = |line: String| {
+        if verbose {
+            eprintln!("{line}")
+        }
+    };
+    say(format!(
+        "{} episodes ({} frames): {} training samples from {} episodes, {} validation samples from {} episodes",
+        loaded.episodes.len(),
+        loaded.frames(),
+        plan.train.len(),
+        plan.train_episodes.len(),
+        plan.validation.len(),
+        plan.validation_episodes.len()
+    ));
+    let names: Vec<&str> = ActionClass::ALL.iter().map(|c| c.name()).collect();
+    say(format!("classes {names:?}\n  raw {:?}\n  balanced {:?}\n  augmented {:?}", plan.histograms.raw, plan.histograms.balanced, plan.histograms.augmented));
+
+    let streams = crate::telemetry::Streams::open(rerun)?;
+    let mut curves = if streams.is_empty() {
+        None
+    } else {
+        let name = t.out.file_stem().map_or_else(|| "model".to_string(), |n| n.to_string_lossy().into_owned());
+        let rec = streams.recording(&format!("train/{name}"), &format!("training {name}"))?;
+        crate::telemetry::scene::log_balance(&rec, &plan.histograms.raw)?;
+        Some(Curves { rec, batches: 0 })
+    };
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} batches {msg} eta {eta}").map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
+    );
+    let reports = train::train(&loaded, &plan, t, &mut |p| {
+        if let Some(c) = curves.as_mut() {
+            // A viewer that fails is not a reason to stop training.
+            if c.log(&p).is_err() {
+                curves = None;
+            }
+        }
+        report(&bar, t, json, verbose, p)
+    })?;
+    drop(curves);
+    if let Some(rrd) = streams.finish()? {
+        eprintln!("wrote {}", rrd.display());
+    }
+    bar.finish_and_clear();
+    if let Some(last) = reports.iter().rev().find(|r| r.validation_accuracy.is_some()).filter(|_| verbose) {
+        eprintln!("validation confusion (rows: true class, columns: predicted) of epoch {}:", last.epoch);
+        for (class, row) in ActionClass::ALL.iter().zip(last.confusion) {
+            eprintln!("  {:<12} {:?}", class.name(), row);
+        }
+    }
+    Ok(reports)
+}
+
 pub fn train(o: TrainOptions) -> anyhow::Result<()> {
     if o.data.is_empty() {
         bail!("give at least one --data DIR (a dataset recorded with `pitlane record`)");
@@ -104,23 +166,6 @@ pub fn train(o: TrainOptions) -> anyhow::Result<()> {
     };
     settings.validate().map_err(|e| anyhow::anyhow!("pipeline settings: {e}"))?;
 
-    let decoding = ProgressBar::new(0);
-    decoding.set_style(ProgressStyle::with_template("decoding {pos} frames, {per_sec}").map_or_else(|_| ProgressStyle::default_spinner(), |s| s));
-    let loaded = Loaded::read(&o.data, &|n| decoding.inc(n as u64))?;
-    decoding.finish_and_clear();
-    let plan = pipeline::plan(&loaded, &settings);
-    eprintln!(
-        "{} episodes ({} frames): {} training samples from {} episodes, {} validation samples from {} episodes",
-        loaded.episodes.len(),
-        loaded.frames(),
-        plan.train.len(),
-        plan.train_episodes.len(),
-        plan.validation.len(),
-        plan.validation_episodes.len()
-    );
-    let names: Vec<&str> = ActionClass::ALL.iter().map(|c| c.name()).collect();
-    eprintln!("classes {names:?}\n  raw {:?}\n  balanced {:?}\n  augmented {:?}", plan.histograms.raw, plan.histograms.balanced, plan.histograms.augmented);
-
     let t = TrainSettings {
         spec: NetSpec { arch: o.arch, input: o.input, sensors: !o.no_sensors },
         epochs: o.epochs,
@@ -132,41 +177,9 @@ pub fn train(o: TrainOptions) -> anyhow::Result<()> {
         out: o.out.clone(),
         dataset_fingerprint: train::fingerprint(&o.data)?,
         datasets: o.data.iter().map(|d| d.display().to_string()).collect(),
+        time_budget: None,
     };
-    let streams = crate::telemetry::Streams::open(&o.rerun)?;
-    let mut curves = if streams.is_empty() {
-        None
-    } else {
-        let name = o.out.file_stem().map_or_else(|| "model".to_string(), |n| n.to_string_lossy().into_owned());
-        let rec = streams.recording(&format!("train/{name}"), &format!("training {name}"))?;
-        crate::telemetry::scene::log_balance(&rec, &plan.histograms.raw)?;
-        Some(Curves { rec, batches: 0 })
-    };
-    let bar = ProgressBar::new(0);
-    bar.set_style(
-        ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} batches {msg} eta {eta}").map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
-    );
-    let json = o.json;
-    let reports = train::train(&loaded, &plan, &t, &mut |p| {
-        if let Some(c) = curves.as_mut() {
-            // A viewer that fails is not a reason to stop training.
-            if c.log(&p).is_err() {
-                curves = None;
-            }
-        }
-        report(&bar, &t, json, p)
-    })?;
-    drop(curves);
-    if let Some(rrd) = streams.finish()? {
-        eprintln!("wrote {}", rrd.display());
-    }
-    bar.finish_and_clear();
-    if let Some(last) = reports.iter().rev().find(|r| r.validation_accuracy.is_some()) {
-        eprintln!("validation confusion (rows: true class, columns: predicted) of epoch {}:", last.epoch);
-        for (class, row) in ActionClass::ALL.iter().zip(last.confusion) {
-            eprintln!("  {:<12} {:?}", class.name(), row);
-        }
-    }
+    let reports = fit(&o.data, &t, &o.rerun, o.json, true)?;
     let best = reports.iter().filter(|r| r.saved).last();
     println!(
         "wrote {} (epoch {}, validation accuracy {})",

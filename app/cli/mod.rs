@@ -1,8 +1,10 @@
 //! What the subcommands do; `main.rs` only parses arguments.
 
+pub mod dagger;
 pub mod dataset;
 pub mod learn;
 pub mod record;
+pub mod table3;
 mod sim;
 
 pub use sim::*;

@@ -5,7 +5,8 @@ use crate::data::lerobot::Dataset;
 use crate::drive::assists::AssistSettings;
 use crate::drive::config::Config;
 use crate::drive::eval::{self, EvalReport};
-use crate::drive::expert::Expert;
+use crate::drive::autopilot::{Autopilot, Split};
+use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::record::Recorder;
 use crate::drive::session::{Pacing, Seeds, Session, Sink, Tick};
 use crate::drive::teleop::{Input, KeyScript, Teleop};
@@ -22,18 +23,26 @@ use std::path::{Path, PathBuf};
 pub enum DriverKind {
     /// The scripted, track-reading expert.
     Expert,
+    /// The scripted expert driving with the 7 action classes only (what a cloned policy can
+    /// do; DAgger's labeller).
+    ExpertClasses,
     /// A person on the keyboard (headless: replays `--keys`).
     Keyboard,
     /// A person with a gamepad (gilrs).
     Gamepad,
+    /// A trained policy (`--model`, default the bundled one); a person may take over with
+    /// `--keys` or `--takeover gamepad`.
+    Autopilot,
 }
 
 impl DriverKind {
     fn name(self) -> &'static str {
         match self {
             DriverKind::Expert => "expert",
+            DriverKind::ExpertClasses => "expert-classes",
             DriverKind::Keyboard => "keyboard",
             DriverKind::Gamepad => "gamepad",
+            DriverKind::Autopilot => "autopilot",
         }
     }
 }
@@ -92,6 +101,8 @@ impl AssistFlags {
 
 pub struct RecordOptions {
     pub driver: DriverKind,
+    pub model: Option<PathBuf>,
+    pub split: Split,
     pub episodes: usize,
     pub seed: Option<u64>,
     pub out: PathBuf,
@@ -107,17 +118,33 @@ pub struct RecordOptions {
     pub json: bool,
 }
 
-fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys: Option<&Path>) -> anyhow::Result<Box<dyn Driver>> {
+fn key_script_teleop(keys: &Path, config: &Config, assists: AssistSettings) -> anyhow::Result<Teleop> {
+    let text = std::fs::read_to_string(keys).with_context(|| format!("cannot read the key script {}", keys.display()))?;
+    let script = KeyScript::parse(&text).with_context(|| format!("in {}", keys.display()))?;
+    let input = Input::KeyScript { keyboard: crate::drive::teleop::Keyboard::new(config.record.erase_seconds), script, step: 0 };
+    Ok(Teleop::new(input, assists))
+}
+
+fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys: Option<&Path>, model: Option<&Path>, split: Split) -> anyhow::Result<Box<dyn Driver>> {
+    if model.is_some() && kind != DriverKind::Autopilot {
+        bail!("--model is for --driver autopilot");
+    }
     Ok(match kind {
+        DriverKind::Autopilot => {
+            let policy = std::sync::Arc::new(load_policy(model)?);
+            match keys {
+                // The key script is the person beside the autopilot: its keys take over.
+                Some(keys) => Box::new(Autopilot::with_person(policy, key_script_teleop(keys, config, assists)?, split)),
+                None => Box::new(Autopilot::new(policy)),
+            }
+        }
         DriverKind::Expert => Box::new(Expert::new(config.expert)),
+        DriverKind::ExpertClasses => Box::new(ClassExpert(Expert::new(config.expert))),
         DriverKind::Keyboard => {
             let Some(keys) = keys else {
                 bail!("--driver keyboard needs key-up events, which a terminal cannot give: pass --keys FILE (a key script, see README) or drive in the window app");
             };
-            let text = std::fs::read_to_string(keys).with_context(|| format!("cannot read the key script {}", keys.display()))?;
-            let script = KeyScript::parse(&text).with_context(|| format!("in {}", keys.display()))?;
-            let input = Input::KeyScript { keyboard: crate::drive::teleop::Keyboard::new(config.record.erase_seconds), script, step: 0 };
-            Box::new(Teleop::new(input, assists))
+            Box::new(key_script_teleop(keys, config, assists)?)
         }
         DriverKind::Gamepad => {
             let input = Input::gamepad(config.gamepad, config.record.erase_seconds)?;
@@ -155,7 +182,7 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     }
     let (config, _) = Config::load(o.config.as_deref())?;
     let assists = o.assists.apply(config.assists)?;
-    let driver = make_driver(o.driver, &config, assists, o.keys.as_deref())?;
+    let driver = make_driver(o.driver, &config, assists, o.keys.as_deref(), o.model.as_deref(), o.split)?;
 
     let mut dataset = Dataset::open_or_create(&o.out)?;
     settle_journal(&mut dataset, o.discard_unfinished)?;
@@ -167,7 +194,7 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     });
     let telemetry = telemetry.transpose()?;
     let recorder = Recorder::new(dataset, o.driver.name(), o.erase_last)?;
-    let realtime = o.realtime.unwrap_or(o.driver != DriverKind::Expert);
+    let realtime = o.realtime.unwrap_or(matches!(o.driver, DriverKind::Keyboard | DriverKind::Gamepad));
     let pacing = if realtime { Pacing::RealTime } else { Pacing::AsFastAsPossible };
     let seeds = o.seed.map_or(Seeds::Random, Seeds::From);
     let env = new_env(EnvConfig::default(), o.render);
@@ -296,29 +323,135 @@ pub fn parse_seeds(text: &str) -> anyhow::Result<std::ops::Range<u64>> {
     }
 }
 
-pub fn eval_cmd(driver: DriverKind, episodes: Option<usize>, seeds: Option<&str>, steps: u32, config: Option<&Path>, json: bool) -> anyhow::Result<()> {
-    if driver != DriverKind::Expert {
-        bail!("--driver {} cannot be evaluated headless: a person drives it; evaluate --driver expert (trained models come with `pitlane eval --checkpoint`)", driver.name());
-    }
-    let range = match (seeds, episodes) {
-        (Some(s), _) => parse_seeds(s)?,
-        (None, Some(n)) => 0..n as u64,
-        (None, None) => 0..100,
+/// How episodes are chosen and cut for `pitlane eval`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Protocol {
+    /// Seeds 0..N (or --seeds), 1000-step episodes; solved at a mean ≥ 900 over 100 episodes.
+    #[default]
+    Gymnasium,
+    /// The paper's ten fixed seeds, 600 steps each.
+    Paper,
+}
+
+/// The ten seeds of the paper's evaluation.
+pub const PAPER_SEEDS: [u64; 10] = [22597174, 68545857, 75568192, 91140053, 86018367, 49636746, 66759182, 91294619, 84274995, 31531469];
+/// Steps of a paper-protocol episode.
+pub const PAPER_STEPS: u32 = 600;
+
+/// The autopilot that ships in `assets/models/` (used when no `--model` is named).
+pub fn bundled_model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors")
+}
+
+/// Loads `--model` (or the bundled one), with a message that says what to do when it fails.
+pub fn load_policy(model: Option<&Path>) -> anyhow::Result<crate::learn::policy::Policy> {
+    let path = model.map_or_else(bundled_model, Path::to_path_buf);
+    crate::learn::policy::Policy::load(&path).with_context(|| {
+        if model.is_some() {
+            format!("cannot use {} as an autopilot: pass a checkpoint written by `pitlane train` or `pitlane dagger`", path.display())
+        } else {
+            format!("the bundled autopilot {} is missing or broken: restore it with `git checkout assets/models`, or pass --model", path.display())
+        }
+    })
+}
+
+pub struct EvalOptions {
+    pub driver: DriverKind,
+    pub model: Option<PathBuf>,
+    pub episodes: Option<usize>,
+    pub seeds: Option<String>,
+    pub steps: Option<u32>,
+    pub protocol: Protocol,
+    pub render: ObsMode,
+    pub config: Option<PathBuf>,
+    pub rerun: Vec<crate::telemetry::RerunTarget>,
+    pub json: bool,
+}
+
+/// The seeds and step limit of an evaluation.
+pub fn eval_plan(protocol: Protocol, episodes: Option<usize>, seeds: Option<&str>, steps: Option<u32>) -> anyhow::Result<(Vec<u64>, u32)> {
+    let all: Vec<u64> = match (protocol, seeds) {
+        (Protocol::Paper, Some(_)) => bail!("--protocol paper has its own ten seeds: drop --seeds (or use --protocol gymnasium)"),
+        (Protocol::Paper, None) => PAPER_SEEDS.to_vec(),
+        (Protocol::Gymnasium, Some(s)) => parse_seeds(s)?.collect(),
+        (Protocol::Gymnasium, None) => (0..episodes.unwrap_or(100) as u64).collect(),
     };
-    let n = episodes.unwrap_or((range.end - range.start) as usize);
+    let n = episodes.unwrap_or(all.len());
     if n == 0 {
         bail!("--episodes must be at least 1");
     }
-    if n as u64 > range.end - range.start {
-        bail!("--episodes {n} needs {n} seeds but --seeds gives {}", range.end - range.start);
+    if n > all.len() {
+        bail!("--episodes {n} needs {n} seeds but there are {}", all.len());
     }
-    let seeds: Vec<u64> = range.take(n).collect();
-    let (config, _) = Config::load(config)?;
-    let report = eval::evaluate(&seeds, steps, ObsMode::Off, || Expert::new(config.expert))?;
-    print_report(&report, json)
+    let steps = steps.unwrap_or(match protocol {
+        Protocol::Gymnasium => 1000,
+        Protocol::Paper => PAPER_STEPS,
+    });
+    if steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    Ok((all[..n].to_vec(), steps))
 }
 
-fn print_report(report: &EvalReport, json: bool) -> anyhow::Result<()> {
+pub fn eval_cmd(o: EvalOptions) -> anyhow::Result<()> {
+    let (seeds, steps) = eval_plan(o.protocol, o.episodes, o.seeds.as_deref(), o.steps)?;
+    let (config, _) = Config::load(o.config.as_deref())?;
+    let policy = match o.driver {
+        DriverKind::Autopilot => Some(std::sync::Arc::new(load_policy(o.model.as_deref())?)),
+        DriverKind::Expert | DriverKind::ExpertClasses if o.model.is_some() => bail!("--model is for --driver autopilot (the default); the expert needs none"),
+        DriverKind::Expert | DriverKind::ExpertClasses => None,
+        DriverKind::Keyboard | DriverKind::Gamepad => {
+            bail!("--driver {} cannot be evaluated headless: a person drives it; evaluate the autopilot (the default) or --driver expert", o.driver.name())
+        }
+    };
+    // The scripted experts read the track, not the picture: no need to render for them.
+    let obs = if policy.is_some() { o.render } else { ObsMode::Off };
+    let make = || -> Box<dyn Driver> {
+        match (&policy, o.driver) {
+            (Some(p), _) => Box::new(Autopilot::new(p.clone())),
+            (None, DriverKind::ExpertClasses) => Box::new(ClassExpert(Expert::new(config.expert))),
+            (None, _) => Box::new(Expert::new(config.expert)),
+        }
+    };
+    let what = match &policy {
+        Some(p) => format!("autopilot {}", p.path.display()),
+        None => format!("--driver {}", o.driver.name()),
+    };
+    if !o.json {
+        eprintln!("evaluating {what}: {} episode(s), {steps} steps each ({:?} protocol)", seeds.len(), o.protocol);
+    }
+    let report = if o.rerun.is_empty() {
+        let bar = progress_bar(seeds.len() as u64, "episodes");
+        let report = eval::evaluate(&seeds, steps, obs, make, &|| bar.inc(1))?;
+        bar.finish_and_clear();
+        report
+    } else {
+        // With a stream, episodes run one after another so each recording is whole and in order.
+        let streams = crate::telemetry::Streams::open(&o.rerun)?;
+        let telemetry = std::rc::Rc::new(std::cell::RefCell::new(Telemetry::new(streams, "eval", 0, Default::default(), 0)));
+        let mut episodes = Vec::new();
+        for &seed in &seeds {
+            episodes.push(eval::episode_with(make(), seed, steps, obs, vec![Box::new(SharedSink(telemetry.clone()))])?);
+        }
+        let rrd = std::rc::Rc::try_unwrap(telemetry).ok().map(|t| t.into_inner().finish()).transpose()?.flatten();
+        if let Some(rrd) = rrd {
+            eprintln!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display());
+        }
+        EvalReport::new(episodes)
+    };
+    print_report(&report, o.protocol, o.json)
+}
+
+fn progress_bar(len: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template(&format!("{{spinner}} [{{bar:30}}] {{pos}}/{{len}} {what}, {{per_sec}}, eta {{eta}}"))
+            .map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
+    );
+    bar
+}
+
+fn print_report(report: &EvalReport, protocol: Protocol, json: bool) -> anyhow::Result<()> {
     if json {
         println!("{}", serde_json::to_string(report)?);
         return Ok(());
@@ -328,5 +461,8 @@ fn print_report(report: &EvalReport, json: bool) -> anyhow::Result<()> {
         println!("{:>10} {:>8.1} {:>6} {:>4}/{:<4} {:>5}", e.seed, e.score, e.steps, e.tiles, e.tiles_total, if e.lap_finished { "yes" } else { "no" });
     }
     println!("mean {:.1} ± {:.1} over {} episodes, {} laps finished", report.mean, report.std, report.episodes.len(), report.laps_finished);
+    if protocol == Protocol::Gymnasium && report.episodes.len() >= 100 {
+        println!("{} (Gymnasium: solved at a mean ≥ 900 over 100 episodes)", if report.mean >= 900.0 { "solved" } else { "not solved" });
+    }
     Ok(())
 }

@@ -318,6 +318,12 @@ pub fn picture(loaded: &Loaded, s: &Sample, grayscale: bool, out: &mut Vec<f32>)
     if s.shift != (0, 0) {
         pixels = shift_rgb(&pixels, s.shift);
     }
+    planes(&pixels, grayscale, out);
+}
+
+/// A 96x96 RGB observation as the nets take it: channel-first floats in [0, 1], or one luma
+/// plane. Training and the autopilot both go through here.
+pub fn planes(pixels: &[u8], grayscale: bool, out: &mut Vec<f32>) {
     out.clear();
     let plane = SIDE * SIDE;
     if grayscale {

@@ -2,7 +2,7 @@
 //! truncated (1000 steps, or fewer when asked), score = the summed reward.
 
 use super::Driver;
-use super::session::{Ending, Pacing, Seeds, Session};
+use super::session::{Ending, Pacing, Seeds, Session, Sink};
 use crate::render::{ObsMode, new_env};
 use crate::sim::env::EnvConfig;
 use rayon::prelude::*;
@@ -40,8 +40,13 @@ impl EvalReport {
 
 /// One episode of `driver` from `reset(seed)`, at most `max_steps` steps, through the drive loop.
 pub fn episode(driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: ObsMode) -> anyhow::Result<EpisodeScore> {
+    episode_with(driver, seed, max_steps, obs, Vec::new())
+}
+
+/// [`episode`] with sinks watching it (a Rerun stream, a recorder).
+pub fn episode_with(driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: ObsMode, sinks: Vec<Box<dyn Sink>>) -> anyhow::Result<EpisodeScore> {
     let env = new_env(EnvConfig::default(), obs);
-    let mut session = Session::new(env, driver, Vec::new(), Pacing::AsFastAsPossible, Seeds::From(seed));
+    let mut session = Session::new(env, driver, sinks, Pacing::AsFastAsPossible, Seeds::From(seed));
     session.max_steps = max_steps;
     let ended = session.run(1, |_, _| {})?;
     let Some(end) = ended.into_iter().next() else {
@@ -57,8 +62,16 @@ pub fn episode(driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: ObsMode)
     })
 }
 
-/// Every seed in parallel, each with its own driver from `make_driver`.
-pub fn evaluate<D: Driver + 'static>(seeds: &[u64], max_steps: u32, obs: ObsMode, make_driver: impl Fn() -> D + Sync) -> anyhow::Result<EvalReport> {
-    let episodes = seeds.par_iter().map(|&seed| episode(Box::new(make_driver()), seed, max_steps, obs)).collect::<anyhow::Result<Vec<_>>>()?;
+/// Every seed in parallel on all cores, each with its own driver from `make_driver`; `done` is
+/// called as each episode ends. The report lists the episodes in `seeds` order.
+pub fn evaluate(seeds: &[u64], max_steps: u32, obs: ObsMode, make_driver: impl Fn() -> Box<dyn Driver> + Sync, done: &(dyn Fn() + Sync)) -> anyhow::Result<EvalReport> {
+    let episodes = seeds
+        .par_iter()
+        .map(|&seed| {
+            let score = episode(make_driver(), seed, max_steps, obs);
+            done();
+            score
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(EvalReport::new(episodes))
 }

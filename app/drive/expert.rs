@@ -7,6 +7,7 @@
 //! the way (`v² ≤ v_point² + 2 · brake_decel · distance`). Gas when below the plan, brake when
 //! well above it.
 
+use crate::data::codec::ActionClass;
 use crate::sim::env::World;
 use crate::sim::track::TrackPoint;
 use serde::{Deserialize, Serialize};
@@ -50,26 +51,90 @@ impl Default for ExpertConfig {
     }
 }
 
+/// Front-wheel joint limit (rad) and the joint motor's top speed (rad/s), as in Gymnasium's
+/// car_dynamics.
+const MAX_WHEEL: f64 = 0.4;
+const WHEEL_RATE: f64 = 3.0;
+
+/// Below this speed (units/s) the class expert alternates turning with gas.
+const CRAWL: f64 = 10.0;
+
+struct Intent {
+    steer: f64,
+    speed: f64,
+    plan: f64,
+}
+
 /// The expert's state: where on the track it believes the car is.
 #[derive(Clone, Debug)]
 pub struct Expert {
     pub config: ExpertConfig,
     /// Index of the centre-line point nearest the car, tracked from step to step.
     nearest: Option<usize>,
+    /// The class [`Expert::act_class`] chose last.
+    last_class: Option<ActionClass>,
 }
 
 impl Expert {
     pub fn new(config: ExpertConfig) -> Expert {
-        Expert { config, nearest: None }
+        Expert { config, nearest: None, last_class: None }
     }
 
     /// Forget the car's position (a new episode).
     pub fn reset(&mut self) {
         self.nearest = None;
+        self.last_class = None;
     }
 
     /// `[steer, gas, brake]` for the world as it is now.
     pub fn act(&mut self, world: &World) -> [f64; 3] {
+        let Intent { steer, speed, plan } = self.intent(world);
+        let c = &self.config;
+        let (gas, brake) = if speed > plan + c.brake_margin {
+            (0.0, c.brake)
+        } else if speed < plan && steer.abs() <= c.gas_cut_steer {
+            (1.0, 0.0)
+        } else {
+            (0.0, 0.0)
+        };
+        [steer, gas, brake]
+    }
+
+    /// The same intent as [`Expert::act`], driven with the 7 classes only (full lock or none,
+    /// no gas in a turn): what DAgger's labels and a cloned policy can do.
+    ///
+    /// Full lock moves the front wheels towards ±0.4 rad at the joint motor's 3 rad/s, no steer
+    /// lets them return towards 0 at up to the same rate, so the class whose next wheel angle
+    /// lands closest to the pursuit's wanted angle is chosen; alternating turn and straight
+    /// steps then holds any angle in between. Speed is kept with the straight classes.
+    pub fn act_class(&mut self, world: &World) -> ActionClass {
+        let Intent { steer, speed, plan } = self.intent(world);
+        let c = &self.config;
+        // The env steers the wheels to −steer rad, within the joint's ±0.4.
+        let wanted = -steer.clamp(-MAX_WHEEL, MAX_WHEEL);
+        let angle = world.car.joint_angle(0);
+        let step = WHEEL_RATE * crate::sim::consts::DT;
+        let straight = angle - angle.signum() * step.min(angle.abs());
+        let candidates = [(ActionClass::Left, (angle + step).min(MAX_WHEEL)), (ActionClass::Right, (angle - step).max(-MAX_WHEEL)), (ActionClass::Keep, straight)];
+        let (turn, _) = candidates.into_iter().min_by(|a, b| (a.1 - wanted).abs().total_cmp(&(b.1 - wanted).abs())).unwrap_or((ActionClass::Keep, straight));
+        let braking = speed > plan + c.brake_margin;
+        let turned = matches!(self.last_class, Some(ActionClass::Left | ActionClass::Right));
+        let class = match (turn, braking) {
+            (ActionClass::Left, true) => ActionClass::LeftBrake,
+            (ActionClass::Right, true) => ActionClass::RightBrake,
+            // Turns carry no gas: when crawling, every other step at most is a turn, or a car
+            // at full lock would never gather speed (from the start, out of a spin).
+            (ActionClass::Left | ActionClass::Right, false) if !(turned && speed < CRAWL) => turn,
+            (_, true) => ActionClass::Brake,
+            (_, false) if speed < plan => ActionClass::Accelerate,
+            _ => ActionClass::Keep,
+        };
+        self.last_class = Some(class);
+        class
+    }
+
+    /// Where the expert wants to go: the pursuit's steer, the car's speed and the planned one.
+    fn intent(&mut self, world: &World) -> Intent {
         let points = &world.track.points;
         let n = points.len();
         let pose = world.car.hull_pose();
@@ -96,16 +161,7 @@ impl Expert {
         let error = wrap(f64::atan2(ty, tx) - heading);
         // A positive error is to the left; the env's steer −1 is full left.
         let steer = (-c.steer_gain * error).clamp(-1.0, 1.0);
-
-        let plan = self.planned_speed(points, i, speed);
-        let (gas, brake) = if speed > plan + c.brake_margin {
-            (0.0, c.brake)
-        } else if speed < plan && steer.abs() <= c.gas_cut_steer {
-            (1.0, 0.0)
-        } else {
-            (0.0, 0.0)
-        };
-        [steer, gas, brake]
+        Intent { steer, speed, plan: self.planned_speed(points, i, speed) }
     }
 
     /// The speed allowed now by every curve within the braking horizon.
@@ -156,4 +212,32 @@ fn curvature(points: &[TrackPoint], j: usize) -> f64 {
 fn wrap(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
     (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI
+}
+
+/// The expert driving with the 7 classes ([`Expert::act_class`]).
+pub struct ClassExpert(pub Expert);
+
+impl super::Driver for ClassExpert {
+    fn source(&self) -> super::Source {
+        super::Source::Expert
+    }
+
+    fn privileged(&self) -> bool {
+        true
+    }
+
+    fn reset(&mut self) {
+        self.0.reset();
+    }
+
+    fn act(&mut self, view: &super::View<'_>, _dt: f64) -> anyhow::Result<[f64; 3]> {
+        match view.world {
+            Some(world) => Ok(self.0.act_class(world).action()),
+            None => anyhow::bail!("the expert is privileged: the drive loop must hand it the world"),
+        }
+    }
+
+    fn settings(&self) -> serde_json::Value {
+        serde_json::json!({ "classes": true, "expert": self.0.config })
+    }
 }

@@ -5,13 +5,16 @@
 //! [`expert`] is privileged: it reads the track, and says so through [`Driver::privileged`].
 
 pub mod assists;
+pub mod autopilot;
 pub mod config;
+pub mod dagger;
 pub mod eval;
 pub mod expert;
 pub mod record;
 pub mod session;
 pub mod teleop;
 
+pub use crate::learn::policy::Decision;
 use crate::sim::env::World;
 use serde::{Deserialize, Serialize};
 
@@ -74,7 +77,23 @@ pub trait Driver {
     fn reset(&mut self) {}
 
     /// The action `[steer, gas, brake]` for the next step; `dt` is the simulated time it covers.
-    fn act(&mut self, view: &View<'_>, dt: f64) -> [f64; 3];
+    fn act(&mut self, view: &View<'_>, dt: f64) -> anyhow::Result<[f64; 3]>;
+
+    /// What a policy decided on the last step (class probabilities), for sinks to show.
+    fn decision(&self) -> Option<Decision> {
+        None
+    }
+
+    /// The last action came from a person overriding the autopilot (an intervention frame).
+    fn intervening(&self) -> bool {
+        false
+    }
+
+    /// The class a teacher gave the last step when it is not the class of the action taken
+    /// (DAgger: the learner drives, the expert labels). `None`: the action's own class.
+    fn label(&self) -> Option<crate::data::codec::ActionClass> {
+        None
+    }
 
     /// Episode controls asked for since the last call.
     fn take_controls(&mut self) -> Vec<Control> {
@@ -100,10 +119,10 @@ impl Driver for expert::Expert {
         expert::Expert::reset(self);
     }
 
-    fn act(&mut self, view: &View<'_>, _dt: f64) -> [f64; 3] {
+    fn act(&mut self, view: &View<'_>, _dt: f64) -> anyhow::Result<[f64; 3]> {
         match view.world {
-            Some(world) => expert::Expert::act(self, world),
-            None => [0.0, 0.0, 0.0],
+            Some(world) => Ok(expert::Expert::act(self, world)),
+            None => anyhow::bail!("the expert is privileged: the drive loop must hand it the world"),
         }
     }
 
@@ -111,3 +130,4 @@ impl Driver for expert::Expert {
         serde_json::to_value(self.config).unwrap_or_default()
     }
 }
+

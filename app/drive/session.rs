@@ -32,13 +32,16 @@ pub struct Frame<'a> {
     pub obs: &'a [u8],
     pub sensors: [f64; 7],
     pub action: [f64; 3],
+    /// The label: the class of `action`, or the teacher's class where a driver has one (DAgger).
     pub class: ActionClass,
     pub reward: f64,
     /// Terminated or truncated by this step.
     pub done: bool,
     pub source: Source,
-    /// A person took over from the autopilot for this frame.
+    /// A person took over from the autopilot for this frame (its source is then human).
     pub intervention: bool,
+    /// The policy's decision, when a policy drives.
+    pub decision: Option<super::Decision>,
     /// The world after the step (for views; sinks must not keep it).
     pub world: &'a World,
 }
@@ -240,7 +243,8 @@ impl Session {
         let world = if self.driver.privileged() { self.env.world() } else { None };
         let view = View { obs: &open.last.obs, sensors: &open.last.sensors, world };
         // Rounded to the f32 that datasets store, so a recorded episode replays bit for bit.
-        let action = self.driver.act(&view, DT).map(|v| v as f32 as f64);
+        let action = self.driver.act(&view, DT)?.map(|v| v as f32 as f64);
+        let intervention = self.driver.intervening();
         let step = self.env.step(Action::Continuous(action)).map_err(|err| anyhow::anyhow!("the {} driver gave an invalid action: {err}", self.driver.source().name()))?;
         let Some(world) = self.env.world() else {
             anyhow::bail!("the env lost its world after a step");
@@ -251,11 +255,12 @@ impl Session {
             obs: &open.last.obs,
             sensors: open.last.sensors,
             action,
-            class: ActionClass::of(action),
+            class: self.driver.label().unwrap_or_else(|| ActionClass::of(action)),
             reward: step.reward,
             done,
-            source: self.driver.source(),
-            intervention: false,
+            source: if intervention { Source::Human } else { self.driver.source() },
+            intervention,
+            decision: self.driver.decision(),
             world,
         };
         for sink in &mut self.sinks {

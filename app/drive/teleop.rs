@@ -358,6 +358,14 @@ impl Teleop {
     pub fn new(input: Input, assists: AssistSettings) -> Teleop {
         Teleop { input, assists: Assists::new(assists), pending: Vec::new() }
     }
+
+    /// Reads the input once: the person's raw command and the action the assists make of it
+    /// (controls are queued for `take_controls`).
+    pub fn command(&mut self, dt: f64) -> (RawCommand, [f64; 3]) {
+        let (command, controls) = self.input.poll();
+        self.pending.extend(controls);
+        (command, self.assists.apply(command, dt))
+    }
 }
 
 impl Driver for Teleop {
@@ -369,10 +377,8 @@ impl Driver for Teleop {
         self.assists.reset();
     }
 
-    fn act(&mut self, _view: &View<'_>, dt: f64) -> [f64; 3] {
-        let (command, controls) = self.input.poll();
-        self.pending.extend(controls);
-        self.assists.apply(command, dt)
+    fn act(&mut self, _view: &View<'_>, dt: f64) -> anyhow::Result<[f64; 3]> {
+        Ok(self.command(dt).1)
     }
 
     fn take_controls(&mut self) -> Vec<Control> {

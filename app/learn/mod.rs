@@ -5,6 +5,7 @@ pub mod checkpoint;
 pub mod conv;
 pub mod dropout;
 pub mod nets;
+pub mod policy;
 pub mod train;
 
 /// Keeps freed buffers in the process instead of handing them back to the kernel.

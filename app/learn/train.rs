@@ -27,6 +27,9 @@ pub struct TrainSettings {
     pub out: PathBuf,
     pub dataset_fingerprint: String,
     pub datasets: Vec<String>,
+    /// Stop after the batch that passes this much training time (the epoch is then validated
+    /// and kept as usual); `None`: all epochs.
+    pub time_budget: Option<std::time::Duration>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -39,6 +42,8 @@ pub struct EpochReport {
     /// `confusion[true][predicted]` on the validation split.
     pub confusion: [[u64; CLASSES]; CLASSES],
     pub samples_per_second: f64,
+    /// Training samples this epoch went through (all of them, unless the time budget ran out).
+    pub samples: usize,
     /// This epoch's checkpoint is the best so far (and was written).
     pub saved: bool,
 }
@@ -113,7 +118,12 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
     let mut order = plan.train.clone();
     let mut best: Option<f64> = None;
     let mut reports = Vec::new();
+    let training_started = Instant::now();
+    let over_budget = || t.time_budget.is_some_and(|b| training_started.elapsed() >= b);
     for epoch in 1..=t.epochs {
+        if over_budget() {
+            break;
+        }
         pipeline::shuffle(&mut order, &mut rng);
         let started = Instant::now();
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
@@ -135,6 +145,9 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
                 accuracy: correct as f64 / seen as f64,
                 samples_per_second: seen as f64 / started.elapsed().as_secs_f64().max(1e-9),
             });
+            if over_budget() {
+                break;
+            }
         }
         let samples_per_second = seen as f64 / started.elapsed().as_secs_f64().max(1e-9);
         let train_loss = loss_sum / seen.max(1) as f64;
@@ -164,7 +177,7 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
             };
             checkpoint::save(&t.out, &vars, &meta)?;
         }
-        let report = EpochReport { epoch, train_loss, train_accuracy: correct as f64 / seen.max(1) as f64, validation_loss, validation_accuracy, confusion, samples_per_second, saved };
+        let report = EpochReport { epoch, train_loss, train_accuracy: correct as f64 / seen.max(1) as f64, validation_loss, validation_accuracy, confusion, samples_per_second, samples: seen, saved };
         progress(Progress::Epoch(&report));
         reports.push(report);
     }

@@ -17,6 +17,8 @@ pub struct Telemetry {
     trail: Vec<[f32; 2]>,
     total: f64,
     off_track: bool,
+    /// The last frame was a person overriding the autopilot.
+    intervening: bool,
     /// Classes of the saved episodes (the dataset's, when recording into one).
     balance: ClassHistogram,
     open_classes: Vec<ActionClass>,
@@ -37,6 +39,7 @@ impl Telemetry {
             trail: Vec::new(),
             total: 0.0,
             off_track: false,
+            intervening: false,
             balance,
             open_classes: Vec::new(),
             erase_at_end,
@@ -64,6 +67,7 @@ impl Sink for Telemetry {
         self.trail.clear();
         self.total = 0.0;
         self.off_track = false;
+        self.intervening = false;
         self.open_classes.clear();
         Ok(())
     }
@@ -79,6 +83,15 @@ impl Sink for Telemetry {
         self.total += frame.reward;
         scene::log_values(rec, Picture::Rgb(frame.obs), &frame.sensors, &frame.action, frame.class, frame.reward, self.total)?;
         scene::log_car(rec, frame.world)?;
+        if let Some(decision) = &frame.decision {
+            scene::log_policy(rec, &decision.probs)?;
+        }
+        if frame.intervention && !self.intervening {
+            scene::log_event(rec, "a person took over from the autopilot", false)?;
+        } else if !frame.intervention && self.intervening {
+            scene::log_event(rec, "handed back to the autopilot", false)?;
+        }
+        self.intervening = frame.intervention;
         self.trail.push(scene::trail_point(frame.world));
         if frame.index % scene::TRAIL_EVERY == 0 || frame.done {
             scene::log_trail(rec, &self.trail)?;

@@ -1,7 +1,8 @@
 //! The drive loop, the scripted expert and evaluation.
 
 use pitlane::drive::eval;
-use pitlane::drive::expert::{Expert, ExpertConfig};
+use pitlane::data::codec::ActionClass;
+use pitlane::drive::expert::{ClassExpert, Expert, ExpertConfig};
 use pitlane::drive::session::{Ending, EpisodeEnd, EpisodeStart, Frame, Pacing, Seeds, Session, Sink, Tick};
 use pitlane::drive::{Control, Driver, Source, View};
 use pitlane::render::{ObsMode, new_env};
@@ -50,12 +51,12 @@ impl Driver for Scripted {
     fn source(&self) -> Source {
         Source::Human
     }
-    fn act(&mut self, view: &View<'_>, _dt: f64) -> [f64; 3] {
+    fn act(&mut self, view: &View<'_>, _dt: f64) -> anyhow::Result<[f64; 3]> {
         assert!(view.world.is_none(), "a non-privileged driver never sees the world");
         self.step += 1;
         let now: Vec<Control> = self.controls.iter().filter(|(s, _)| *s == self.step).map(|(_, c)| *c).collect();
         self.pending.extend(now);
-        [0.0, 0.0, 0.0]
+        Ok([0.0, 0.0, 0.0])
     }
     fn take_controls(&mut self) -> Vec<Control> {
         std::mem::take(&mut self.pending)
@@ -145,7 +146,7 @@ fn real_time_pacing_runs_at_50_hz() {
 fn the_expert_finishes_laps_above_900_on_unseen_seeds() {
     // Seeds far from the 0..100 it was tuned on.
     let seeds: Vec<u64> = (5000..5008).collect();
-    let report = eval::evaluate(&seeds, 1000, ObsMode::Off, || Expert::new(ExpertConfig::default())).unwrap();
+    let report = eval::evaluate(&seeds, 1000, ObsMode::Off, || Box::new(Expert::new(ExpertConfig::default())), &|| {}).unwrap();
     assert_eq!(report.laps_finished, seeds.len(), "{:?}", report.episodes);
     assert!(report.mean >= 900.0, "mean {} ({:?})", report.mean, report.episodes);
     for e in &report.episodes {
@@ -155,9 +156,44 @@ fn the_expert_finishes_laps_above_900_on_unseen_seeds() {
 }
 
 #[test]
+fn the_class_expert_drives_laps_with_the_seven_classes_only() {
+    let seeds: Vec<u64> = (5000..5004).collect();
+    let report = eval::evaluate(&seeds, 1000, ObsMode::Off, || Box::new(ClassExpert(Expert::new(ExpertConfig::default()))), &|| {}).unwrap();
+    assert_eq!(report.laps_finished, seeds.len(), "{:?}", report.episodes);
+    assert!(report.mean >= 890.0, "mean {}", report.mean);
+    // Every action it sends is one of the codec's seven.
+    let env = new_env(EnvConfig::default(), ObsMode::Off);
+    let log = Arc::new(Mutex::new(Vec::new()));
+    let mut s = Session::new(env, Box::new(ClassExpert(Expert::new(ExpertConfig::default()))), vec![Box::new(Actions(log.clone()))], Pacing::AsFastAsPossible, Seeds::From(5000));
+    s.max_steps = 300;
+    s.run(1, |_, _| {}).unwrap();
+    let actions = log.lock().unwrap();
+    assert_eq!(actions.len(), 300);
+    assert!(actions.iter().all(|(a, c)| *a == c.action().map(|v| v as f32 as f64)), "actions are class actions (as the loop rounds them to f32)");
+    let turns = actions.iter().filter(|(_, c)| matches!(c, ActionClass::Left | ActionClass::Right)).count();
+    assert!(turns > 10 && actions.iter().any(|(_, c)| *c == ActionClass::Accelerate), "it steers and accelerates");
+}
+
+/// Every frame's action and label.
+struct Actions(Arc<Mutex<Vec<([f64; 3], ActionClass)>>>);
+
+impl Sink for Actions {
+    fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
+        Ok(())
+    }
+    fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()> {
+        self.0.lock().unwrap().push((frame.action, frame.class));
+        Ok(())
+    }
+    fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
 fn evaluation_is_deterministic_and_matches_a_session() {
-    let a = eval::evaluate(&[3], 1000, ObsMode::Off, || Expert::new(ExpertConfig::default())).unwrap();
-    let b = eval::evaluate(&[3], 1000, ObsMode::Fast, || Expert::new(ExpertConfig::default())).unwrap();
+    let a = eval::evaluate(&[3], 1000, ObsMode::Off, || Box::new(Expert::new(ExpertConfig::default())), &|| {}).unwrap();
+    let b = eval::evaluate(&[3], 1000, ObsMode::Fast, || Box::new(Expert::new(ExpertConfig::default())), &|| {}).unwrap();
     assert_eq!(a.episodes[0].score, b.episodes[0].score, "pictures do not change physics");
     let env = new_env(EnvConfig::default(), ObsMode::Off);
     let mut s = Session::new(env, Box::new(Expert::new(ExpertConfig::default())), vec![], Pacing::AsFastAsPossible, Seeds::From(3));

@@ -1,5 +1,6 @@
 //! Pitlane's integration tests: one binary, one module per capability.
 
+mod autopilot;
 mod cli;
 mod codec;
 mod dataset;

@@ -24,6 +24,7 @@ fn settings(out: std::path::PathBuf) -> (Loaded, pipeline::Plan, TrainSettings) 
         out,
         dataset_fingerprint: train::fingerprint(&[data.clone()]).unwrap(),
         datasets: vec![data.display().to_string()],
+        time_budget: None,
     };
     (loaded, plan, t)
 }

@@ -1,0 +1,216 @@
+//! `pitlane dagger`: behaviour cloning from the scripted class expert, then DAgger iterations —
+//! the learner drives (mixed with the expert by `beta`), the expert labels every visited state,
+//! the data is aggregated and the learner retrained — with the learner's score per iteration.
+
+use super::learn::fit;
+use super::record::{bundled_model, parse_seeds, settle_journal};
+use crate::data::lerobot::Dataset;
+use crate::data::pipeline::PipelineSettings;
+use crate::drive::autopilot::Autopilot;
+use crate::drive::config::Config;
+use crate::drive::dagger::DaggerDriver;
+use crate::drive::eval::{self, EvalReport};
+use crate::drive::expert::{ClassExpert, Expert};
+use crate::drive::record::Recorder;
+use crate::drive::session::{Pacing, Seeds, Session, Sink};
+use crate::drive::Driver;
+use crate::learn::nets::{Arch, InputMode, NetSpec};
+use crate::learn::policy::Policy;
+use crate::learn::train::{self, TrainSettings};
+use crate::render::{ObsMode, new_env};
+use crate::sim::EnvConfig;
+use anyhow::{Context, bail};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Who labels the learner's states.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Teacher {
+    /// The scripted, track-reading expert, choosing among the 7 classes.
+    Scripted,
+}
+
+pub struct DaggerOptions {
+    pub expert: Teacher,
+    pub iterations: usize,
+    pub out: PathBuf,
+    /// Expert data to start from (recorded with the class expert when empty).
+    pub data: Vec<PathBuf>,
+    pub initial_episodes: usize,
+    pub episodes: usize,
+    pub beta: f64,
+    pub epochs: usize,
+    pub iteration_epochs: usize,
+    pub lr: f64,
+    pub batch: usize,
+    pub augment: usize,
+    pub arch: Arch,
+    pub input: InputMode,
+    pub eval_seeds: String,
+    pub seed: u64,
+    pub config: Option<PathBuf>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct IterationReport {
+    pub iteration: usize,
+    /// Share of steps the expert drove in this iteration's rollouts (0 for the behaviour-cloning
+    /// start, where the expert drove everything and nothing was mixed).
+    pub beta: f64,
+    pub rollout_episodes: usize,
+    pub frames_total: usize,
+    pub validation_accuracy: Option<f64>,
+    pub model: String,
+    pub eval: EvalSummary,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalSummary {
+    pub mean: f64,
+    pub std: f64,
+    pub laps_finished: usize,
+    pub episodes: usize,
+}
+
+impl From<&EvalReport> for EvalSummary {
+    fn from(r: &EvalReport) -> Self {
+        EvalSummary { mean: r.mean, std: r.std, laps_finished: r.laps_finished, episodes: r.episodes.len() }
+    }
+}
+
+/// Seeds of the rollouts of iteration `i` (away from the evaluation ranges 0..100 and the
+/// paper's eight-digit seeds).
+fn rollout_seed(i: usize) -> u64 {
+    3000 + 1000 * i as u64
+}
+
+/// The pipeline the bundled autopilot is trained with: every frame (the zoom-in too: the
+/// autopilot drives it), no Accelerate dropped (the balancing is for the paper's charts; a
+/// driver needs the true prior), flip + shift augmentation.
+pub fn autopilot_pipeline(augment: usize, seed: u64) -> PipelineSettings {
+    PipelineSettings { skip_first: 0, accelerate_drop: 0.0, augment_copies: augment, validation_fraction: 0.1, seed, ..PipelineSettings::default() }
+}
+
+fn record_rollouts(driver: Box<dyn Driver>, name: &str, dataset: &Path, episodes: usize, first_seed: u64) -> anyhow::Result<()> {
+    let mut ds = Dataset::open_or_create(dataset)?;
+    settle_journal(&mut ds, false)?;
+    let recorder = Recorder::new(ds, name, 0.0)?;
+    let env = new_env(EnvConfig::default(), ObsMode::Fast);
+    let sinks: Vec<Box<dyn Sink>> = vec![Box::new(recorder)];
+    let mut session = Session::new(env, driver, sinks, Pacing::AsFastAsPossible, Seeds::From(first_seed));
+    session.run(episodes, |_, _| {})?;
+    drop(session.finish()?);
+    Ok(())
+}
+
+pub fn dagger(o: DaggerOptions) -> anyhow::Result<()> {
+    let Teacher::Scripted = o.expert;
+    if o.episodes == 0 || o.epochs == 0 || o.iteration_epochs == 0 {
+        bail!("--episodes, --epochs and --iteration-epochs must be at least 1");
+    }
+    if !(0.0..=1.0).contains(&o.beta) {
+        bail!("--beta {} must be within 0..=1 (the expert's share of the driving, decaying as beta^iteration)", o.beta);
+    }
+    let eval_seeds: Vec<u64> = parse_seeds(&o.eval_seeds)?.collect();
+    let (config, _) = Config::load(o.config.as_deref())?;
+    std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
+    let rollouts = o.out.join("data");
+
+    let mut data = o.data.clone();
+    if data.is_empty() {
+        let initial = o.out.join("expert");
+        if !initial.join("meta/info.json").exists() {
+            eprintln!("recording {} episodes of the class expert into {}", o.initial_episodes, initial.display());
+            record_rollouts(Box::new(ClassExpert(Expert::new(config.expert))), "expert-classes", &initial, o.initial_episodes, 1000)?;
+        }
+        data.push(initial);
+    }
+
+    let spec = NetSpec { arch: o.arch, input: o.input, sensors: true };
+    let pipeline = PipelineSettings { grayscale: o.input == InputMode::Gray, ..autopilot_pipeline(o.augment, o.seed) };
+    let mut reports: Vec<IterationReport> = Vec::new();
+    let mut previous: Option<PathBuf> = None;
+    for i in 0..=o.iterations {
+        let beta = if i == 0 { 0.0 } else { o.beta.powi(i as i32) };
+        if i > 0 {
+            let Some(learner) = &previous else { bail!("no learner to roll out") };
+            let policy = Arc::new(Policy::load(learner)?);
+            eprintln!("iteration {i}: {} rollouts, the expert drives {:.0}% of the steps", o.episodes, 100.0 * beta);
+            let driver = DaggerDriver::new(policy, Expert::new(config.expert), beta, o.seed.wrapping_add(i as u64));
+            record_rollouts(Box::new(driver), &format!("dagger-{i}"), &rollouts, o.episodes, rollout_seed(i))?;
+            if !data.contains(&rollouts) {
+                data.push(rollouts.clone());
+            }
+        }
+        let out = o.out.join(format!("iter-{i}.safetensors"));
+        let t = TrainSettings {
+            spec,
+            epochs: if i == 0 { o.epochs } else { o.iteration_epochs },
+            batch: o.batch,
+            lr: o.lr,
+            seed: o.seed.wrapping_add(i as u64),
+            pipeline,
+            resume: previous.clone(),
+            out: out.clone(),
+            dataset_fingerprint: train::fingerprint(&data)?,
+            datasets: data.iter().map(|d| d.display().to_string()).collect(),
+            time_budget: None,
+        };
+        let epochs = fit(&data, &t, &[], false, false)?;
+        let best = epochs.iter().filter(|r| r.saved).last();
+        let frames_total = data.iter().map(|d| Dataset::open(d).map(|ds| ds.total_frames() as usize)).sum::<Result<usize, _>>()?;
+        let policy = Arc::new(Policy::load(&out)?);
+        let report = eval::evaluate(&eval_seeds, 1000, ObsMode::Fast, || Box::new(Autopilot::new(policy.clone())), &|| {})?;
+        let it = IterationReport {
+            iteration: i,
+            beta,
+            rollout_episodes: if i == 0 { 0 } else { o.episodes },
+            frames_total,
+            validation_accuracy: best.and_then(|b| b.validation_accuracy),
+            model: out.display().to_string(),
+            eval: EvalSummary::from(&report),
+        };
+        println!(
+            "iteration {i}: {} frames, validation accuracy {}, score {:.1} ± {:.1} over {} seeds ({} laps)",
+            it.frames_total,
+            it.validation_accuracy.map_or("n/a".into(), |a| format!("{:.1}%", 100.0 * a)),
+            it.eval.mean,
+            it.eval.std,
+            it.eval.episodes,
+            it.eval.laps_finished
+        );
+        reports.push(it);
+        write_report(&o.out, &reports, &o.eval_seeds)?;
+        previous = Some(out);
+    }
+    let best = reports.iter().max_by(|a, b| a.eval.mean.total_cmp(&b.eval.mean)).map(|r| PathBuf::from(&r.model));
+    if let Some(best) = best {
+        let to = o.out.join("best.safetensors");
+        std::fs::copy(&best, &to).with_context(|| format!("cannot copy {} to {}", best.display(), to.display()))?;
+        println!("best learner: {} (copied to {}); ship it with `cp {} {}`", best.display(), to.display(), to.display(), bundled_model().display());
+    }
+    Ok(())
+}
+
+fn write_report(out: &Path, reports: &[IterationReport], eval_seeds: &str) -> anyhow::Result<()> {
+    let json = out.join("dagger.json");
+    crate::data::lerobot::write_atomic(&json, serde_json::to_string_pretty(reports)?.as_bytes())?;
+    let mut md = format!("# DAgger\n\nScore of the learner after each iteration, Gymnasium protocol (1000 steps) on seeds {eval_seeds}.\n\n");
+    md.push_str("| iteration | expert share β | frames | validation accuracy | score | laps |\n|---:|---:|---:|---:|---:|---:|\n");
+    for r in reports {
+        md.push_str(&format!(
+            "| {} | {:.2} | {} | {} | {:.1} ± {:.1} | {}/{} |\n",
+            r.iteration,
+            r.beta,
+            r.frames_total,
+            r.validation_accuracy.map_or("n/a".into(), |a| format!("{:.1}%", 100.0 * a)),
+            r.eval.mean,
+            r.eval.std,
+            r.eval.laps_finished,
+            r.eval.episodes
+        ));
+    }
+    crate::data::lerobot::write_atomic(&out.join("dagger.md"), md.as_bytes())?;
+    Ok(())
+}

@@ -1,0 +1,180 @@
+//! `pitlane table3`: the paper's Table 3 again — VGG16, AlexNet and MyNet trained on RGB and on
+//! grayscale with the same pipeline, each evaluated, beside the paper's scores.
+
+use super::learn::fit;
+use super::record::{Protocol, eval_plan};
+use crate::data::pipeline::PipelineSettings;
+use crate::drive::autopilot::Autopilot;
+use crate::drive::eval;
+use crate::learn::nets::{Arch, InputMode, NetSpec};
+use crate::learn::policy::Policy;
+use crate::learn::train::{self, TrainSettings};
+use crate::render::ObsMode;
+use anyhow::{Context, bail};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// The paper's Table 3: average score per net and input.
+pub const PAPER: [(Arch, InputMode, f64); 6] = [
+    (Arch::Vgg16, InputMode::Rgb, 438.8),
+    (Arch::Alexnet, InputMode::Rgb, 471.5),
+    (Arch::Mynet, InputMode::Rgb, 594.9),
+    (Arch::Vgg16, InputMode::Gray, 432.4),
+    (Arch::Alexnet, InputMode::Gray, 464.9),
+    (Arch::Mynet, InputMode::Gray, 558.3),
+];
+
+pub struct Table3Options {
+    pub data: Vec<PathBuf>,
+    pub out: PathBuf,
+    pub epochs: usize,
+    pub minutes: Option<f64>,
+    pub lr: f64,
+    pub batch: usize,
+    pub protocol: Protocol,
+    pub seed: u64,
+    /// Only these nets (default all three).
+    pub arch: Vec<Arch>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub arch: Arch,
+    pub input: InputMode,
+    pub epochs_run: usize,
+    pub samples_seen: usize,
+    pub train_seconds: f64,
+    pub validation_accuracy: Option<f64>,
+    pub mean: f64,
+    pub std: f64,
+    pub laps_finished: usize,
+    pub paper: f64,
+    pub model: String,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Table {
+    pub budget: String,
+    pub protocol: String,
+    pub pipeline: PipelineSettings,
+    pub lr: f64,
+    pub batch: usize,
+    pub datasets: Vec<String>,
+    pub rows: Vec<Row>,
+}
+
+fn name(arch: Arch) -> &'static str {
+    match arch {
+        Arch::Mynet => "MyNet",
+        Arch::Alexnet => "AlexNet",
+        Arch::Vgg16 => "VGG16",
+    }
+}
+
+pub fn table3(o: Table3Options) -> anyhow::Result<()> {
+    if o.data.is_empty() {
+        bail!("give at least one --data DIR (a dataset recorded with `pitlane record`)");
+    }
+    if o.epochs == 0 {
+        bail!("--epochs must be at least 1");
+    }
+    if let Some(m) = o.minutes {
+        if !(m.is_finite() && m > 0.0) {
+            bail!("--minutes {m} must be a positive number");
+        }
+    }
+    std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
+    let (seeds, steps) = eval_plan(o.protocol, None, None, None)?;
+    let budget = match o.minutes {
+        Some(m) => format!("at most {} epochs or {m} min of training per net, whichever ends first", o.epochs),
+        None => format!("{} epochs per net", o.epochs),
+    };
+    let protocol = format!("{:?}: {} seeds, {steps} steps", o.protocol, seeds.len());
+    let fingerprint = train::fingerprint(&o.data)?;
+    let mut rows = Vec::new();
+    for (arch, input, paper) in PAPER.iter().copied().filter(|(a, _, _)| o.arch.is_empty() || o.arch.contains(a)) {
+        // The paper's pipeline for every net: the same data, the same steps.
+        let pipeline = PipelineSettings { grayscale: input == InputMode::Gray, seed: o.seed, ..PipelineSettings::default() };
+        let out = o.out.join(format!("{}-{}.safetensors", name(arch).to_lowercase(), if input == InputMode::Rgb { "rgb" } else { "gray" }));
+        eprintln!("{} {input:?}: training ({budget})", name(arch));
+        let t = TrainSettings {
+            spec: NetSpec { arch, input, sensors: true },
+            epochs: o.epochs,
+            batch: o.batch,
+            lr: o.lr,
+            seed: o.seed,
+            pipeline,
+            resume: None,
+            out: out.clone(),
+            dataset_fingerprint: fingerprint.clone(),
+            datasets: o.data.iter().map(|d| d.display().to_string()).collect(),
+            time_budget: o.minutes.map(|m| Duration::from_secs_f64(m * 60.0)),
+        };
+        let started = Instant::now();
+        let epochs = fit(&o.data, &t, &[], false, false)?;
+        let train_seconds = started.elapsed().as_secs_f64();
+        let best = epochs.iter().filter(|r| r.saved).last();
+        eprintln!("{} {input:?}: evaluating ({protocol})", name(arch));
+        let policy = Arc::new(Policy::load(&out)?);
+        let report = eval::evaluate(&seeds, steps, ObsMode::Fast, || Box::new(Autopilot::new(policy.clone())), &|| {})?;
+        let row = Row {
+            arch,
+            input,
+            epochs_run: epochs.len(),
+            samples_seen: epochs.iter().map(|r| r.samples).sum(),
+            train_seconds,
+            validation_accuracy: best.and_then(|b| b.validation_accuracy),
+            mean: report.mean,
+            std: report.std,
+            laps_finished: report.laps_finished,
+            paper,
+            model: out.display().to_string(),
+        };
+        eprintln!("{} {input:?}: {:.1} ± {:.1} (paper {paper})", name(arch), row.mean, row.std);
+        rows.push(row);
+        let table = Table { budget: budget.clone(), protocol: protocol.clone(), pipeline, lr: o.lr, batch: o.batch, datasets: t.datasets.clone(), rows: rows.clone() };
+        write(&o.out, &table)?;
+    }
+    let md = std::fs::read_to_string(o.out.join("table3.md")).with_context(|| "table3.md was not written")?;
+    println!("{md}");
+    Ok(())
+}
+
+fn markdown(t: &Table) -> String {
+    let mut md = format!(
+        "# Table 3, again\n\nBudget: {}. Evaluation: {} protocol. lr {}, batch {}, the paper's pipeline (skip {} frames, drop {:.0}% of Accelerate, ×{} augmentation). Data: {}.\n\n",
+        t.budget,
+        t.protocol,
+        t.lr,
+        t.batch,
+        t.pipeline.skip_first,
+        100.0 * t.pipeline.accelerate_drop,
+        t.pipeline.augment_copies,
+        t.datasets.join(", ")
+    );
+    md.push_str("| net | input | epochs | samples seen | training | validation accuracy | score (ours) | laps | score (paper) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    for r in &t.rows {
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {:.0} s | {} | {:.1} ± {:.1} | {} | {:.1} |\n",
+            name(r.arch),
+            if r.input == InputMode::Rgb { "RGB" } else { "gray" },
+            r.epochs_run,
+            r.samples_seen,
+            r.train_seconds,
+            r.validation_accuracy.map_or("n/a".into(), |a| format!("{:.1}%", 100.0 * a)),
+            r.mean,
+            r.std,
+            r.laps_finished,
+            r.paper
+        ));
+    }
+    md
+}
+
+fn write(out: &std::path::Path, t: &Table) -> anyhow::Result<()> {
+    crate::data::lerobot::write_atomic(&out.join("table3.json"), serde_json::to_string_pretty(t)?.as_bytes())?;
+    crate::data::lerobot::write_atomic(&out.join("table3.md"), markdown(t).as_bytes())?;
+    Ok(())
+}

@@ -1,0 +1,65 @@
+//! A checkpoint as a policy: observation + sensors → class probabilities, with the checkpoint's
+//! own preprocessing (input mode, sensor normalisation), so a checkpoint alone is enough to drive.
+
+use super::checkpoint::{self, CheckpointError, CheckpointMeta};
+use super::nets::{CLASSES, Net};
+use crate::data::codec::ActionClass;
+use crate::data::pipeline::{self, SIDE};
+use candle_core::{Device, Tensor};
+use std::path::{Path, PathBuf};
+
+/// What the policy made of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// Softmax over the 7 classes, in `ActionClass` order.
+    pub probs: [f32; CLASSES],
+    /// The most probable class (the autopilot's choice).
+    pub class: ActionClass,
+}
+
+pub struct Policy {
+    net: Net,
+    pub meta: CheckpointMeta,
+    pub path: PathBuf,
+}
+
+impl Policy {
+    pub fn load(path: &Path) -> Result<Policy, CheckpointError> {
+        let (net, _, meta) = checkpoint::load(path, None)?;
+        Ok(Policy { net, meta, path: path.to_path_buf() })
+    }
+
+    /// Decisions for a batch of steps: 96x96 RGB observations and their raw sensors.
+    pub fn decide_batch(&self, observations: &[&[u8]], sensors: &[[f64; 7]]) -> anyhow::Result<Vec<Decision>> {
+        let n = observations.len();
+        anyhow::ensure!(n == sensors.len(), "{n} observations but {} sensor rows", sensors.len());
+        let grayscale = self.meta.pipeline.grayscale;
+        let c = if grayscale { 1 } else { 3 };
+        let mut images = Vec::with_capacity(n * c * SIDE * SIDE);
+        let mut buf = Vec::new();
+        for obs in observations {
+            anyhow::ensure!(obs.len() == SIDE * SIDE * 3, "an observation is {} bytes, not 96x96 RGB", obs.len());
+            pipeline::planes(obs, grayscale, &mut buf);
+            images.extend_from_slice(&buf);
+        }
+        let states: Vec<f32> = sensors.iter().flat_map(|s| self.meta.normalisation.apply(&s.map(|v| v as f32))).collect();
+        let images = Tensor::from_vec(images, (n, c, SIDE, SIDE), &Device::Cpu)?;
+        let states = Tensor::from_vec(states, (n, 7), &Device::Cpu)?;
+        let logits = self.net.forward(&images, self.meta.spec.sensors.then_some(&states), false)?;
+        let probs = candle_nn::ops::softmax_last_dim(&logits)?.to_vec2::<f32>()?;
+        Ok(probs
+            .into_iter()
+            .map(|p| {
+                let mut probs = [0f32; CLASSES];
+                probs.copy_from_slice(&p);
+                let best = (0..CLASSES).max_by(|&a, &b| probs[a].total_cmp(&probs[b])).unwrap_or(0);
+                Decision { probs, class: ActionClass::from_index(best as i64).unwrap_or(ActionClass::Keep) }
+            })
+            .collect())
+    }
+
+    pub fn decide(&self, obs: &[u8], sensors: &[f64; 7]) -> anyhow::Result<Decision> {
+        let mut decisions = self.decide_batch(&[obs], std::slice::from_ref(sensors))?;
+        decisions.pop().ok_or_else(|| anyhow::anyhow!("the policy returned no decision"))
+    }
+}

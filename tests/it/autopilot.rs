@@ -1,0 +1,194 @@
+//! The autopilot: the bundled model, take-over, DAgger's labels and `pitlane eval`.
+
+use crate::dataset::scratch;
+use crate::pitlane;
+use pitlane::cli::record::{PAPER_SEEDS, PAPER_STEPS, Protocol, bundled_model, eval_plan};
+use pitlane::data::codec::ActionClass;
+use pitlane::data::lerobot::Dataset;
+use pitlane::drive::autopilot::Autopilot;
+use pitlane::drive::dagger::DaggerDriver;
+use pitlane::drive::eval;
+use pitlane::drive::expert::{Expert, ExpertConfig};
+use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Pacing, Seeds, Session, Sink};
+use pitlane::drive::{Decision, Driver};
+use pitlane::learn::nets::{Arch, InputMode, NetSpec};
+use pitlane::learn::policy::Policy;
+use pitlane::render::{ObsMode, new_env};
+use pitlane::sim::EnvConfig;
+use std::sync::{Arc, Mutex, OnceLock};
+
+fn policy() -> Arc<Policy> {
+    static POLICY: OnceLock<Arc<Policy>> = OnceLock::new();
+    POLICY.get_or_init(|| Arc::new(Policy::load(&bundled_model()).expect("the bundled model loads"))).clone()
+}
+
+#[test]
+fn the_bundled_model_is_mynet_rgb_with_sensors_and_the_codecs_classes() {
+    let p = policy();
+    assert_eq!(p.meta.spec, NetSpec { arch: Arch::Mynet, input: InputMode::Rgb, sensors: true });
+    let names: Vec<String> = ActionClass::ALL.iter().map(|c| c.name().to_string()).collect();
+    assert_eq!(p.meta.classes, names);
+    assert_eq!(p.meta.pipeline.skip_first, 0, "it was trained on the zoom-in too, which it has to drive");
+    assert!(p.meta.normalisation.std.iter().all(|s| *s > 0.0), "sensor normalisation is stored");
+    assert!(std::fs::metadata(bundled_model()).unwrap().len() < 4 << 20, "small enough to ship");
+    // The probabilities are a distribution and the class is the most probable one.
+    let obs = vec![100u8; 96 * 96 * 3];
+    let d = p.decide(&obs, &[10.0, 20.0, 20.0, 20.0, 20.0, 0.0, 0.0]).unwrap();
+    assert!((d.probs.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    assert!(d.probs.iter().all(|x| d.probs[d.class as usize] >= *x));
+    assert!(p.decide(&obs[..100], &[0.0; 7]).is_err(), "a cut observation is refused, not a panic");
+}
+
+#[test]
+fn the_bundled_autopilot_finishes_a_lap_on_an_unseen_seed() {
+    // Deterministic: the same model on the same seed drives the same episode.
+    let p = policy();
+    let report = eval::evaluate(&[7, 7], 1000, ObsMode::Fast, || Box::new(Autopilot::new(p.clone())), &|| {}).unwrap();
+    let (a, b) = (&report.episodes[0], &report.episodes[1]);
+    assert!(a.lap_finished, "{a:?}");
+    assert!(a.score > 900.0, "{a:?}");
+    assert_eq!((a.score, a.steps, a.tiles), (b.score, b.steps, b.tiles), "deterministic");
+}
+
+#[test]
+fn evaluation_in_parallel_is_what_each_episode_gives_alone() {
+    let p = policy();
+    let seeds = [11, 12, 13];
+    let together = eval::evaluate(&seeds, 150, ObsMode::Fast, || Box::new(Autopilot::new(p.clone())), &|| {}).unwrap();
+    for (e, &seed) in together.episodes.iter().zip(&seeds) {
+        let alone = eval::episode(Box::new(Autopilot::new(p.clone())), seed, 150, ObsMode::Fast).unwrap();
+        assert_eq!(e.seed, seed, "the report keeps the seeds' order");
+        assert_eq!((e.score, e.steps), (alone.score, alone.steps));
+        assert_eq!(e.steps, 150);
+    }
+}
+
+#[test]
+fn the_paper_protocol_is_ten_fixed_seeds_of_600_steps() {
+    let (seeds, steps) = eval_plan(Protocol::Paper, None, None, None).unwrap();
+    assert_eq!(seeds, PAPER_SEEDS.to_vec());
+    assert_eq!(seeds[0], 22597174);
+    assert_eq!(steps, PAPER_STEPS);
+    assert_eq!(eval_plan(Protocol::Paper, Some(3), None, None).unwrap().0.len(), 3);
+    assert!(eval_plan(Protocol::Paper, None, Some("0..10"), None).is_err());
+    let (seeds, steps) = eval_plan(Protocol::Gymnasium, None, None, None).unwrap();
+    assert_eq!((seeds.len(), seeds[99], steps), (100, 99, 1000));
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = pitlane(args);
+    assert!(!out.status.success(), "pitlane {args:?} should fail");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+#[test]
+fn eval_of_a_corrupt_or_missing_model_fails_clearly() {
+    let dir = scratch("autopilot-corrupt");
+    let bad = dir.join("model.safetensors");
+    std::fs::write(&bad, b"not a checkpoint at all").unwrap();
+    let err = fails(&["eval", "--model", bad.to_str().unwrap(), "--episodes", "1"]);
+    assert!(err.contains("model.safetensors") && err.contains("pitlane train"), "{err}");
+    let err = fails(&["eval", "--model", dir.join("absent.safetensors").to_str().unwrap()]);
+    assert!(err.contains("absent.safetensors"), "{err}");
+    // Half a real checkpoint.
+    let bytes = std::fs::read(bundled_model()).unwrap();
+    std::fs::write(&bad, &bytes[..bytes.len() / 2]).unwrap();
+    let err = fails(&["eval", "--model", bad.to_str().unwrap(), "--episodes", "1"]);
+    assert!(err.contains("model.safetensors"), "{err}");
+    let err = fails(&["eval", "--driver", "expert", "--model", bad.to_str().unwrap()]);
+    assert!(err.contains("--model"), "{err}");
+}
+
+#[test]
+fn eval_json_of_the_autopilot_and_its_policy_in_rerun() {
+    let dir = scratch("autopilot-eval");
+    let rrd = dir.join("eval.rrd");
+    let save = format!("save={}", rrd.display());
+    let out = pitlane(&["eval", "--episodes", "2", "--seeds", "40..42", "--steps", "60", "--json", "--rerun", &save]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let episodes = r["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 2);
+    assert!(episodes.iter().all(|e| e["steps"] == 60));
+    let read = crate::telemetry::read_rrd(&rrd);
+    assert_eq!(read.recordings.len(), 2, "one recording per episode");
+    for entities in read.recordings.values() {
+        let (archetypes, rows, _) = &entities["policy/probs"];
+        assert!(archetypes.contains("BarChart"));
+        assert_eq!(*rows, 60, "the class probabilities of every step");
+    }
+}
+
+#[test]
+fn a_person_takes_over_and_those_frames_are_interventions() {
+    let dir = scratch("autopilot-takeover");
+    let keys = dir.join("keys.txt");
+    // Hold left from step 20 to step 35, then let go: the autopilot drives again.
+    std::fs::write(&keys, "20 +left\n35 -left\n").unwrap();
+    let out = dir.join("ds");
+    let run = pitlane(&["record", "--driver", "autopilot", "--keys", keys.to_str().unwrap(), "--max-steps", "60", "--no-realtime", "--out", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let ds = Dataset::open(&out).unwrap();
+    let frames = ds.read_episode(&ds.episodes[0]).unwrap();
+    assert_eq!(frames.len(), 60);
+    for (i, f) in frames.iter().enumerate() {
+        let person = (20..35).contains(&i);
+        assert_eq!(f.intervention, person, "frame {i}");
+        assert_eq!(f.source, if person { 0 } else { 2 }, "frame {i}: human while intervening, autopilot otherwise");
+        if person {
+            assert!(f.action[0] < 0.0, "frame {i}: the person steers left");
+        } else {
+            let class = ActionClass::from_index(f.class).unwrap();
+            assert_eq!(f.action.map(f64::from), class.action().map(|v| v as f32 as f64), "frame {i}: a class action");
+        }
+    }
+    assert_eq!(ds.episodes[0].meta.as_ref().unwrap().driver, "autopilot");
+}
+
+/// Every frame: the action sent, its label and the learner's decision.
+struct Log(Arc<Mutex<Vec<([f64; 3], ActionClass, Option<Decision>)>>>);
+
+impl Sink for Log {
+    fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
+        Ok(())
+    }
+    fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+        self.0.lock().unwrap().push((f.action, f.class, f.decision));
+        Ok(())
+    }
+    fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+/// As the drive loop sends actions: rounded to the f32 datasets store.
+fn rounded(a: [f64; 3]) -> [f64; 3] {
+    a.map(|v| v as f32 as f64)
+}
+
+fn dagger_frames(beta: f64) -> Vec<([f64; 3], ActionClass, Option<Decision>)> {
+    let log = Arc::new(Mutex::new(Vec::new()));
+    let driver: Box<dyn Driver> = Box::new(DaggerDriver::new(policy(), Expert::new(ExpertConfig::default()), beta, 1));
+    let mut s = Session::new(new_env(EnvConfig::default(), ObsMode::Fast), driver, vec![Box::new(Log(log.clone()))], Pacing::AsFastAsPossible, Seeds::From(9));
+    s.max_steps = 200;
+    s.run(1, |_, _| {}).unwrap();
+    let frames = log.lock().unwrap().clone();
+    frames
+}
+
+#[test]
+fn dagger_drives_with_the_learner_and_labels_with_the_expert() {
+    // beta = 0: the learner drives every step; the labels are the expert's own choice.
+    let learner = dagger_frames(0.0);
+    assert_eq!(learner.len(), 200);
+    for (action, _, decision) in &learner {
+        assert_eq!(*action, rounded(decision.unwrap().class.action()), "the learner's class is driven");
+    }
+    // The expert labels, and does not always agree with the learner.
+    assert!(learner.iter().any(|(a, label, _)| ActionClass::of(*a) != *label));
+    // beta = 1: the expert drives, so each action is its label.
+    let expert = dagger_frames(1.0);
+    assert!(expert.iter().all(|(a, label, _)| *a == rounded(label.action())));
+}
