@@ -158,7 +158,7 @@ pub fn dagger(o: DaggerOptions) -> anyhow::Result<()> {
             time_budget: None,
         };
         let epochs = fit(&data, &t, &[], false, false)?;
-        let best = epochs.iter().filter(|r| r.saved).last();
+        let best = epochs.iter().rfind(|r| r.saved);
         let frames_total = data.iter().map(|d| Dataset::open(d).map(|ds| ds.total_frames() as usize)).sum::<Result<usize, _>>()?;
         let policy = Arc::new(Policy::load(&out)?);
         let report = eval::evaluate(&eval_seeds, 1000, ObsMode::Fast, || Box::new(Autopilot::new(policy.clone())), &|| {})?;

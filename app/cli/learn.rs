@@ -180,7 +180,7 @@ pub fn train(o: TrainOptions) -> anyhow::Result<()> {
         time_budget: None,
     };
     let reports = fit(&o.data, &t, &o.rerun, o.json, true)?;
-    let best = reports.iter().filter(|r| r.saved).last();
+    let best = reports.iter().rfind(|r| r.saved);
     println!(
         "wrote {} (epoch {}, validation accuracy {})",
         o.out.display(),

@@ -80,10 +80,8 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
     if o.epochs == 0 {
         bail!("--epochs must be at least 1");
     }
-    if let Some(m) = o.minutes {
-        if !(m.is_finite() && m > 0.0) {
-            bail!("--minutes {m} must be a positive number");
-        }
+    if let Some(m) = o.minutes.filter(|m| !(m.is_finite() && *m > 0.0)) {
+        bail!("--minutes {m} must be a positive number");
     }
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     let (seeds, steps) = eval_plan(o.protocol, None, None, None)?;
@@ -115,7 +113,7 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
         let started = Instant::now();
         let epochs = fit(&o.data, &t, &[], false, false)?;
         let train_seconds = started.elapsed().as_secs_f64();
-        let best = epochs.iter().filter(|r| r.saved).last();
+        let best = epochs.iter().rfind(|r| r.saved);
         eprintln!("{} {input:?}: evaluating ({protocol})", name(arch));
         let policy = Arc::new(Policy::load(&out)?);
         let report = eval::evaluate(&seeds, steps, ObsMode::Fast, || Box::new(Autopilot::new(policy.clone())), &|| {})?;

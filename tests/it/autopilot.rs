@@ -192,3 +192,20 @@ fn dagger_drives_with_the_learner_and_labels_with_the_expert() {
     let expert = dagger_frames(1.0);
     assert!(expert.iter().all(|(a, label, _)| *a == rounded(label.action())));
 }
+
+#[test]
+fn in_steer_only_mode_the_model_steers_and_the_person_works_the_pedals() {
+    let dir = scratch("autopilot-split");
+    let keys = dir.join("keys.txt");
+    // No gas from the person for the first 30 steps, then full gas.
+    std::fs::write(&keys, "30 +up\n").unwrap();
+    let out = dir.join("ds");
+    let run = pitlane(&["record", "--driver", "autopilot", "--split", "steer-only", "--keys", keys.to_str().unwrap(), "--max-steps", "60", "--no-realtime", "--out", out.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let ds = Dataset::open(&out).unwrap();
+    let frames = ds.read_episode(&ds.episodes[0]).unwrap();
+    assert!(frames.iter().all(|f| !f.intervention && f.source == 2), "pedals alone are not a take-over");
+    assert!(frames[..30].iter().all(|f| f.action[1] == 0.0), "no gas before the person gives it");
+    assert!(frames[31..].iter().all(|f| f.action[1] > 0.0), "the person's gas after");
+    assert!(frames.iter().all(|f| [-1.0, 0.0, 1.0].contains(&f.action[0])), "the model's steering: full lock or none");
+}
