@@ -209,3 +209,48 @@ fn in_steer_only_mode_the_model_steers_and_the_person_works_the_pedals() {
     assert!(frames[31..].iter().all(|f| f.action[1] > 0.0), "the person's gas after");
     assert!(frames.iter().all(|f| [-1.0, 0.0, 1.0].contains(&f.action[0])), "the model's steering: full lock or none");
 }
+
+#[test]
+fn dagger_aggregates_expert_labelled_rollouts_and_reports_each_iteration() {
+    let dir = scratch("dagger");
+    let out = dir.join("run");
+    let run = pitlane(&[
+        "dagger", "--iterations", "1", "--initial-episodes", "2", "--episodes", "1", "--epochs", "1", "--iteration-epochs", "1",
+        "--augment", "1", "--lr", "1e-3", "--eval-seeds", "0..2", "--out", out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(stdout.contains("iteration 0:") && stdout.contains("iteration 1:"), "{stdout}");
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("dagger.json")).unwrap()).unwrap();
+    let iterations = report.as_array().unwrap();
+    assert_eq!(iterations.len(), 2);
+    assert_eq!(iterations[1]["beta"], 0.5, "the expert drives half of iteration 1");
+    assert_eq!(iterations[1]["eval"]["episodes"], 2);
+    assert!(iterations[1]["frames_total"].as_u64() > iterations[0]["frames_total"].as_u64(), "data is aggregated");
+    assert!(std::fs::read_to_string(out.join("dagger.md")).unwrap().contains("| 1 | 0.50 |"));
+    // The rollouts: the learner's episodes, labelled by the expert.
+    let rollouts = Dataset::open(&out.join("data")).unwrap();
+    assert_eq!(rollouts.episodes.len(), 1);
+    assert_eq!(rollouts.episodes[0].meta.as_ref().unwrap().driver, "dagger-1");
+    let expert = Dataset::open(&out.join("expert")).unwrap();
+    assert_eq!(expert.episodes[0].meta.as_ref().unwrap().driver, "expert-classes");
+    Policy::load(&out.join("best.safetensors")).expect("the best learner is a usable checkpoint");
+}
+
+#[test]
+fn table3_trains_evaluates_and_writes_the_table_beside_the_papers() {
+    let dir = scratch("table3");
+    let data = crate::pipeline::dataset();
+    let run = pitlane(&["table3", "--data", data.to_str().unwrap(), "--arch", "mynet", "--epochs", "1", "--lr", "1e-3", "--minutes", "1", "--out", dir.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let table: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("table3.json")).unwrap()).unwrap();
+    let rows = table["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "MyNet on RGB and on gray");
+    assert_eq!((rows[0]["input"].as_str(), rows[0]["paper"].as_f64()), (Some("rgb"), Some(594.9)));
+    assert_eq!((rows[1]["input"].as_str(), rows[1]["paper"].as_f64()), (Some("gray"), Some(558.3)));
+    assert!(rows.iter().all(|r| r["epochs_run"] == 1 && r["samples_seen"].as_u64() > Some(0)));
+    assert!(table["protocol"].as_str().unwrap().contains("10 seeds, 600 steps"));
+    let md = std::fs::read_to_string(dir.join("table3.md")).unwrap();
+    assert!(md.contains("Budget: at most 1 epochs or 1 min") && md.contains("| MyNet | gray |"), "{md}");
+    assert!(dir.join("mynet-gray.safetensors").exists());
+}
