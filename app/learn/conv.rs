@@ -99,7 +99,7 @@ impl Geometry {
                         };
                         let line = &plane[y * self.w..(y + 1) * self.w];
                         match x0 {
-                            Some(x0) => out.extend_from_slice(&line[x0..x0 + self.k]),
+                            Some(x0) => extend_row(&mut out, &line[x0..x0 + self.k]),
                             None => out.extend((0..self.k).map(|kx| self.source(ox, kx, self.w).map_or(0.0, |x| line[x]))),
                         }
                     }
@@ -131,6 +131,24 @@ impl Geometry {
                 }
             }
         }
+    }
+}
+
+/// Appends one kernel row of pixels. The nets' kernels are 3, 5 or 11 wide: copies of a size
+/// known at compile time are inlined moves, where a slice copy of a few floats is a `memcpy`
+/// call (a tenth of MyNet's step went to those calls).
+fn extend_row(out: &mut Vec<f32>, row: &[f32]) {
+    fn fixed<const K: usize>(out: &mut Vec<f32>, row: &[f32]) {
+        match <&[f32; K]>::try_from(row) {
+            Ok(row) => out.extend_from_slice(row),
+            Err(_) => out.extend_from_slice(row),
+        }
+    }
+    match row.len() {
+        3 => fixed::<3>(out, row),
+        5 => fixed::<5>(out, row),
+        11 => fixed::<11>(out, row),
+        _ => out.extend_from_slice(row),
     }
 }
 
