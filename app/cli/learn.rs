@@ -114,7 +114,7 @@ pub fn fit(data: &[PathBuf], t: &TrainSettings, rerun: &[crate::telemetry::Rerun
         None
     } else {
         let name = t.out.file_stem().map_or_else(|| "model".to_string(), |n| n.to_string_lossy().into_owned());
-        let rec = streams.recording(&format!("train/{name}"), &format!("training {name}"))?;
+        let rec = streams.recording(&format!("train/{name}"), &format!("training {name}"), false)?;
         crate::telemetry::scene::log_balance(&rec, &plan.histograms.raw)?;
         Some(Curves { rec, batches: 0 })
     };

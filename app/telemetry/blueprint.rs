@@ -5,7 +5,8 @@
 use super::paths;
 use re_sdk::blueprint::{BarChartView, Blueprint, Horizontal, Spatial2DView, Tabs, TextLogView, TimeSeriesView, Vertical};
 
-pub fn blueprint() -> Blueprint {
+/// `policy`: a policy drives, so its probabilities are the tab shown first (else the balance).
+pub fn blueprint(policy: bool) -> Blueprint {
     let left = Vertical::new([
         Spatial2DView::new("observation").with_origin(paths::CAMERA_OBS).into(),
         Spatial2DView::new("world").with_origin("world").into(),
@@ -17,11 +18,15 @@ pub fn blueprint() -> Blueprint {
         TimeSeriesView::new("reward").with_origin(paths::REWARD).into(),
     ]);
     let right = Vertical::new([
-        Tabs::new([
-            BarChartView::new("balance: raw").with_origin(paths::BALANCE_RAW).into(),
-            BarChartView::new("balance: balanced").with_origin(paths::BALANCE_BALANCED).into(),
-            BarChartView::new("policy").with_origin(paths::POLICY_PROBS).into(),
-        ])
+        Tabs::new({
+            let mut tabs = vec![
+                BarChartView::new("balance: raw").with_origin(paths::BALANCE_RAW).into(),
+                BarChartView::new("balance: balanced").with_origin(paths::BALANCE_BALANCED).into(),
+            ];
+            let probs = BarChartView::new("policy").with_origin(paths::POLICY_PROBS).into();
+            if policy { tabs.insert(0, probs) } else { tabs.push(probs) }
+            tabs
+        })
         .into(),
         TextLogView::new("events").with_origin(paths::EVENTS).into(),
     ]);

@@ -169,8 +169,9 @@ impl Streams {
         self.file.is_none() && self.live.is_none()
     }
 
-    /// A new recording on every destination, with the blueprint sent.
-    pub fn recording(&self, recording_id: &str, name: &str) -> anyhow::Result<RecordingStream> {
+    /// A new recording on every destination, with the blueprint sent (`policy`: a policy
+    /// drives it, so the layout puts its probabilities first).
+    pub fn recording(&self, recording_id: &str, name: &str, policy: bool) -> anyhow::Result<RecordingStream> {
         let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
         if let Some((file, _)) = &self.file {
             sinks.push(Box::new(Shared(file.clone())));
@@ -183,7 +184,7 @@ impl Streams {
             .recording_name(name)
             .set_sinks(sinks)
             .context("cannot start a Rerun recording")?;
-        blueprint::blueprint().send(&rec, re_sdk::blueprint::BlueprintActivation { make_active: true, make_default: true })?;
+        blueprint::blueprint(policy).send(&rec, re_sdk::blueprint::BlueprintActivation { make_active: true, make_default: true })?;
         Ok(rec)
     }
 

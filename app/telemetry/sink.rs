@@ -58,7 +58,7 @@ impl Sink for Telemetry {
     fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()> {
         let k = self.next_episode;
         self.next_episode += 1;
-        let rec = self.streams.recording(&format!("{}/episode_{k}", self.name), &format!("{} episode {k} (seed {})", self.name, start.seed))?;
+        let rec = self.streams.recording(&format!("{}/episode_{k}", self.name), &format!("{} episode {k} (seed {})", self.name, start.seed), start.source == crate::drive::Source::Autopilot)?;
         scene::set_time(&rec, 0);
         scene::log_event(&rec, &format!("episode {k} starts: seed {}, {} driving", start.seed, start.source.name()), false)?;
         scene::log_balance(&rec, &self.balance)?;

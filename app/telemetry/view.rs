@@ -31,7 +31,7 @@ pub fn view(dataset: &Dataset, episode: Option<i64>, streams: &Streams) -> anyho
     let mut viewed = Vec::new();
     for row in chosen {
         let frames = dataset.read_episode(&row)?;
-        let rec = streams.recording(&format!("{name}/episode_{}", row.index), &format!("{name} episode {}", row.index))?;
+        let rec = streams.recording(&format!("{name}/episode_{}", row.index), &format!("{name} episode {}", row.index), false)?;
         scene::set_time(&rec, 0);
         let mut env = row.meta.as_ref().map(|m| {
             let mut env = new_env(EnvConfig::default(), ObsMode::Off);
