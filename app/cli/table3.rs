@@ -11,7 +11,7 @@ use crate::learn::policy::Policy;
 use crate::learn::train::{self, TrainSettings};
 use crate::render::ObsMode;
 use anyhow::{Context, bail};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -39,7 +39,7 @@ pub struct Table3Options {
     pub arch: Vec<Arch>,
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Row {
     pub arch: Arch,
     pub input: InputMode,
@@ -54,7 +54,7 @@ pub struct Row {
     pub model: String,
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Table {
     pub budget: String,
     pub protocol: String,
@@ -91,7 +91,16 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
     };
     let protocol = format!("{:?}: {} seeds, {steps} steps", o.protocol, seeds.len());
     let fingerprint = train::fingerprint(&o.data)?;
-    let mut rows = Vec::new();
+    let datasets: Vec<String> = o.data.iter().map(|d| d.display().to_string()).collect();
+    // Rows of an earlier run into the same directory with the same settings are kept, so the
+    // nets can be trained one `--arch` at a time.
+    let earlier: Vec<Row> = std::fs::read(o.out.join("table3.json"))
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<Table>(&bytes).ok())
+        .filter(|t| t.budget == budget && t.protocol == protocol && t.lr == o.lr && t.batch == o.batch && t.datasets == datasets)
+        .map(|t| t.rows)
+        .unwrap_or_default();
+    let mut rows: Vec<Row> = earlier.into_iter().filter(|r| !(o.arch.is_empty() || o.arch.contains(&r.arch))).collect();
     for (arch, input, paper) in PAPER.iter().copied().filter(|(a, _, _)| o.arch.is_empty() || o.arch.contains(a)) {
         // The paper's pipeline for every net: the same data, the same steps.
         let pipeline = PipelineSettings { grayscale: input == InputMode::Gray, seed: o.seed, ..PipelineSettings::default() };
@@ -107,7 +116,7 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
             resume: None,
             out: out.clone(),
             dataset_fingerprint: fingerprint.clone(),
-            datasets: o.data.iter().map(|d| d.display().to_string()).collect(),
+            datasets: datasets.clone(),
             time_budget: o.minutes.map(|m| Duration::from_secs_f64(m * 60.0)),
         };
         let started = Instant::now();
@@ -132,7 +141,9 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
         };
         eprintln!("{} {input:?}: {:.1} ± {:.1} (paper {paper})", name(arch), row.mean, row.std);
         rows.push(row);
-        let table = Table { budget: budget.clone(), protocol: protocol.clone(), pipeline, lr: o.lr, batch: o.batch, datasets: t.datasets.clone(), rows: rows.clone() };
+        // In the paper's order.
+        rows.sort_by_key(|r| PAPER.iter().position(|(a, i, _)| (*a, *i) == (r.arch, r.input)));
+        let table = Table { budget: budget.clone(), protocol: protocol.clone(), pipeline, lr: o.lr, batch: o.batch, datasets: datasets.clone(), rows: rows.clone() };
         write(&o.out, &table)?;
     }
     let md = std::fs::read_to_string(o.out.join("table3.md")).with_context(|| "table3.md was not written")?;

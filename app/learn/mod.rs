@@ -6,6 +6,7 @@ pub mod conv;
 pub mod dropout;
 pub mod nets;
 pub mod policy;
+pub mod pool;
 pub mod train;
 
 /// Keeps freed buffers in the process instead of handing them back to the kernel.

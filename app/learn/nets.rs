@@ -16,6 +16,7 @@
 use candle_core::{D, Module, Result, Tensor};
 use super::conv::{ConvRelu, ConvShape};
 use super::dropout::Dropout;
+use super::pool::max_pool;
 use candle_nn::{Linear, VarBuilder, linear};
 use serde::{Deserialize, Serialize};
 
@@ -235,7 +236,7 @@ impl Net {
                 for (i, c) in n.convs.iter().enumerate() {
                     x = c.forward(&x)?;
                     if matches!(i, 0 | 1 | 4) {
-                        x = x.max_pool2d_with_stride(3, 2)?;
+                        x = max_pool(&x, 3, 2)?;
                     }
                 }
                 n.head.forward(x.flatten_from(1)?, sensors, train)
@@ -245,7 +246,7 @@ impl Net {
                 for c in &n.convs {
                     x = match c {
                         Some(c) => c.forward(&x)?,
-                        None => x.max_pool2d(2)?,
+                        None => max_pool(&x, 2, 2)?,
                     };
                 }
                 n.head.forward(x.flatten_from(1)?, sensors, train)

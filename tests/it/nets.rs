@@ -116,6 +116,60 @@ fn the_im2col_convolution_matches_candles_conv2d_forward_and_backward() {
 }
 
 #[test]
+fn max_pooling_matches_candle_and_trains_through_overlapping_windows() {
+    let dev = Device::Cpu;
+    let x = Var::from_tensor(&Tensor::randn(0f32, 1f32, (2, 3, 12, 12), &dev).unwrap()).unwrap();
+    // Windows as large as the stride: the forward pass is candle's. The gradient of a max is
+    // the output's gradient at the winner and 0 elsewhere. (candle's own backward scales it by
+    // 1/k², the share of one winner in the window's average, so it is not the reference here.)
+    let ours = pitlane::learn::pool::max_pool(&x, 2, 2).unwrap();
+    assert_eq!(max_diff(&ours, &x.max_pool2d(2).unwrap()), 0.0);
+    let r = Tensor::randn(0f32, 1f32, ours.dims(), &dev).unwrap();
+    let g = (&ours * &r).unwrap().sum_all().unwrap().backward().unwrap().get(&x).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let r = r.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let mut nonzero: Vec<f32> = g.iter().copied().filter(|v| *v != 0.0).collect();
+    let mut expected = r.clone();
+    nonzero.sort_by(f32::total_cmp);
+    expected.sort_by(f32::total_cmp);
+    assert_eq!(nonzero, expected, "each output's gradient lands on exactly one input");
+    // AlexNet's 3x3 windows with stride 2 overlap (and cover 11x11 exactly); candle has no
+    // backward for them. The forward matches candle's; each output's gradient lands on its
+    // window's maximum only.
+    let x = Var::from_tensor(&Tensor::randn(0f32, 1f32, (2, 3, 11, 11), &dev).unwrap()).unwrap();
+    let ours = pitlane::learn::pool::max_pool(&x, 3, 2).unwrap();
+    assert_eq!(ours.dims(), &[2, 3, 5, 5]);
+    assert_eq!(max_diff(&ours, &x.max_pool2d_with_stride(3, 2).unwrap()), 0.0);
+    let x12 = Tensor::zeros((1, 1, 12, 12), DType::F32, &dev).unwrap();
+    assert_eq!(pitlane::learn::pool::max_pool(&x12, 3, 2).unwrap().dims(), &[1, 1, 5, 5], "windows that do not fit are dropped");
+    let g = ours.sum_all().unwrap().backward().unwrap().get(&x).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_eq!(g.iter().sum::<f32>(), 2.0 * 3.0 * 25.0, "one unit of gradient per output");
+    let values = x.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let plane = &values[..121];
+    let top = plane.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    let at = plane.iter().position(|v| *v == top).unwrap();
+    assert!(g[at] >= 1.0, "the plane's maximum wins every window it is in");
+}
+
+#[test]
+fn alexnet_and_vgg_take_a_training_step() {
+    let dev = Device::Cpu;
+    for arch in [Arch::Alexnet, Arch::Vgg16] {
+        let (n, vars) = net(NetSpec { arch, input: InputMode::Gray, sensors: true });
+        let images = Tensor::rand(0f32, 1f32, (2, 1, 96, 96), &dev).unwrap();
+        let sensors = Tensor::rand(-1f32, 1f32, (2, 7), &dev).unwrap();
+        let labels = Tensor::new(&[0u32, 5], &dev).unwrap();
+        let data = vars.data().lock().unwrap().clone();
+        let snapshot = |name: &str| data[name].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let first = if arch == Arch::Alexnet { "conv1.weight" } else { "conv0.weight" };
+        let before = (snapshot(first), snapshot("out.weight"));
+        let mut opt = Adam::new(vars.all_vars(), 1e-3);
+        opt.backward_step(&candle_nn::loss::cross_entropy(&n.forward(&images, Some(&sensors), true).unwrap(), &labels).unwrap()).unwrap();
+        assert_ne!(before.0, snapshot(first), "{arch:?}: the first convolution learns (the gradient flows through every pool)");
+        assert_ne!(before.1, snapshot("out.weight"), "{arch:?}: the output layer learns");
+    }
+}
+
+#[test]
 fn the_first_convolution_skips_the_gradient_of_its_data() {
     let dev = Device::Cpu;
     let vars = VarMap::new();
