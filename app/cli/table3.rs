@@ -121,7 +121,7 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
         };
         let started = Instant::now();
         let epochs = fit(&o.data, &t, &[], false, false)?;
-        let train_seconds = started.elapsed().as_secs_f64();
+        let train_seconds = started.elapsed().as_secs_f64(); // training and its validation passes
         let best = epochs.iter().rfind(|r| r.saved);
         eprintln!("{} {input:?}: evaluating ({protocol})", name(arch));
         let policy = Arc::new(Policy::load(&out)?);
@@ -163,7 +163,7 @@ fn markdown(t: &Table) -> String {
         t.pipeline.augment_copies,
         t.datasets.join(", ")
     );
-    md.push_str("| net | input | epochs | samples seen | training | validation accuracy | score (ours) | laps | score (paper) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    md.push_str("| net | input | epochs | samples seen | training + validation | validation accuracy | score (ours) | laps | score (paper) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
     for r in &t.rows {
         md.push_str(&format!(
             "| {} | {} | {} | {} | {:.0} s | {} | {:.1} ± {:.1} | {} | {:.1} |\n",
