@@ -4,6 +4,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod conv;
 pub mod dropout;
+pub mod init;
 pub mod nets;
 pub mod policy;
 pub mod pool;

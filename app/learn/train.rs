@@ -109,7 +109,7 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
         }
         None => {
             let vars = VarMap::new();
-            let net = Net::new(t.spec, VarBuilder::from_varmap(&vars, DType::F32, &device))?;
+            let net = Net::new(t.spec, super::init::seeded(&vars, t.seed))?;
             (net, vars)
         }
     };

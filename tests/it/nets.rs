@@ -214,3 +214,30 @@ fn adam_takes_the_same_steps_as_candles_adamw_without_decay() {
     assert!(max_diff(a.as_tensor(), b.as_tensor()) < 1e-5);
     assert!(loss(&a).to_scalar::<f32>().unwrap() < 0.5 * start.sub(&target).unwrap().sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap());
 }
+
+#[test]
+fn a_seeded_net_starts_from_the_same_weights_with_candles_distributions() {
+    let spec = NetSpec { arch: Arch::Mynet, input: InputMode::Rgb, sensors: true };
+    let weights = |seed: u64| {
+        let vars = VarMap::new();
+        Net::new(spec, pitlane::learn::init::seeded(&vars, seed)).unwrap();
+        let data = vars.data().lock().unwrap();
+        let mut names: Vec<&String> = data.keys().collect();
+        names.sort();
+        names.iter().map(|n| (n.to_string(), data[*n].flatten_all().unwrap().to_vec1::<f32>().unwrap())).collect::<Vec<_>>()
+    };
+    let (a, b, c) = (weights(3), weights(3), weights(4));
+    assert_eq!(a, b, "the same seed, the same weights");
+    assert_ne!(a, c, "another seed, other weights");
+    let get = |name: &str| a.iter().find(|(n, _)| n == name).unwrap().1.clone();
+    // conv1: Kaiming normal over a fan-in of 3·5·5 (std = √2/√75 ≈ 0.163); its bias uniform in ±1/√3.
+    let w = get("conv1.weight");
+    let std = (w.iter().map(|v| v * v).sum::<f32>() / w.len() as f32).sqrt();
+    assert!((std - (2.0f32 / 75.0).sqrt()).abs() < 0.03, "std {std}");
+    assert!(get("conv1.bias").iter().all(|v| v.abs() <= 1.0 / 3f32.sqrt()));
+    assert_eq!(params_of(&a), 504_679);
+}
+
+fn params_of(weights: &[(String, Vec<f32>)]) -> usize {
+    weights.iter().map(|(_, w)| w.len()).sum()
+}
