@@ -11,6 +11,7 @@
 
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, CustomOp3, Layout, Module, Result, Shape, Tensor, bail};
 use candle_nn::VarBuilder;
+use super::{f32_elements, poisoned};
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex};
 
@@ -197,24 +198,12 @@ fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: 
     }
 }
 
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
-    let CpuStorage::F32(data) = s else { bail!("conv: {what} must be f32") };
-    match l.contiguous_offsets() {
-        Some((start, end)) => Ok(&data[start..end]),
-        None => bail!("conv: {what} must be contiguous"),
-    }
-}
-
 /// The convolution with its bias and the ReLU that follows it in every net:
 /// `relu((N, C, H, W) ⊛ (O, C, k, k) + (O)) → (N, O, Ho, Wo)`. The column matrices of the forward
 /// pass (patches) are kept for the kernel gradient of the backward pass.
 struct ConvReluOp {
     shape: ConvShape,
     cols: Mutex<Option<Arc<Vec<Vec<f32>>>>>,
-}
-
-fn poisoned<T>(_: T) -> candle_core::Error {
-    candle_core::Error::Msg("conv: a thread panicked while holding the column cache".into())
 }
 
 impl CustomOp3 for ConvReluOp {
@@ -224,7 +213,7 @@ impl CustomOp3 for ConvReluOp {
 
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout, s3: &CpuStorage, l3: &Layout) -> Result<(CpuStorage, Shape)> {
         let g = Geometry::new(l1.dims(), l2.dims(), self.shape)?;
-        let (input, weight, bias) = (contiguous(s1, l1, "input")?, contiguous(s2, l2, "kernel")?, contiguous(s3, l3, "bias")?);
+        let (input, weight, bias) = (f32_elements(s1, l1, "conv input")?, f32_elements(s2, l2, "conv kernel")?, f32_elements(s3, l3, "conv bias")?);
         if bias.len() != g.cout {
             bail!("conv: {} biases for {} output channels", bias.len(), g.cout);
         }
@@ -276,7 +265,7 @@ impl CustomOp2 for ReluGrad {
     }
 
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (grad, out) = (contiguous(s1, l1, "gradient")?, contiguous(s2, l2, "output")?);
+        let (grad, out) = (f32_elements(s1, l1, "conv gradient")?, f32_elements(s2, l2, "conv output")?);
         if grad.len() != out.len() {
             bail!("conv: gradient {:?} does not match output {:?}", l1.dims(), l2.dims());
         }
@@ -299,7 +288,7 @@ impl CustomOp1 for KernelGrad {
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (g, grad) = (self.geometry, contiguous(s, layout, "gradient")?);
+        let (g, grad) = (self.geometry, f32_elements(s, layout, "conv gradient")?);
         let (kk, l) = (g.patch(), g.positions());
         if grad.len() != g.batch * g.cout * l || self.cols.len() != g.batch {
             bail!("conv: gradient {:?} does not match the forward pass", layout.dims());
@@ -337,7 +326,7 @@ impl CustomOp2 for InputGrad {
     }
 
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
-        let (grad, weight) = (contiguous(s1, l1, "gradient")?, contiguous(s2, l2, "kernel")?);
+        let (grad, weight) = (f32_elements(s1, l1, "conv gradient")?, f32_elements(s2, l2, "conv kernel")?);
         let g = Geometry::new(&self.input, l2.dims(), self.shape)?;
         let (kk, l) = (g.patch(), g.positions());
         let mut out = vec![0f32; g.batch * g.image()];

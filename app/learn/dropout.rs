@@ -5,7 +5,7 @@
 //! of element `i` is a hash of (call key, `i`), so the backward pass recomputes the same mask
 //! instead of storing it, and both directions are a single multiply.
 
-use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor, bail};
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -73,9 +73,8 @@ impl CustomOp1 for Mask {
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let CpuStorage::F32(data) = s else { bail!("dropout: activations must be f32") };
-        let Some((start, end)) = layout.contiguous_offsets() else { bail!("dropout: activations must be contiguous") };
-        Ok((CpuStorage::F32(self.apply(&data[start..end])), layout.shape().clone()))
+        let data = super::f32_elements(s, layout, "dropout activations")?;
+        Ok((CpuStorage::F32(self.apply(data)), layout.shape().clone()))
     }
 
     fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {

@@ -6,6 +6,7 @@
 //! training run with a given `--seed` starts from the same weights every time (what follows
 //! can still differ in the last bits: parallel sums are not ordered).
 
+use super::poisoned;
 use crate::sim::rng::Pcg64;
 use candle_core::{DType, Device, Result, Shape, Tensor, Var};
 use candle_nn::init::{Init, NormalOrUniform};
@@ -21,10 +22,6 @@ struct Seeded {
 /// A `VarBuilder` over `vars` whose new weights are drawn from `seed`.
 pub fn seeded(vars: &VarMap, seed: u64) -> VarBuilder<'static> {
     VarBuilder::from_backend(Box::new(Seeded { vars: vars.clone(), rng: Mutex::new(Pcg64::from_seed(seed)) }), DType::F32, Device::Cpu)
-}
-
-fn poisoned<T>(_: T) -> candle_core::Error {
-    candle_core::Error::Msg("init: a thread panicked while holding the weights".into())
 }
 
 impl Seeded {

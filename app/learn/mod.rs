@@ -10,6 +10,21 @@ pub mod policy;
 pub mod pool;
 pub mod train;
 
+/// The f32 elements of a custom op's operand, which must be contiguous; `what` names the operand
+/// in the error ("conv kernel").
+pub(crate) fn f32_elements<'a>(s: &'a candle_core::CpuStorage, l: &candle_core::Layout, what: &str) -> candle_core::Result<&'a [f32]> {
+    let candle_core::CpuStorage::F32(data) = s else { candle_core::bail!("{what} must be f32") };
+    match l.contiguous_offsets() {
+        Some((start, end)) => Ok(&data[start..end]),
+        None => candle_core::bail!("{what} must be contiguous"),
+    }
+}
+
+/// The error for a lock (an op's cache, the weights) left poisoned by a thread that panicked.
+pub(crate) fn poisoned<T>(_: T) -> candle_core::Error {
+    candle_core::Error::Msg("a thread panicked while holding a lock of the nets' state".into())
+}
+
 /// Keeps freed buffers in the process instead of handing them back to the kernel.
 ///
 /// candle allocates a fresh buffer for every intermediate tensor of every step. glibc serves

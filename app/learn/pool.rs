@@ -5,6 +5,7 @@
 //! which input won, and the backward pass sends each gradient back to that input.
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor, bail};
+use super::{f32_elements, poisoned};
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex};
 
@@ -21,25 +22,19 @@ struct MaxPool {
     winners: Mutex<Option<Arc<Vec<u32>>>>,
 }
 
-fn poisoned<T>(_: T) -> candle_core::Error {
-    candle_core::Error::Msg("max pool: a thread panicked while holding the winners".into())
-}
-
 impl CustomOp1 for MaxPool {
     fn name(&self) -> &'static str {
         "pitlane-max-pool"
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let CpuStorage::F32(data) = s else { bail!("max pool: input must be f32") };
-        let Some((start, end)) = layout.contiguous_offsets() else { bail!("max pool: input must be contiguous") };
+        let input = f32_elements(s, layout, "max pool input")?;
         let &[n, c, h, w] = layout.dims() else { bail!("max pool: expected (N, C, H, W), got {:?}", layout.dims()) };
         let (k, st) = (self.kernel, self.stride);
         if k == 0 || st == 0 || h < k || w < k {
             bail!("max pool: a {k}x{k} window with stride {st} does not fit {h}x{w}");
         }
         let (ho, wo) = ((h - k) / st + 1, (w - k) / st + 1);
-        let input = &data[start..end];
         let mut out = vec![0f32; n * c * ho * wo];
         let mut winners = vec![0u32; n * c * ho * wo];
         out.par_chunks_mut(ho * wo).zip(winners.par_chunks_mut(ho * wo)).zip(input.par_chunks(h * w)).for_each(|((out, winners), plane)| {
@@ -83,10 +78,8 @@ impl CustomOp1 for Unpool {
     }
 
     fn cpu_fwd(&self, s: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let CpuStorage::F32(data) = s else { bail!("max pool: gradient must be f32") };
-        let Some((start, end)) = layout.contiguous_offsets() else { bail!("max pool: gradient must be contiguous") };
+        let grad = f32_elements(s, layout, "max pool gradient")?;
         let (&[n, c, h, w], &[_, _, ho, wo]) = (self.input.as_slice(), layout.dims()) else { bail!("max pool: gradient {:?} for input {:?}", layout.dims(), self.input) };
-        let grad = &data[start..end];
         if grad.len() != self.winners.len() {
             bail!("max pool: gradient {:?} does not match the forward pass", layout.dims());
         }
