@@ -2,7 +2,7 @@
 //! the learner drives (mixed with the expert by `beta`), the expert labels every visited state,
 //! the data is aggregated and the learner retrained — with the learner's score per iteration.
 
-use super::learn::fit;
+use super::learn::{fit, load};
 use super::record::{bundled_model, parse_seeds, settle_journal};
 use crate::data::lerobot::Dataset;
 use crate::data::pipeline::PipelineSettings;
@@ -157,7 +157,7 @@ pub fn dagger(o: DaggerOptions) -> anyhow::Result<()> {
             datasets: data.iter().map(|d| d.display().to_string()).collect(),
             time_budget: None,
         };
-        let epochs = fit(&data, &t, &[], false, false)?;
+        let epochs = fit(&load(&data)?, &t, &[], false, false)?;
         let best = epochs.iter().rfind(|r| r.saved);
         let frames_total = data.iter().map(|d| Dataset::open(d).map(|ds| ds.total_frames() as usize)).sum::<Result<usize, _>>()?;
         let policy = Arc::new(Policy::load(&out)?);

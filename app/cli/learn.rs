@@ -84,14 +84,19 @@ impl Curves {
     }
 }
 
-/// Trains `t` on `data` with a progress bar (and curves to `rerun`); `verbose` prints the
-/// dataset summary, every epoch and the final confusion matrix.
-pub fn fit(data: &[PathBuf], t: &TrainSettings, rerun: &[crate::telemetry::RerunTarget], json: bool, verbose: bool) -> anyhow::Result<Vec<train::EpochReport>> {
+/// Reads and decodes `data` once, with a progress bar; [`fit`] trains on it, as often as asked.
+pub fn load(data: &[PathBuf]) -> anyhow::Result<Loaded> {
     let decoding = ProgressBar::new(0);
-    decoding.set_style(ProgressStyle::with_template("decoding {pos} frames, {per_sec}").map_or_else(|_| ProgressStyle::default_spinner(), |s| s));
+    decoding.set_style(ProgressStyle::with_template("decoding {pos} frames, {per_sec}").unwrap_or_else(|_| ProgressStyle::default_spinner()));
     let loaded = Loaded::read(data, &|n| decoding.inc(n as u64))?;
     decoding.finish_and_clear();
-    let plan = pipeline::plan(&loaded, &t.pipeline);
+    Ok(loaded)
+}
+
+/// Trains `t` on `loaded` with a progress bar (and curves to `rerun`); `verbose` prints the
+/// dataset summary, every epoch and the final confusion matrix.
+pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunTarget], json: bool, verbose: bool) -> anyhow::Result<Vec<train::EpochReport>> {
+    let plan = pipeline::plan(loaded, &t.pipeline);
     let say = |line: String| {
         if verbose {
             eprintln!("{line}")
@@ -122,7 +127,7 @@ pub fn fit(data: &[PathBuf], t: &TrainSettings, rerun: &[crate::telemetry::Rerun
     bar.set_style(
         ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} batches {msg} eta {eta}").map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
     );
-    let reports = train::train(&loaded, &plan, t, &mut |p| {
+    let reports = train::train(loaded, &plan, t, &mut |p| {
         if let Some(c) = curves.as_mut() {
             // A viewer that fails is not a reason to stop training.
             if c.log(&p).is_err() {
@@ -179,7 +184,7 @@ pub fn train(o: TrainOptions) -> anyhow::Result<()> {
         datasets: o.data.iter().map(|d| d.display().to_string()).collect(),
         time_budget: None,
     };
-    let reports = fit(&o.data, &t, &o.rerun, o.json, true)?;
+    let reports = fit(&load(&o.data)?, &t, &o.rerun, o.json, true)?;
     let best = reports.iter().rfind(|r| r.saved);
     println!(
         "wrote {} (epoch {}, validation accuracy {})",

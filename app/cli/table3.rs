@@ -1,7 +1,7 @@
 //! `pitlane table3`: the paper's Table 3 again — VGG16, AlexNet and MyNet trained on RGB and on
 //! grayscale with the same pipeline, each evaluated, beside the paper's scores.
 
-use super::learn::fit;
+use super::learn::{fit, load};
 use super::record::{Protocol, eval_plan};
 use crate::data::pipeline::PipelineSettings;
 use crate::drive::autopilot::Autopilot;
@@ -100,6 +100,8 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
         .filter(|t| t.budget == budget && t.protocol == protocol && t.lr == o.lr && t.batch == o.batch && t.datasets == datasets)
         .map(|t| t.rows)
         .unwrap_or_default();
+    // Decoded once for all six nets (grayscale is made per sample, not stored).
+    let loaded = load(&o.data)?;
     let mut rows: Vec<Row> = earlier.into_iter().filter(|r| !(o.arch.is_empty() || o.arch.contains(&r.arch))).collect();
     for (arch, input, paper) in PAPER.iter().copied().filter(|(a, _, _)| o.arch.is_empty() || o.arch.contains(a)) {
         // The paper's pipeline for every net: the same data, the same steps.
@@ -120,7 +122,7 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
             time_budget: o.minutes.map(|m| Duration::from_secs_f64(m * 60.0)),
         };
         let started = Instant::now();
-        let epochs = fit(&o.data, &t, &[], false, false)?;
+        let epochs = fit(&loaded, &t, &[], false, false)?;
         let train_seconds = started.elapsed().as_secs_f64(); // training and its validation passes
         let best = epochs.iter().rfind(|r| r.saved);
         eprintln!("{} {input:?}: evaluating ({protocol})", name(arch));
