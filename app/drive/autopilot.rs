@@ -42,10 +42,6 @@ impl Autopilot {
     pub fn with_person(policy: Arc<Policy>, person: Teleop, split: Split) -> Autopilot {
         Autopilot { policy, person: Some(person), split, last: None, intervening: false }
     }
-
-    pub fn policy(&self) -> &Policy {
-        &self.policy
-    }
 }
 
 impl Driver for Autopilot {

@@ -46,10 +46,7 @@ impl Driver for DaggerDriver {
     }
 
     fn act(&mut self, view: &View<'_>, _dt: f64) -> anyhow::Result<[f64; 3]> {
-        let Some(world) = view.world else {
-            anyhow::bail!("DAgger's expert is privileged: the drive loop must hand it the world");
-        };
-        let teacher = self.expert.act_class(world);
+        let teacher = self.expert.act_class(view.privileged_world()?);
         let decision = self.learner.decide(view.obs, view.sensors)?;
         self.label = Some(teacher);
         self.decision = Some(decision);

@@ -231,10 +231,7 @@ impl super::Driver for ClassExpert {
     }
 
     fn act(&mut self, view: &super::View<'_>, _dt: f64) -> anyhow::Result<[f64; 3]> {
-        match view.world {
-            Some(world) => Ok(self.0.act_class(world).action()),
-            None => anyhow::bail!("the expert is privileged: the drive loop must hand it the world"),
-        }
+        Ok(self.0.act_class(view.privileged_world()?).action())
     }
 
     fn settings(&self) -> serde_json::Value {

@@ -45,6 +45,13 @@ pub struct View<'a> {
     pub world: Option<&'a World>,
 }
 
+impl<'a> View<'a> {
+    /// The world, for a privileged driver; an error if the drive loop did not hand it over.
+    pub fn privileged_world(&self) -> anyhow::Result<&'a World> {
+        self.world.ok_or_else(|| anyhow::anyhow!("a privileged driver was not handed the world: its `privileged()` must be true"))
+    }
+}
+
 /// Episode controls a driver can ask for (buttons, keys, a script).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Control {
@@ -120,10 +127,7 @@ impl Driver for expert::Expert {
     }
 
     fn act(&mut self, view: &View<'_>, _dt: f64) -> anyhow::Result<[f64; 3]> {
-        match view.world {
-            Some(world) => Ok(expert::Expert::act(self, world)),
-            None => anyhow::bail!("the expert is privileged: the drive loop must hand it the world"),
-        }
+        Ok(expert::Expert::act(self, view.privileged_world()?))
     }
 
     fn settings(&self) -> serde_json::Value {
