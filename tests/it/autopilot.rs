@@ -1,7 +1,7 @@
 //! The autopilot: the bundled model, take-over, DAgger's labels and `pitlane eval`.
 
 use crate::dataset::scratch;
-use crate::pitlane;
+use crate::{fails, ok};
 use pitlane::cli::record::{PAPER_SEEDS, PAPER_STEPS, Protocol, bundled_model, eval_plan};
 use pitlane::data::codec::ActionClass;
 use pitlane::data::lerobot::Dataset;
@@ -75,14 +75,6 @@ fn the_paper_protocol_is_ten_fixed_seeds_of_600_steps() {
     assert_eq!((seeds.len(), seeds[99], steps), (100, 99, 1000));
 }
 
-fn fails(args: &[&str]) -> String {
-    let out = pitlane(args);
-    assert!(!out.status.success(), "pitlane {args:?} should fail");
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    stderr
-}
-
 #[test]
 fn eval_of_a_corrupt_or_missing_model_fails_clearly() {
     let dir = scratch("autopilot-corrupt");
@@ -106,9 +98,8 @@ fn eval_json_of_the_autopilot_and_its_policy_in_rerun() {
     let dir = scratch("autopilot-eval");
     let rrd = dir.join("eval.rrd");
     let save = format!("save={}", rrd.display());
-    let out = pitlane(&["eval", "--episodes", "2", "--seeds", "40..42", "--steps", "60", "--json", "--rerun", &save]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let out = ok(&["eval", "--episodes", "2", "--seeds", "40..42", "--steps", "60", "--json", "--rerun", &save]);
+    let r: serde_json::Value = serde_json::from_str(&out).unwrap();
     let episodes = r["episodes"].as_array().unwrap();
     assert_eq!(episodes.len(), 2);
     assert!(episodes.iter().all(|e| e["steps"] == 60));
@@ -121,17 +112,25 @@ fn eval_json_of_the_autopilot_and_its_policy_in_rerun() {
     }
 }
 
-#[test]
-fn a_person_takes_over_and_those_frames_are_interventions() {
-    let dir = scratch("autopilot-takeover");
-    let keys = dir.join("keys.txt");
-    // Hold left from step 20 to step 35, then let go: the autopilot drives again.
-    std::fs::write(&keys, "20 +left\n35 -left\n").unwrap();
+/// A 60-step recording of the bundled autopilot with the key script `keys` as the person beside
+/// it; the dataset and its one episode's frames.
+fn autopilot_with_keys(name: &str, keys: &str, extra: &[&str]) -> (Dataset, Vec<pitlane::data::lerobot::FrameRecord>) {
+    let dir = scratch(name);
+    let script = dir.join("keys.txt");
+    std::fs::write(&script, keys).unwrap();
     let out = dir.join("ds");
-    let run = pitlane(&["record", "--driver", "autopilot", "--keys", keys.to_str().unwrap(), "--max-steps", "60", "--no-realtime", "--out", out.to_str().unwrap()]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let mut args = vec!["record", "--driver", "autopilot", "--keys", script.to_str().unwrap(), "--max-steps", "60", "--no-realtime", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    ok(&args);
     let ds = Dataset::open(&out).unwrap();
     let frames = ds.read_episode(&ds.episodes[0]).unwrap();
+    (ds, frames)
+}
+
+#[test]
+fn a_person_takes_over_and_those_frames_are_interventions() {
+    // Hold left from step 20 to step 35, then let go: the autopilot drives again.
+    let (ds, frames) = autopilot_with_keys("autopilot-takeover", "20 +left\n35 -left\n", &[]);
     assert_eq!(frames.len(), 60);
     for (i, f) in frames.iter().enumerate() {
         let person = (20..35).contains(&i);
@@ -195,15 +194,8 @@ fn dagger_drives_with_the_learner_and_labels_with_the_expert() {
 
 #[test]
 fn in_steer_only_mode_the_model_steers_and_the_person_works_the_pedals() {
-    let dir = scratch("autopilot-split");
-    let keys = dir.join("keys.txt");
     // No gas from the person for the first 30 steps, then full gas.
-    std::fs::write(&keys, "30 +up\n").unwrap();
-    let out = dir.join("ds");
-    let run = pitlane(&["record", "--driver", "autopilot", "--split", "steer-only", "--keys", keys.to_str().unwrap(), "--max-steps", "60", "--no-realtime", "--out", out.to_str().unwrap()]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let ds = Dataset::open(&out).unwrap();
-    let frames = ds.read_episode(&ds.episodes[0]).unwrap();
+    let (_, frames) = autopilot_with_keys("autopilot-split", "30 +up\n", &["--split", "steer-only"]);
     assert!(frames.iter().all(|f| !f.intervention && f.source == 2), "pedals alone are not a take-over");
     assert!(frames[..30].iter().all(|f| f.action[1] == 0.0), "no gas before the person gives it");
     assert!(frames[31..].iter().all(|f| f.action[1] > 0.0), "the person's gas after");
@@ -214,12 +206,10 @@ fn in_steer_only_mode_the_model_steers_and_the_person_works_the_pedals() {
 fn dagger_aggregates_expert_labelled_rollouts_and_reports_each_iteration() {
     let dir = scratch("dagger");
     let out = dir.join("run");
-    let run = pitlane(&[
+    let stdout = ok(&[
         "dagger", "--iterations", "1", "--initial-episodes", "2", "--episodes", "1", "--epochs", "1", "--iteration-epochs", "1",
         "--augment", "1", "--lr", "1e-3", "--eval-seeds", "0..2", "--out", out.to_str().unwrap(),
     ]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(stdout.contains("iteration 0:") && stdout.contains("iteration 1:"), "{stdout}");
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("dagger.json")).unwrap()).unwrap();
     let iterations = report.as_array().unwrap();
@@ -241,8 +231,7 @@ fn dagger_aggregates_expert_labelled_rollouts_and_reports_each_iteration() {
 fn table3_trains_evaluates_and_writes_the_table_beside_the_papers() {
     let dir = scratch("table3");
     let data = crate::pipeline::dataset();
-    let run = pitlane(&["table3", "--data", data.to_str().unwrap(), "--arch", "mynet", "--epochs", "1", "--lr", "1e-3", "--minutes", "1", "--out", dir.to_str().unwrap()]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    ok(&["table3", "--data", data.to_str().unwrap(), "--arch", "mynet", "--epochs", "1", "--lr", "1e-3", "--minutes", "1", "--out", dir.to_str().unwrap()]);
     let table: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("table3.json")).unwrap()).unwrap();
     let rows = table["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2, "MyNet on RGB and on gray");

@@ -24,6 +24,22 @@ pub fn pitlane(args: &[&str]) -> std::process::Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_pitlane")).args(args).output().expect("pitlane runs")
 }
 
+/// Runs `pitlane args`, which must succeed; its stdout.
+pub fn ok(args: &[&str]) -> String {
+    let out = pitlane(args);
+    assert!(out.status.success(), "pitlane {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs `pitlane args`, which must fail with an error, not a panic; its stderr.
+pub fn fails(args: &[&str]) -> String {
+    let out = pitlane(args);
+    assert!(!out.status.success(), "pitlane {args:?} should fail");
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
 /// `../shared/reference/NAME` relative to the project root.
 pub fn reference(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/reference").join(name)

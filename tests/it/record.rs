@@ -4,22 +4,8 @@ use crate::dataset::scratch;
 use pitlane::data::journal;
 use pitlane::data::lerobot::{self, Dataset};
 use std::path::Path;
-use crate::pitlane;
+use crate::{fails, ok, pitlane};
 use std::process::Command;
-
-fn ok(args: &[&str]) -> String {
-    let out = pitlane(args);
-    assert!(out.status.success(), "pitlane {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn fails(args: &[&str]) -> String {
-    let out = pitlane(args);
-    assert!(!out.status.success(), "pitlane {args:?} should fail");
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    stderr
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
