@@ -8,3 +8,4 @@ pub mod parity;
 pub mod render;
 pub mod sim;
 pub mod telemetry;
+pub mod ui;

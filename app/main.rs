@@ -14,6 +14,51 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Open the window: drive and record, watch the dataset's balance, let the autopilot drive
+    /// and take over, review episodes. `--headless` runs it offscreen and takes a screenshot.
+    Run {
+        /// No window: run the app offscreen for --frames frames (one 50 Hz step each).
+        #[arg(long)]
+        headless: bool,
+        /// The mode to start in.
+        #[arg(long, visible_alias = "driver", value_enum, default_value_t = pitlane::ui::Mode::Manual)]
+        mode: pitlane::ui::Mode,
+        /// Frames of an offscreen run.
+        #[arg(long, default_value_t = 300)]
+        frames: u32,
+        /// Write the offscreen window to this PNG at the end (with --headless).
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        /// Where datasets live.
+        #[arg(long, default_value = "recordings")]
+        recordings: PathBuf,
+        /// The dataset to record into (a folder of --recordings).
+        #[arg(long, default_value = "window")]
+        dataset: String,
+        /// The autopilot's checkpoint (default: the bundled assets/models/mynet.safetensors).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// The first episode's seed (default: random).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Start recording right away.
+        #[arg(long)]
+        record: bool,
+        /// The episode to open in review mode (default: the last).
+        #[arg(long)]
+        episode: Option<i64>,
+        /// Settings file (default: ./pitlane.toml if it exists).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, value_enum, default_value_t = pitlane::render::ObsMode::Fast)]
+        render: pitlane::render::ObsMode,
+        /// Size of the offscreen window, WxH points.
+        #[arg(long, default_value = "1600x950")]
+        size: String,
+        /// Print the offscreen run's report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Generate the track of a seed (as Gymnasium's reset(seed) does) and describe it.
     Track {
         #[arg(long)]
@@ -368,6 +413,10 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Run { headless, mode, frames, screenshot, recordings, dataset, model, seed, record, episode, config, render, size, json } => {
+            let size = parse_size(&size)?;
+            cli::window::run(cli::window::RunOptions { headless, mode, frames, screenshot, recordings, dataset, model, seed, record, episode, config, render, size, json })
+        }
         Command::Track { seed, json, domain_randomize } => cli::track(seed, json, domain_randomize),
         Command::Rollout { seed, actions, render, json } => {
             let script = cli::parse_script(&actions)?;

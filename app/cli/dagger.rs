@@ -95,7 +95,7 @@ pub fn autopilot_pipeline(augment: usize, seed: u64) -> PipelineSettings {
 fn record_rollouts(driver: Box<dyn Driver>, name: &str, dataset: &Path, episodes: usize, first_seed: u64) -> anyhow::Result<()> {
     let mut ds = Dataset::open_or_create(dataset)?;
     settle_journal(&mut ds, false)?;
-    let recorder = Recorder::new(ds, name, 0.0)?;
+    let recorder = Recorder::new(ds, Some(name), 0.0)?;
     let env = new_env(EnvConfig::default(), ObsMode::Fast);
     let sinks: Vec<Box<dyn Sink>> = vec![Box::new(recorder)];
     let mut session = Session::new(env, driver, sinks, Pacing::AsFastAsPossible, Seeds::From(first_seed));

@@ -5,6 +5,7 @@ pub mod dataset;
 pub mod learn;
 pub mod record;
 pub mod table3;
+pub mod window;
 mod sim;
 
 pub use sim::*;

@@ -193,7 +193,7 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
         Ok(Telemetry::new(streams, &name, dataset.episodes.len() as u64, dataset.class_histogram()?, crate::drive::session::frames_in(o.erase_last)))
     });
     let telemetry = telemetry.transpose()?;
-    let recorder = Recorder::new(dataset, o.driver.name(), o.erase_last)?;
+    let recorder = Recorder::new(dataset, Some(o.driver.name()), o.erase_last)?;
     let realtime = o.realtime.unwrap_or(matches!(o.driver, DriverKind::Keyboard | DriverKind::Gamepad));
     let pacing = if realtime { Pacing::RealTime } else { Pacing::AsFastAsPossible };
     let seeds = o.seed.map_or(Seeds::Random, Seeds::From);
@@ -338,22 +338,7 @@ pub const PAPER_SEEDS: [u64; 10] = [22597174, 68545857, 75568192, 91140053, 8601
 /// Steps of a paper-protocol episode.
 pub const PAPER_STEPS: u32 = 600;
 
-/// The autopilot that ships in `assets/models/` (used when no `--model` is named).
-pub fn bundled_model() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors")
-}
-
-/// Loads `--model` (or the bundled one), with a message that says what to do when it fails.
-pub fn load_policy(model: Option<&Path>) -> anyhow::Result<crate::learn::policy::Policy> {
-    let path = model.map_or_else(bundled_model, Path::to_path_buf);
-    crate::learn::policy::Policy::load(&path).with_context(|| {
-        if model.is_some() {
-            format!("cannot use {} as an autopilot: pass a checkpoint written by `pitlane train` or `pitlane dagger`", path.display())
-        } else {
-            format!("the bundled autopilot {} is missing or broken: restore it with `git checkout assets/models`, or pass --model", path.display())
-        }
-    })
-}
+pub use crate::learn::policy::{bundled_model, load_policy};
 
 pub struct EvalOptions {
     pub driver: DriverKind,

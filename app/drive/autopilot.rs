@@ -90,6 +90,10 @@ impl Driver for Autopilot {
         self.last
     }
 
+    fn assists_mut(&mut self) -> Option<&mut super::assists::Assists> {
+        self.person.as_mut().map(|p| &mut p.assists)
+    }
+
     fn intervening(&self) -> bool {
         self.intervening
     }

@@ -70,6 +70,8 @@ pub enum Control {
     Pause,
     /// Switch to the next driving mode (the window decides what that is).
     NextMode,
+    /// Start or stop recording into the dataset (the window's recording switch).
+    ToggleRecording,
 }
 
 pub trait Driver {
@@ -105,6 +107,12 @@ pub trait Driver {
     /// Episode controls asked for since the last call.
     fn take_controls(&mut self) -> Vec<Control> {
         Vec::new()
+    }
+
+    /// The assists between a person and the car, for a driver with a person at the wheel (the
+    /// window changes their settings while driving).
+    fn assists_mut(&mut self) -> Option<&mut assists::Assists> {
+        None
     }
 
     /// Settings worth keeping in a dataset's episode metadata (assists, tuning), as JSON.

@@ -1,5 +1,6 @@
 //! The recorder: a [`Sink`] that journals the open episode frame by frame and appends each kept
-//! episode to a LeRobot dataset.
+//! episode to a LeRobot dataset; [`BackgroundRecorder`] does the same on a thread of its own, so
+//! a window never waits for the disk.
 
 use super::session::{EpisodeEnd, EpisodeStart, Frame, Sink};
 use crate::data::journal::{self, Journal};
@@ -19,12 +20,19 @@ pub struct Saved {
     pub frames: usize,
     pub score: f64,
     pub ending: String,
+    /// The episode's driver (as stored in its metadata).
+    pub driver: String,
+    /// The episode's frames per action class.
+    pub classes: crate::data::codec::ClassHistogram,
+    /// Frames driven by each source (human, expert, autopilot).
+    pub sources: [usize; 3],
 }
 
 pub struct Recorder {
     pub dataset: Dataset,
-    /// `expert`, `keyboard`, `gamepad`, `autopilot` (stored per episode).
-    driver: String,
+    /// `expert`, `keyboard`, `gamepad`, `autopilot` (stored per episode); `None`: each episode
+    /// is named by its driver's source (the window, where the driver changes with the mode).
+    driver: Option<String>,
     /// Frames dropped from the end of each kept episode (`--erase-last`).
     erase_at_end: u32,
     open: Option<OpenEpisode>,
@@ -33,7 +41,7 @@ pub struct Recorder {
 
 impl Recorder {
     /// Records into `dataset`; its journal must have been recovered or discarded already.
-    pub fn new(dataset: Dataset, driver: &str, erase_last_seconds: f64) -> anyhow::Result<Recorder> {
+    pub fn new(dataset: Dataset, driver: Option<&str>, erase_last_seconds: f64) -> anyhow::Result<Recorder> {
         if journal::journal_path(&dataset.root).exists() {
             anyhow::bail!(
                 "{} holds an unfinished episode from an earlier run: run `pitlane dataset recover {} --keep` (or --discard) first",
@@ -42,7 +50,33 @@ impl Recorder {
             );
         }
         let erase_at_end = super::session::frames_in(erase_last_seconds);
-        Ok(Recorder { dataset, driver: driver.to_string(), erase_at_end, open: None, saved: Vec::new() })
+        Ok(Recorder { dataset, driver: driver.map(String::from), erase_at_end, open: None, saved: Vec::new() })
+    }
+}
+
+/// A frame as the dataset stores it.
+pub fn record_of(frame: &Frame<'_>) -> anyhow::Result<FrameRecord> {
+    Ok(FrameRecord {
+        image_png: lerobot::encode_png(frame.obs).map_err(anyhow::Error::msg)?,
+        state: frame.sensors.map(|v| v as f32),
+        action: frame.action.map(|v| v as f32),
+        class: frame.class.index() as i64,
+        reward: frame.reward as f32,
+        done: frame.done,
+        source: frame.source as i64,
+        intervention: frame.intervention,
+    })
+}
+
+impl Recorder {
+    /// Journals one frame of the open episode.
+    pub fn push(&mut self, record: FrameRecord) -> anyhow::Result<()> {
+        let Some(open) = self.open.as_mut() else {
+            anyhow::bail!("a frame arrived outside an episode");
+        };
+        open.journal.frame(&record).map_err(|err| anyhow::anyhow!("writing the episode journal failed: {err}"))?;
+        open.frames.push(record);
+        Ok(())
     }
 }
 
@@ -51,7 +85,7 @@ impl Sink for Recorder {
         let meta = EpisodeMeta {
             seed: start.seed,
             env: lerobot::ENV_NAME.to_string(),
-            driver: self.driver.clone(),
+            driver: self.driver.clone().unwrap_or_else(|| start.source.name().to_string()),
             settings: start.driver_settings.to_string(),
             ..EpisodeMeta::default()
         };
@@ -62,22 +96,7 @@ impl Sink for Recorder {
     }
 
     fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()> {
-        let Some(open) = self.open.as_mut() else {
-            anyhow::bail!("a frame arrived outside an episode");
-        };
-        let record = FrameRecord {
-            image_png: lerobot::encode_png(frame.obs).map_err(anyhow::Error::msg)?,
-            state: frame.sensors.map(|v| v as f32),
-            action: frame.action.map(|v| v as f32),
-            class: frame.class.index() as i64,
-            reward: frame.reward as f32,
-            done: frame.done,
-            source: frame.source as i64,
-            intervention: frame.intervention,
-        };
-        open.journal.frame(&record).map_err(|err| anyhow::anyhow!("writing the episode journal failed: {err}"))?;
-        open.frames.push(record);
-        Ok(())
+        self.push(record_of(frame)?)
     }
 
     fn erase_last(&mut self, frames: u32) -> anyhow::Result<()> {
@@ -111,11 +130,109 @@ impl Sink for Recorder {
         open.meta.tiles = end.tiles as i64;
         open.meta.tiles_total = end.tiles_total as i64;
         let index = self.dataset.episodes.len() as i64;
-        let saved = Saved { index, seed: end.seed, frames: open.frames.len(), score: end.score, ending: open.meta.ending.clone() };
+        let classes = crate::data::stats::histogram(open.frames.iter().filter_map(|f| crate::data::codec::ActionClass::from_index(f.class)));
+        let mut sources = [0; 3];
+        for frame in &open.frames {
+            if let Some(n) = usize::try_from(frame.source).ok().and_then(|s| sources.get_mut(s)) {
+                *n += 1;
+            }
+        }
+        let saved = Saved { index, seed: end.seed, frames: open.frames.len(), score: end.score, ending: open.meta.ending.clone(), driver: open.meta.driver.clone(), classes, sources };
         // On failure the journal stays, so the episode can still be recovered.
         self.dataset.append_episode(open.meta, &open.frames)?;
         open.journal.remove()?;
         self.saved.push(saved);
         Ok(())
+    }
+}
+
+enum Job {
+    Start(EpisodeStart),
+    Frame(FrameRecord),
+    Erase(u32),
+    End(EpisodeEnd),
+}
+
+/// What the recording thread reports back.
+#[derive(Clone, Debug)]
+pub enum Report {
+    Saved(Saved),
+    /// A write failed; the episode's journal keeps what was recorded (recover it on the next
+    /// start). The thread records nothing more.
+    Failed(String),
+}
+
+/// A [`Recorder`] on a thread of its own: the drive loop only encodes the frame and queues it,
+/// the thread journals it and writes the dataset when an episode is kept. Dropping it waits for
+/// the queued work to be written.
+pub struct BackgroundRecorder {
+    jobs: Option<std::sync::mpsc::Sender<Job>>,
+    worker: Option<std::thread::JoinHandle<()>>,
+}
+
+impl BackgroundRecorder {
+    /// Starts the thread; its reports (saved episodes, a failure) arrive on the receiver.
+    pub fn spawn(mut recorder: Recorder) -> anyhow::Result<(BackgroundRecorder, std::sync::mpsc::Receiver<Report>)> {
+        let (jobs, queue) = std::sync::mpsc::channel::<Job>();
+        let (reports, received) = std::sync::mpsc::channel();
+        let worker = std::thread::Builder::new().name("recorder".into()).spawn(move || {
+            for job in queue {
+                let done = match job {
+                    Job::Start(start) => recorder.episode_start(&start),
+                    Job::Frame(record) => recorder.push(record),
+                    Job::Erase(frames) => recorder.erase_last(frames),
+                    Job::End(end) => {
+                        let before = recorder.saved.len();
+                        let done = recorder.episode_end(&end);
+                        if done.is_ok() && recorder.saved.len() > before {
+                            if let Some(saved) = recorder.saved.last() {
+                                let _ = reports.send(Report::Saved(saved.clone()));
+                            }
+                        }
+                        done
+                    }
+                };
+                if let Err(err) = done {
+                    let _ = reports.send(Report::Failed(format!("{err:#}")));
+                    return;
+                }
+            }
+        })?;
+        Ok((BackgroundRecorder { jobs: Some(jobs), worker: Some(worker) }, received))
+    }
+
+    fn send(&self, job: Job) -> anyhow::Result<()> {
+        let sent = self.jobs.as_ref().is_some_and(|jobs| jobs.send(job).is_ok());
+        if !sent {
+            anyhow::bail!("the recorder stopped after an error (see above); what it recorded is in the episode journal");
+        }
+        Ok(())
+    }
+}
+
+impl Sink for BackgroundRecorder {
+    fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()> {
+        self.send(Job::Start(start.clone()))
+    }
+
+    fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()> {
+        self.send(Job::Frame(record_of(frame)?))
+    }
+
+    fn erase_last(&mut self, frames: u32) -> anyhow::Result<()> {
+        self.send(Job::Erase(frames))
+    }
+
+    fn episode_end(&mut self, end: &EpisodeEnd) -> anyhow::Result<()> {
+        self.send(Job::End(end.clone()))
+    }
+}
+
+impl Drop for BackgroundRecorder {
+    fn drop(&mut self) {
+        self.jobs = None;
+        if let Some(worker) = self.worker.take() {
+            let _ = worker.join();
+        }
     }
 }

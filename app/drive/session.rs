@@ -133,8 +133,8 @@ pub struct Session {
     open: Option<Open>,
     /// Wall-clock deadline of the next real-time step.
     next_due: Option<Instant>,
-    /// The driver asked for the next mode; whoever owns the session decides what that is.
-    mode_requested: bool,
+    /// Controls for whoever owns the session (next mode, recording on/off), in order.
+    requests: Vec<Control>,
 }
 
 impl Session {
@@ -143,11 +143,26 @@ impl Session {
             Seeds::From(first) => first,
             Seeds::Random => 0,
         };
-        Session { env, driver, sinks, pacing, seeds, next_seed, paused: false, max_steps: u32::MAX, open: None, next_due: None, mode_requested: false }
+        Session { env, driver, sinks, pacing, seeds, next_seed, paused: false, max_steps: u32::MAX, open: None, next_due: None, requests: Vec::new() }
     }
 
     pub fn driver(&self) -> &dyn Driver {
         self.driver.as_ref()
+    }
+
+    pub fn driver_mut(&mut self) -> &mut dyn Driver {
+        self.driver.as_mut()
+    }
+
+    /// The env's answer to the last step (or the reset) of the open episode: what the driver
+    /// sees next.
+    pub fn last_step(&self) -> Option<&Step> {
+        self.open.as_ref().map(|o| &o.last)
+    }
+
+    /// The open episode's reward so far.
+    pub fn score(&self) -> Option<f64> {
+        self.open.as_ref().map(|o| o.score)
     }
 
     /// Hands the wheel to another driver (a mode switch); the open episode goes on.
@@ -156,9 +171,10 @@ impl Session {
         self.driver = driver;
     }
 
-    /// Whether the driver asked for the next mode since the last call.
-    pub fn take_mode_request(&mut self) -> bool {
-        std::mem::take(&mut self.mode_requested)
+    /// The controls the session leaves to its owner ([`Control::NextMode`],
+    /// [`Control::ToggleRecording`]) asked for since the last call.
+    pub fn take_requests(&mut self) -> Vec<Control> {
+        std::mem::take(&mut self.requests)
     }
 
     pub fn world(&self) -> Option<&World> {
@@ -202,7 +218,8 @@ impl Session {
         Ok(())
     }
 
-    fn end_episode(&mut self, ending: Ending) -> anyhow::Result<EpisodeEnd> {
+    /// Ends the open episode now (the window's "stop recording" saves it this way).
+    pub fn end_episode(&mut self, ending: Ending) -> anyhow::Result<EpisodeEnd> {
         let Some(open) = self.open.take() else {
             anyhow::bail!("no episode is open");
         };
@@ -283,12 +300,18 @@ impl Session {
         Ok(self.handle_controls(controls)?.map_or(Tick::Stepped, Tick::Ended))
     }
 
+    /// Applies episode controls that did not come from the driver (the window's buttons while
+    /// the scripted expert drives); returns the episode they ended, if any.
+    pub fn apply_controls(&mut self, controls: Vec<Control>) -> anyhow::Result<Option<EpisodeEnd>> {
+        self.handle_controls(controls)
+    }
+
     fn handle_controls(&mut self, controls: Vec<Control>) -> anyhow::Result<Option<EpisodeEnd>> {
         for control in controls {
             match control {
                 Control::TogglePause => self.paused = !self.paused,
                 Control::Pause => self.paused = true,
-                Control::NextMode => self.mode_requested = true,
+                Control::NextMode | Control::ToggleRecording => self.requests.push(control),
                 Control::EraseLast(seconds) => self.erase_last(seconds)?,
                 Control::Save => return self.end_episode(Ending::Saved).map(Some),
                 Control::Discard => return self.end_episode(Ending::Discarded).map(Some),

@@ -2,13 +2,15 @@
 //! [`Control`]s; [`Teleop`] passes the command through the [`Assists`] and drives.
 //!
 //! Keyboard: arrows or WASD drive (digital: the assists ramp them), Enter saves the episode,
-//! Backspace discards it, R re-records it, E erases the last seconds, Space pauses, Tab switches
-//! mode. The window feeds key events; headless runs and tests replay a key script.
+//! Backspace discards it, R re-records it, E erases the last seconds, Space pauses, Tab (M in
+//! the window, where Tab moves the focus) switches mode, C starts or stops recording. The window
+//! feeds key events; headless runs and tests replay a key script.
 //!
 //! Gamepad: left stick (with a deadzone) or d-pad steers, right trigger is gas, left trigger is
 //! brake; South (A) saves, East (B) discards, North (Y) re-records, West (X) erases the last
-//! seconds, Start pauses, Select switches mode. Pads may come and go: the pad that last moved
-//! while the driving pad was idle drives, and pulling the driving pad pauses the session.
+//! seconds, Start pauses, Select switches mode, the right bumper (RB) starts or stops recording.
+//! Pads may come and go: the pad that last moved while the driving pad was idle drives, and
+//! pulling the driving pad pauses the session.
 
 use super::assists::{AssistSettings, Assists, RawCommand};
 use super::{Control, Driver, Source, View};
@@ -28,6 +30,7 @@ pub enum Key {
     Erase,
     Pause,
     Mode,
+    Record,
 }
 
 impl Key {
@@ -43,7 +46,8 @@ impl Key {
             "r" => Key::ReRecord,
             "e" => Key::Erase,
             "space" => Key::Pause,
-            "tab" => Key::Mode,
+            "tab" | "m" => Key::Mode,
+            "c" => Key::Record,
             _ => return None,
         })
     }
@@ -84,6 +88,7 @@ impl Keyboard {
             Key::ReRecord => Control::ReRecord,
             Key::Erase => Control::EraseLast(self.erase_seconds),
             Key::Pause => Control::TogglePause,
+            Key::Record => Control::ToggleRecording,
             _ => Control::NextMode,
         });
     }
@@ -96,6 +101,16 @@ impl Keyboard {
 
     pub fn take_controls(&mut self) -> Vec<Control> {
         std::mem::take(&mut self.controls)
+    }
+
+    /// Queues a control as if its key was pressed (the window's buttons).
+    pub fn push(&mut self, control: Control) {
+        self.controls.push(control);
+    }
+
+    /// Releases every driving key (the window lost focus: no key-up will come).
+    pub fn release_all(&mut self) {
+        self.held = [false; 4];
     }
 }
 
@@ -136,6 +151,7 @@ pub enum PadButton {
     West,
     Start,
     Select,
+    RightBumper,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -209,6 +225,7 @@ impl Gamepads {
                     PadButton::West => Control::EraseLast(self.erase_seconds),
                     PadButton::Start => Control::TogglePause,
                     PadButton::Select => Control::NextMode,
+                    PadButton::RightBumper => Control::ToggleRecording,
                 });
             }
         }
@@ -251,6 +268,7 @@ pub fn pad_input(event: gilrs::EventType) -> Option<PadInput> {
         Button::West => Some(PadInput::Button(PadButton::West)),
         Button::Start => Some(PadInput::Button(PadButton::Start)),
         Button::Select => Some(PadInput::Button(PadButton::Select)),
+        Button::RightTrigger => Some(PadInput::Button(PadButton::RightBumper)),
         Button::DPadLeft => Some(PadInput::DpadLeft(true)),
         Button::DPadRight => Some(PadInput::DpadRight(true)),
         _ => None,
@@ -268,10 +286,59 @@ pub fn pad_input(event: gilrs::EventType) -> Option<PadInput> {
     }
 }
 
+/// The window's controls: the keyboard and every gamepad, read together. A held driving key
+/// wins over the pad; controls come from both.
+pub struct Cockpit {
+    pub keyboard: Keyboard,
+    pub pads: Gamepads,
+    /// gilrs, or why gamepads cannot be read.
+    gilrs: Result<gilrs::Gilrs, String>,
+}
+
+impl Cockpit {
+    pub fn new(settings: GamepadSettings, erase_seconds: f64) -> Cockpit {
+        let mut pads = Gamepads::new(settings, erase_seconds);
+        let gilrs = gilrs::Gilrs::new().map_err(|err| format!("cannot read gamepads ({err}); check that /dev/input is readable"));
+        if let Ok(gilrs) = &gilrs {
+            for (id, _) in gilrs.gamepads() {
+                pads.input(usize::from(id), PadInput::Connected);
+            }
+        }
+        Cockpit { keyboard: Keyboard::new(erase_seconds), pads, gilrs }
+    }
+
+    /// One line for the window: how many pads, which one drives, or why there are none.
+    pub fn gamepad_status(&self) -> String {
+        match (&self.gilrs, self.pads.connected(), self.pads.active()) {
+            (Err(why), _, _) => why.clone(),
+            (Ok(_), 0, _) => "no gamepad connected".to_string(),
+            (Ok(_), n, Some(active)) => format!("{n} gamepad(s); pad {active} drives"),
+            (Ok(_), n, None) => format!("{n} gamepad(s); move a stick or trigger to drive"),
+        }
+    }
+
+    /// The controls pressed since the last call, without driving (for a driver that has no
+    /// person at the wheel, such as the scripted expert).
+    pub fn take_controls(&mut self) -> Vec<Control> {
+        self.poll().1
+    }
+
+    fn poll(&mut self) -> (RawCommand, Vec<Control>) {
+        if let Ok(gilrs) = &mut self.gilrs {
+            self.pads.poll(gilrs);
+        }
+        let keys = self.keyboard.command();
+        let command = if keys != RawCommand::default() { keys } else { self.pads.command() };
+        let mut controls = self.keyboard.take_controls();
+        controls.extend(self.pads.take_controls());
+        (command, controls)
+    }
+}
+
 /// Where a person's input comes from.
 pub enum Input {
-    /// Keys from the window (shared with its event loop).
-    Keyboard(std::sync::Arc<std::sync::Mutex<Keyboard>>),
+    /// The window's keyboard and gamepads (shared with the window, which feeds the keys).
+    Cockpit(std::rc::Rc<std::cell::RefCell<Cockpit>>),
     /// A key script replayed step by step (headless keyboard driving, tests).
     KeyScript { keyboard: Keyboard, script: KeyScript, step: u64 },
     /// Gamepads through gilrs.
@@ -293,11 +360,7 @@ impl Input {
 
     fn poll(&mut self) -> (RawCommand, Vec<Control>) {
         match self {
-            Input::Keyboard(shared) => match shared.lock() {
-                Ok(mut keyboard) => (keyboard.command(), keyboard.take_controls()),
-                // A window thread that panicked leaves no keys held.
-                Err(_) => (RawCommand::default(), Vec::new()),
-            },
+            Input::Cockpit(cockpit) => cockpit.borrow_mut().poll(),
             Input::KeyScript { keyboard, script, step } => {
                 for &(key, pressed) in script.at(*step) {
                     keyboard.key(key, pressed);
@@ -327,7 +390,7 @@ impl KeyScript {
             if line.is_empty() {
                 continue;
             }
-            let bad = || anyhow::anyhow!("key script line {}: {line:?} is not `STEP +KEY` or `STEP -KEY` (keys: up down left right w a s d enter backspace r e space tab)", n + 1);
+            let bad = || anyhow::anyhow!("key script line {}: {line:?} is not `STEP +KEY` or `STEP -KEY` (keys: up down left right w a s d enter backspace r e space tab m c)", n + 1);
             let (step, event) = line.split_once(char::is_whitespace).ok_or_else(bad)?;
             let step: u64 = step.parse().map_err(|_| bad())?;
             let event = event.trim();
@@ -387,5 +450,9 @@ impl Driver for Teleop {
 
     fn settings(&self) -> serde_json::Value {
         serde_json::json!({ "assists": self.assists.settings })
+    }
+
+    fn assists_mut(&mut self) -> Option<&mut Assists> {
+        Some(&mut self.assists)
     }
 }

@@ -17,6 +17,24 @@ pub struct Decision {
     pub class: ActionClass,
 }
 
+/// The autopilot that ships in `assets/models/` (used when no `--model` is named).
+pub fn bundled_model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors")
+}
+
+/// Loads `model` (or the bundled one), with a message that says what to do when it fails.
+pub fn load_policy(model: Option<&Path>) -> anyhow::Result<Policy> {
+    use anyhow::Context;
+    let path = model.map_or_else(bundled_model, Path::to_path_buf);
+    Policy::load(&path).with_context(|| {
+        if model.is_some() {
+            format!("cannot use {} as an autopilot: pass a checkpoint written by `pitlane train` or `pitlane dagger`", path.display())
+        } else {
+            format!("the bundled autopilot {} is missing or broken: restore it with `git checkout assets/models`, or pass --model", path.display())
+        }
+    })
+}
+
 pub struct Policy {
     net: Net,
     pub meta: CheckpointMeta,

@@ -93,6 +93,19 @@ impl Camera {
         Camera { zoom, angle, translation, rotation }
     }
 
+    /// The reference camera for `world` now.
+    pub fn reference(world: &World) -> Camera {
+        let hull = world.car.hull_pose();
+        Camera::follow(hull.x, hull.y, hull.angle, world.t)
+    }
+
+    /// North up, `center` (metres) in the middle of the surface, `zoom` pixels per metre: the
+    /// window's follow and free views.
+    pub fn overhead(center: [f64; 2], zoom: f64) -> Camera {
+        let translation = [WINDOW_W as f64 / 2.0 - center[0] * zoom, WINDOW_H as f64 / 2.0 - center[1] * zoom];
+        Camera { zoom, angle: 0.0, translation, rotation: Rotation::Quarter(0) }
+    }
+
     pub fn project(&self, p: [f64; 2]) -> [f64; 2] {
         let r = self.rotation.apply(p);
         [r[0] * self.zoom + self.translation[0], r[1] * self.zoom + self.translation[1]]
@@ -169,10 +182,13 @@ impl Default for CarShapes {
 
 /// Builds the reference's draw list for `world` into `scene`.
 pub fn build(world: &World, shapes: &CarShapes, scene: &mut Scene) {
+    build_with(world, shapes, &Camera::reference(world), scene);
+}
+
+/// The draw list for `world` seen through `cam` (shapes off the surface are left out).
+pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut Scene) {
     scene.clear();
     let car = &world.car;
-    let hull = car.hull_pose();
-    let cam = Camera::follow(hull.x, hull.y, hull.angle, world.t);
     let palette = &world.palette;
 
     let b = PLAYFIELD;

@@ -105,8 +105,8 @@ fn a_mode_switch_hands_the_wheel_over_mid_episode() {
     for _ in 0..3 {
         s.tick().unwrap();
     }
-    assert!(s.take_mode_request());
-    assert!(!s.take_mode_request(), "asked once");
+    assert_eq!(s.take_requests(), vec![Control::NextMode]);
+    assert!(s.take_requests().is_empty(), "asked once");
     s.set_driver(Box::new(Expert::new(ExpertConfig::default())));
     assert_eq!(s.driver().source(), Source::Expert);
     s.tick().unwrap();

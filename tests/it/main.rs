@@ -16,6 +16,7 @@ mod telemetry;
 mod teleop;
 mod track;
 mod train;
+mod window;
 
 use std::path::PathBuf;
 

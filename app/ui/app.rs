@@ -1,0 +1,508 @@
+//! The window's state and its frame. The state is plain data over the headless drive loop — a
+//! [`Session`] whose one sink is the [`Plugboard`] — so a test builds an [`App`] and drives the
+//! real UI through `egui_kittest` without a display.
+//!
+//! Each frame: keys and pad buttons go to the cockpit (the same controls the headless commands
+//! use), the simulation catches up with the clock at 50 Hz whatever the display's refresh, and the
+//! panels draw what the session holds. Disk writes happen on the recorder's thread and Rerun
+//! sends behind its queue, so a frame never waits for either.
+
+use super::dataset::DatasetPanel;
+use super::plugboard::{PlugSink, Plugboard};
+use super::review::Review;
+use super::world_view::WorldView;
+use super::{RerunPanel, panels};
+use crate::drive::autopilot::{Autopilot, Split};
+use crate::drive::config::Config;
+use crate::drive::expert::Expert;
+use crate::drive::session::{Ending, Seeds, Session, Tick};
+use crate::drive::teleop::{Cockpit, Input, Key, Teleop};
+use crate::drive::{Control, Driver};
+use crate::learn::policy::Policy;
+use crate::render::{ObsMode, new_env};
+use crate::sim::EnvConfig;
+use crate::sim::consts::DT;
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::rc::Rc;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the window is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// A person drives (keyboard, gamepad) through the assists.
+    Manual,
+    /// The trained policy drives; any input of the person takes over.
+    Autopilot,
+    /// The scripted, track-reading expert drives.
+    Expert,
+    /// A recorded episode, frame by frame.
+    Review,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 4] = [Mode::Manual, Mode::Autopilot, Mode::Expert, Mode::Review];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Manual => "Manual",
+            Mode::Autopilot => "Autopilot",
+            Mode::Expert => "Expert",
+            Mode::Review => "Review",
+        }
+    }
+
+    /// M / pad Select cycles through the modes in this order.
+    fn next(self) -> Mode {
+        let i = Mode::ALL.iter().position(|&m| m == self).unwrap_or(0);
+        Mode::ALL[(i + 1) % Mode::ALL.len()]
+    }
+}
+
+/// How many 50 Hz steps a frame owes.
+#[derive(Clone, Copy, Debug)]
+pub enum Clock {
+    /// Wall-clock time: as many steps as have come due since the last frame.
+    RealTime { owed: f64, last: Option<Instant> },
+    /// A fixed number of steps per frame (offscreen runs and tests: reproducible).
+    Fixed(u32),
+}
+
+impl Clock {
+    pub fn real_time() -> Clock {
+        Clock::RealTime { owed: 0.0, last: None }
+    }
+
+    /// After a stall (a dragged window, a slow frame) the simulation skips ahead at most this
+    /// many steps rather than racing to catch up.
+    const MAX_CATCH_UP: f64 = 5.0;
+
+    fn steps_due(&mut self) -> u32 {
+        match self {
+            Clock::Fixed(n) => *n,
+            Clock::RealTime { owed, last } => {
+                let now = Instant::now();
+                let elapsed = last.map_or(0.0, |l| (now - l).as_secs_f64());
+                *last = Some(now);
+                *owed = (*owed + elapsed).min(Self::MAX_CATCH_UP * DT);
+                let steps = (*owed / DT).floor();
+                *owed -= steps * DT;
+                steps as u32
+            }
+        }
+    }
+}
+
+/// How the window starts.
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// Where datasets live (`recordings/`).
+    pub recordings: PathBuf,
+    /// The dataset recorded into, a folder of `recordings`.
+    pub dataset: String,
+    /// The autopilot's checkpoint (`None`: the bundled one).
+    pub model: Option<PathBuf>,
+    pub config: Config,
+    /// The first episode's seed (`None`: random).
+    pub seed: Option<u64>,
+    pub mode: Mode,
+    pub obs: ObsMode,
+    pub clock: Clock,
+    /// Start recording right away.
+    pub record: bool,
+    /// The episode review mode opens (`None`: the last one).
+    pub review: Option<i64>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            recordings: PathBuf::from("recordings"),
+            dataset: "window".into(),
+            model: None,
+            config: Config::default(),
+            seed: None,
+            mode: Mode::Manual,
+            obs: ObsMode::Fast,
+            clock: Clock::real_time(),
+            record: false,
+            review: None,
+        }
+    }
+}
+
+/// A message at the bottom of the window.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Notice {
+    pub text: String,
+    pub error: bool,
+}
+
+pub struct App {
+    pub session: Session,
+    pub board: Rc<RefCell<Plugboard>>,
+    pub cockpit: Rc<RefCell<Cockpit>>,
+    pub mode: Mode,
+    clock: Clock,
+    pub config: Config,
+    pub split: Split,
+    pub policy: Option<Arc<Policy>>,
+    pub model_path: String,
+    pub dataset: DatasetPanel,
+    pub world_view: WorldView,
+    pub review: Option<Review>,
+    pub rerun: RerunPanel,
+    pub show_help: bool,
+    pub notices: Vec<Notice>,
+    pub seed_text: String,
+    /// Run exactly one step while paused.
+    pub step_once: bool,
+    pub(super) obs_texture: Option<egui::TextureHandle>,
+}
+
+impl App {
+    pub fn new(options: Options) -> anyhow::Result<App> {
+        let Options { recordings, dataset, model, config, seed, mode, obs, clock, record, review } = options;
+        let cockpit = Rc::new(RefCell::new(Cockpit::new(config.gamepad, config.record.erase_seconds)));
+        let board = Plugboard::shared();
+        let mut notices = Vec::new();
+        let model_path = model.clone().unwrap_or_else(crate::learn::policy::bundled_model);
+        let policy = match crate::learn::policy::load_policy(model.as_deref()) {
+            Ok(policy) => Some(Arc::new(policy)),
+            Err(err) => {
+                notices.push(Notice { text: format!("{err:#}"), error: true });
+                None
+            }
+        };
+        let dataset = DatasetPanel::open(&recordings, &dataset, &mut notices)?;
+        let teleop = Teleop::new(Input::Cockpit(cockpit.clone()), config.assists);
+        let seeds = seed.map_or(Seeds::Random, Seeds::From);
+        let session = Session::new(new_env(EnvConfig::default(), obs), Box::new(teleop), vec![Box::new(PlugSink(board.clone()))], crate::drive::session::Pacing::AsFastAsPossible, seeds);
+        let mut app = App {
+            session,
+            board,
+            cockpit,
+            mode: Mode::Manual,
+            clock,
+            config,
+            split: Split::Full,
+            policy,
+            model_path: model_path.display().to_string(),
+            dataset,
+            world_view: WorldView::default(),
+            review: None,
+            rerun: RerunPanel::default(),
+            show_help: false,
+            notices,
+            seed_text: String::new(),
+            step_once: false,
+            obs_texture: None,
+        };
+        app.session.start_episode(None)?;
+        if let Some(episode) = review {
+            app.open_review(episode);
+        }
+        app.set_mode(mode);
+        if record {
+            app.toggle_recording();
+        }
+        Ok(app)
+    }
+
+    pub fn notice(&mut self, text: impl Into<String>) {
+        self.notices.push(Notice { text: text.into(), error: false });
+    }
+
+    pub fn error(&mut self, text: impl Into<String>) {
+        self.notices.push(Notice { text: text.into(), error: true });
+    }
+
+    fn teleop(&self) -> Teleop {
+        Teleop::new(Input::Cockpit(self.cockpit.clone()), self.config.assists)
+    }
+
+    /// The driver of `mode`, or why it cannot drive.
+    fn driver_for(&self, mode: Mode) -> Result<Box<dyn Driver>, String> {
+        Ok(match mode {
+            Mode::Manual => Box::new(self.teleop()),
+            Mode::Autopilot => {
+                let policy = self.policy.clone().ok_or("no autopilot is loaded: load a checkpoint in the Autopilot panel")?;
+                Box::new(Autopilot::with_person(policy, self.teleop(), self.split))
+            }
+            Mode::Expert => Box::new(Expert::new(self.config.expert)),
+            Mode::Review => return Err("review does not drive".into()),
+        })
+    }
+
+    /// Switches mode; the open episode goes on with the new driver (review pauses it).
+    pub fn set_mode(&mut self, mode: Mode) {
+        if mode == Mode::Review {
+            if self.review.is_none() {
+                if let Some(last) = self.dataset.episodes.last().map(|e| e.index) {
+                    self.open_review(last);
+                }
+            }
+            self.mode = Mode::Review;
+            return;
+        }
+        match self.driver_for(mode) {
+            Ok(driver) => {
+                self.session.set_driver(driver);
+                self.mode = mode;
+            }
+            Err(why) => self.error(why),
+        }
+    }
+
+    /// The autopilot again, after its model or split changed.
+    pub fn rebuild_autopilot(&mut self) {
+        if self.mode == Mode::Autopilot {
+            self.set_mode(Mode::Autopilot);
+        }
+    }
+
+    pub fn load_model(&mut self) {
+        let path = PathBuf::from(self.model_path.trim());
+        match crate::learn::policy::load_policy(Some(&path)) {
+            Ok(policy) => {
+                self.notice(format!("autopilot: {} ({:?}, {})", path.display(), policy.meta.spec.arch, if policy.meta.spec.sensors { "with sensors" } else { "image only" }));
+                self.policy = Some(Arc::new(policy));
+                self.rebuild_autopilot();
+            }
+            Err(err) => self.error(format!("{err:#}")),
+        }
+    }
+
+    pub fn open_review(&mut self, episode: i64) {
+        match Review::open(&self.dataset.root, episode) {
+            Ok(review) => self.review = Some(review),
+            Err(err) => self.error(format!("cannot review episode {episode}: {err:#}")),
+        }
+    }
+
+    /// Recording on: the open episode starts again from the line on its seed, recorded. Off: the
+    /// recorded episode is saved as it stands.
+    pub fn toggle_recording(&mut self) {
+        let (armed, recording) = {
+            let board = self.board.borrow();
+            (board.armed, board.recording())
+        };
+        if armed {
+            self.board.borrow_mut().armed = false;
+            if recording {
+                match self.session.end_episode(Ending::Saved) {
+                    Ok(end) => self.notice(format!("recording stopped; saving seed {} ({} frames)", end.seed, end.frames)),
+                    Err(err) => self.error(format!("{err:#}")),
+                }
+            }
+            return;
+        }
+        if !self.board.borrow().has_recorder() {
+            match self.dataset.recorder() {
+                Ok(recorder) => self.board.borrow_mut().plug_recorder(recorder),
+                Err(err) => return self.error(format!("cannot record into {}: {err:#}", self.dataset.root.display())),
+            }
+        }
+        self.board.borrow_mut().armed = true;
+        let seed = self.session.open_episode().map(|(seed, _)| seed);
+        if let Err(err) = self.session.start_episode(seed) {
+            self.error(format!("{err:#}"));
+        }
+    }
+
+    /// Records into another dataset of `recordings/` (the open recording is saved first).
+    pub fn switch_dataset(&mut self, name: &str) {
+        if self.board.borrow().armed {
+            self.toggle_recording();
+        }
+        self.board.borrow_mut().unplug_recorder();
+        self.drain_reports();
+        let recordings = self.dataset.recordings.clone();
+        let mut notices = Vec::new();
+        match DatasetPanel::open(&recordings, name, &mut notices) {
+            Ok(panel) => {
+                self.dataset = panel;
+                self.review = None;
+            }
+            Err(err) => notices.push(Notice { text: format!("{err:#}"), error: true }),
+        }
+        self.notices.extend(notices);
+    }
+
+    pub fn new_episode(&mut self, seed: Option<u64>) {
+        if let Err(err) = self.session.start_episode(seed) {
+            self.error(format!("{err:#}"));
+        }
+    }
+
+    /// Saved episodes and failures reported by the recorder's thread.
+    fn drain_reports(&mut self) {
+        let mut notices = Vec::new();
+        self.dataset.drain(&mut notices);
+        notices.extend(self.board.borrow_mut().errors.drain(..).map(|text| Notice { text, error: true }));
+        self.notices.extend(notices);
+    }
+
+    /// Keys of this frame: driving keys to the cockpit, the window's own keys handled here.
+    fn handle_keys(&mut self, ctx: &egui::Context) {
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        let (events, focused) = ctx.input(|i| (i.events.clone(), i.focused));
+        if !focused {
+            self.cockpit.borrow_mut().keyboard.release_all();
+        }
+        for event in events {
+            let egui::Event::Key { key, pressed, repeat, .. } = event else { continue };
+            if repeat {
+                continue;
+            }
+            if pressed {
+                match key {
+                    egui::Key::F1 | egui::Key::H => {
+                        self.show_help = !self.show_help;
+                        continue;
+                    }
+                    egui::Key::Period => {
+                        self.step_once = true;
+                        continue;
+                    }
+                    egui::Key::N => {
+                        self.new_episode(None);
+                        continue;
+                    }
+                    _ => {}
+                }
+            }
+            if self.mode == Mode::Review {
+                if let (Some(review), true) = (&mut self.review, pressed) {
+                    review.key(key);
+                }
+                if pressed && key == egui::Key::M {
+                    self.set_mode(self.mode.next());
+                }
+                continue;
+            }
+            if let Some(key) = pitlane_key(key) {
+                self.cockpit.borrow_mut().keyboard.key(key, pressed);
+            }
+        }
+    }
+
+    fn ended(&mut self, end: &crate::drive::session::EpisodeEnd) {
+        let kept = if self.board.borrow().armed && end.ending.keep() { ", saving" } else { "" };
+        self.notice(format!("seed {}: {:?} after {} frames, score {:.1}{kept}", end.seed, end.ending, end.frames, end.score));
+    }
+
+    /// Runs the steps that came due.
+    fn drive(&mut self) {
+        if self.mode == Mode::Review {
+            return;
+        }
+        let mut steps = self.clock.steps_due();
+        let step_once = std::mem::take(&mut self.step_once) && self.session.paused;
+        if step_once {
+            self.session.paused = false;
+            steps = 1;
+        }
+        if self.mode == Mode::Expert {
+            // The expert reads no input, so the person's controls are applied here.
+            let controls = self.cockpit.borrow_mut().take_controls();
+            match self.session.apply_controls(controls) {
+                Ok(Some(end)) => self.ended(&end),
+                Ok(None) => {}
+                Err(err) => self.error(format!("{err:#}")),
+            }
+        }
+        for _ in 0..steps {
+            match self.session.tick() {
+                Ok(Tick::Ended(end)) => self.ended(&end),
+                Ok(Tick::Paused | Tick::Stepped) => {}
+                Err(err) => {
+                    self.error(format!("driving stopped: {err:#}"));
+                    self.session.paused = true;
+                    break;
+                }
+            }
+        }
+        if step_once {
+            self.session.paused = true;
+        }
+        for request in self.session.take_requests() {
+            match request {
+                Control::NextMode => self.set_mode(self.mode.next()),
+                Control::ToggleRecording => self.toggle_recording(),
+                _ => {}
+            }
+        }
+        if let Some(assists) = self.session.driver_mut().assists_mut() {
+            assists.settings = self.config.assists;
+        }
+    }
+
+    /// One frame of the window.
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        self.handle_keys(&ctx);
+        self.drive();
+        self.drain_reports();
+        panels::top_bar(self, ui);
+        panels::notices(self, ui);
+        panels::left(self, ui);
+        super::dataset::right(self, ui);
+        egui::CentralPanel::default_margins().show(ui, |ui| match self.mode {
+            Mode::Review => super::review::central(self, ui),
+            _ => panels::central(self, ui),
+        });
+        if self.show_help {
+            panels::help(self, &ctx);
+        }
+        if matches!(self.clock, Clock::RealTime { .. }) {
+            ctx.request_repaint();
+        }
+    }
+
+    /// Ends the session: an open recording is saved, the recorder finishes writing, Rerun is
+    /// flushed.
+    pub fn close(&mut self) {
+        if self.board.borrow().recording() {
+            self.toggle_recording();
+        }
+        self.board.borrow_mut().unplug_recorder();
+        if let Err(err) = self.board.borrow_mut().unplug_rerun() {
+            eprintln!("Rerun: {err:#}");
+        }
+        self.drain_reports();
+    }
+}
+
+/// The keys the drive loop listens to, in egui's terms (arrows or WASD drive).
+fn pitlane_key(key: egui::Key) -> Option<Key> {
+    use egui::Key as E;
+    Some(match key {
+        E::ArrowLeft | E::A => Key::Left,
+        E::ArrowRight | E::D => Key::Right,
+        E::ArrowUp | E::W => Key::Up,
+        E::ArrowDown | E::S => Key::Down,
+        E::Enter => Key::Save,
+        E::Backspace => Key::Discard,
+        E::R => Key::ReRecord,
+        E::E => Key::Erase,
+        E::Space => Key::Pause,
+        // Not Tab: egui moves the keyboard focus with it.
+        E::M => Key::Mode,
+        E::C => Key::Record,
+        _ => return None,
+    })
+}
+
+impl eframe::App for App {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        App::ui(self, ui);
+    }
+
+    fn on_exit(&mut self) {
+        self.close();
+    }
+}

@@ -1,0 +1,174 @@
+//! The dataset being recorded into: its 7-class histogram raw and after the paper's balancing,
+//! side by side, and its episodes. Both update as the recorder's thread reports saved episodes.
+
+use super::app::{App, Mode, Notice};
+use crate::data::codec::{ActionClass, ClassHistogram};
+use crate::data::lerobot::Dataset;
+use crate::data::{journal, stats};
+use crate::drive::record::{BackgroundRecorder, Recorder, Report};
+use egui::Ui;
+use egui_plot::{Bar, BarChart, Plot};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::Receiver;
+
+/// One row of the episode list.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeSummary {
+    pub index: i64,
+    pub seed: u64,
+    pub frames: i64,
+    pub score: f64,
+    pub ending: String,
+    pub driver: String,
+}
+
+pub struct DatasetPanel {
+    pub recordings: PathBuf,
+    pub root: PathBuf,
+    /// The name typed into the dataset field.
+    pub name: String,
+    pub episodes: Vec<EpisodeSummary>,
+    /// Frames per class over the saved episodes.
+    pub raw: ClassHistogram,
+    reports: Option<Receiver<Report>>,
+}
+
+impl DatasetPanel {
+    /// Opens `recordings/name` (created when the first episode is saved), recovering an episode
+    /// an earlier run left unfinished.
+    pub fn open(recordings: &Path, name: &str, notices: &mut Vec<Notice>) -> anyhow::Result<DatasetPanel> {
+        let name = name.trim();
+        if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
+            anyhow::bail!("{name:?} is not a dataset name: use a plain folder name inside {}", recordings.display());
+        }
+        let root = recordings.join(name);
+        let mut panel = DatasetPanel { recordings: recordings.to_path_buf(), root: root.clone(), name: name.to_string(), episodes: Vec::new(), raw: [0; ActionClass::COUNT], reports: None };
+        if !root.join("meta/info.json").exists() {
+            return Ok(panel);
+        }
+        let mut dataset = Dataset::open(&root)?;
+        match journal::recover(&mut dataset, true)? {
+            Some(journal::Recovery::Kept { index, frames, seed }) => notices.push(Notice { text: format!("recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}"), error: false }),
+            Some(journal::Recovery::Discarded { .. }) | None => {}
+        }
+        panel.raw = dataset.class_histogram()?;
+        panel.episodes = dataset
+            .episodes
+            .iter()
+            .map(|row| {
+                let meta = row.meta.clone().unwrap_or_default();
+                EpisodeSummary { index: row.index, seed: meta.seed, frames: row.length, score: meta.score, ending: meta.ending, driver: meta.driver }
+            })
+            .collect();
+        Ok(panel)
+    }
+
+    /// A recorder for this dataset on its own thread (its reports come back through
+    /// [`DatasetPanel::drain`]).
+    pub fn recorder(&mut self) -> anyhow::Result<BackgroundRecorder> {
+        let dataset = Dataset::open_or_create(&self.root)?;
+        let (recorder, reports) = BackgroundRecorder::spawn(Recorder::new(dataset, None, 0.0)?)?;
+        self.reports = Some(reports);
+        Ok(recorder)
+    }
+
+    pub fn drain(&mut self, notices: &mut Vec<Notice>) {
+        let Some(reports) = &self.reports else { return };
+        for report in reports.try_iter() {
+            match report {
+                Report::Saved(saved) => {
+                    for (total, n) in self.raw.iter_mut().zip(saved.classes) {
+                        *total += n;
+                    }
+                    notices.push(Notice { text: format!("saved episode {} of {} (seed {}, {} frames, score {:.1})", saved.index, self.name, saved.seed, saved.frames, saved.score), error: false });
+                    self.episodes.push(EpisodeSummary { index: saved.index, seed: saved.seed, frames: saved.frames as i64, score: saved.score, ending: saved.ending, driver: saved.driver });
+                }
+                Report::Failed(why) => notices.push(Notice { text: format!("recording failed: {why}; run `pitlane dataset recover {}` to keep what was journaled", self.root.display()), error: true }),
+            }
+        }
+    }
+
+    pub fn balanced(&self) -> ClassHistogram {
+        stats::balanced(&self.raw, stats::PAPER_ACCELERATE_DROP)
+    }
+}
+
+/// A bar chart of a class histogram (class names under the bars).
+fn histogram_plot(ui: &mut Ui, id: &str, title: &str, histogram: &ClassHistogram, color: egui::Color32, height: f32) {
+    ui.vertical(|ui| {
+        let total: u64 = histogram.iter().sum();
+        ui.label(format!("{title}: {total} frames"));
+        let bars = ActionClass::ALL.iter().map(|c| Bar::new(c.index() as f64, histogram[c.index()] as f64).name(c.name()).fill(color).width(0.7)).collect();
+        Plot::new(id)
+            .height(height)
+            .width(ui.available_width().min(260.0))
+            .allow_drag(false)
+            .allow_zoom(false)
+            .allow_scroll(false)
+            .allow_boxed_zoom(false)
+            .show_grid([false, true])
+            .include_y(0.0)
+            .x_axis_formatter(|mark, _| ActionClass::from_index(mark.value.round() as i64).filter(|_| (mark.value - mark.value.round()).abs() < 1e-6).map_or(String::new(), |c| short(c).to_string()))
+            .show(ui, |plot| plot.bar_chart(BarChart::new(title, bars)));
+    });
+}
+
+fn short(class: ActionClass) -> &'static str {
+    match class {
+        ActionClass::Left => "L",
+        ActionClass::LeftBrake => "L+brk",
+        ActionClass::Right => "R",
+        ActionClass::RightBrake => "R+brk",
+        ActionClass::Keep => "keep",
+        ActionClass::Accelerate => "gas",
+        ActionClass::Brake => "brake",
+    }
+}
+
+/// The right-hand panel: balance charts and the episode list.
+pub fn right(app: &mut App, ui: &mut Ui) {
+    egui::Panel::right("dataset").resizable(true).default_size(300.0).show(ui, |ui| {
+        ui.heading("Dataset");
+        ui.horizontal(|ui| {
+            let label = ui.label("recordings/");
+            let field = ui.add(egui::TextEdit::singleline(&mut app.dataset.name).desired_width(120.0)).labelled_by(label.id);
+            let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            if ui.button("open").clicked() || enter {
+                let name = app.dataset.name.clone();
+                app.switch_dataset(&name);
+            }
+        });
+        ui.label(format!("{} episodes in {}", app.dataset.episodes.len(), app.dataset.root.display()));
+        ui.separator();
+        ui.label("Action classes (Table 1 of the paper)");
+        let balanced = app.dataset.balanced();
+        histogram_plot(ui, "balance_raw", "raw", &app.dataset.raw, egui::Color32::from_rgb(90, 140, 220), 120.0);
+        histogram_plot(ui, "balance_balanced", "balanced (½ of Accelerate dropped)", &balanced, egui::Color32::from_rgb(60, 170, 90), 120.0);
+        ui.separator();
+        ui.label("Episodes");
+        let mut review = None;
+        egui::ScrollArea::vertical().id_salt("episodes").show(ui, |ui| {
+            egui::Grid::new("episode_list").striped(true).num_columns(6).show(ui, |ui| {
+                for title in ["#", "seed", "frames", "score", "driver", ""] {
+                    ui.strong(title);
+                }
+                ui.end_row();
+                for e in app.dataset.episodes.iter().rev() {
+                    ui.label(e.index.to_string());
+                    ui.label(e.seed.to_string());
+                    ui.label(e.frames.to_string());
+                    ui.label(format!("{:.1}", e.score)).on_hover_text(&e.ending);
+                    ui.label(&e.driver);
+                    if ui.small_button("review").clicked() {
+                        review = Some(e.index);
+                    }
+                    ui.end_row();
+                }
+            });
+        });
+        if let Some(index) = review {
+            app.open_review(index);
+            app.set_mode(Mode::Review);
+        }
+    });
+}

@@ -1,0 +1,247 @@
+//! The window app driven through `egui_kittest`, without a display: the real UI, keys and
+//! clicks, one 50 Hz step per frame; pictures rendered with wgpu on a software adapter.
+
+use crate::dataset::scratch;
+use egui::Key;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use pitlane::data::codec::ActionClass;
+use pitlane::data::lerobot::Dataset;
+use pitlane::drive::Source;
+use pitlane::ui::{self, App, Clock, Mode, Options};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+const SIZE: [f32; 2] = [1500.0, 900.0];
+
+fn app(recordings: &Path, mode: Mode, seed: u64) -> App {
+    App::new(Options { recordings: recordings.to_path_buf(), dataset: "kt".into(), seed: Some(seed), mode, clock: Clock::Fixed(1), ..Options::default() }).unwrap()
+}
+
+fn frames(h: &mut Harness<'_, App>, n: usize) {
+    for _ in 0..n {
+        h.step();
+    }
+}
+
+/// Steps until the recorder's thread has reported `episodes` saved episodes.
+fn wait_for_episodes(h: &mut Harness<'_, App>, episodes: usize) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while h.state().dataset.episodes.len() < episodes {
+        assert!(Instant::now() < deadline, "the recorder did not save in time: {:?}", h.state().notices);
+        std::thread::sleep(Duration::from_millis(20));
+        h.step();
+    }
+}
+
+fn hold(h: &mut Harness<'_, App>, key: Key, n: usize) {
+    h.key_down(key);
+    frames(h, n);
+    h.key_up(key);
+    h.step();
+}
+
+#[test]
+fn a_person_drives_records_and_saves_and_the_balance_charts_count_the_frames() {
+    let dir = scratch("window-record");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 3), SIZE);
+    frames(&mut h, 2);
+    assert!(!h.state().board.borrow().armed);
+    h.key_press(Key::C);
+    h.step();
+    assert!(h.state().board.borrow().recording(), "C starts recording from the start line: {:?}", h.state().notices);
+    assert_eq!(h.state().session.open_episode().map(|(seed, _)| seed), Some(3), "recording restarts the same seed");
+    h.get_by_label_contains("REC");
+    hold(&mut h, Key::ArrowUp, 80);
+    let speed = h.state().session.last_step().unwrap().sensors[0];
+    assert!(speed > 5.0, "the car accelerates under ArrowUp: {speed} m/s");
+    hold(&mut h, Key::ArrowLeft, 20);
+    // The frame on which Enter goes down is driven too.
+    let driven = h.state().session.open_episode().unwrap().1 as u64 + 1;
+    h.get_by_label("raw: 0 frames");
+    h.key_press(Key::Enter);
+    h.step();
+    wait_for_episodes(&mut h, 1);
+
+    let app = h.state();
+    let saved = &app.dataset.episodes[0];
+    assert_eq!((saved.seed, saved.frames as u64, saved.driver.as_str()), (3, driven, "human"));
+    assert_eq!(app.dataset.raw.iter().sum::<u64>(), driven, "the raw chart counts every saved frame");
+    let acc = ActionClass::Accelerate.index();
+    assert!(app.dataset.raw[acc] > 50, "{:?}", app.dataset.raw);
+    assert_eq!(app.dataset.balanced()[acc], app.dataset.raw[acc] - app.dataset.raw[acc] / 2, "the paper drops half of Accelerate");
+    h.step();
+    h.get_by_label(&format!("raw: {driven} frames"));
+    h.get_by_label(&format!("balanced (½ of Accelerate dropped): {} frames", driven - app_raw_acc(&h) / 2));
+    assert!(h.state().board.borrow().armed, "recording goes on with the next episode");
+
+    // The dataset on disk is the one the chart describes.
+    let dataset = Dataset::open(&dir.join("kt")).unwrap();
+    assert_eq!(dataset.episodes.len(), 1);
+    let frames = dataset.read_episode(&dataset.episodes[0]).unwrap();
+    assert!(frames.iter().all(|f| f.source == Source::Human as i64 && !f.intervention));
+    assert_eq!(pitlane::data::stats::histogram(frames.iter().filter_map(|f| ActionClass::from_index(f.class))), h.state().dataset.raw);
+}
+
+fn app_raw_acc(h: &Harness<'_, App>) -> u64 {
+    h.state().dataset.raw[ActionClass::Accelerate.index()]
+}
+
+#[test]
+fn the_autopilot_drives_shows_its_decision_and_a_person_takes_over_and_hands_back() {
+    let dir = scratch("window-autopilot");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 7), SIZE);
+    h.get_by_label("Autopilot").click();
+    h.step();
+    assert_eq!(h.state().mode, Mode::Autopilot);
+    h.key_press(Key::C);
+    frames(&mut h, 120);
+    {
+        let live = h.state().board.borrow().live.clone();
+        let decision = live.decision.expect("the policy decided");
+        assert!((decision.probs.iter().sum::<f32>() - 1.0).abs() < 1e-3);
+        assert_eq!(live.source, Some(Source::Autopilot));
+        assert!(!live.intervention);
+    }
+    h.get_by_label_contains("chose ");
+    h.get_by_label("model drives (any input takes over)");
+    // The person steers: those frames are interventions, driven by a human.
+    h.key_down(Key::ArrowRight);
+    frames(&mut h, 10);
+    {
+        let live = h.state().board.borrow().live.clone();
+        assert!(live.intervention && live.source == Some(Source::Human), "{live:?}");
+    }
+    h.get_by_label("the person is driving (intervention frames)");
+    h.key_up(Key::ArrowRight);
+    frames(&mut h, 5);
+    assert_eq!(h.state().board.borrow().live.source, Some(Source::Autopilot), "released: the autopilot drives again");
+    h.key_press(Key::Enter);
+    h.step();
+    wait_for_episodes(&mut h, 1);
+    let dataset = Dataset::open(&dir.join("kt")).unwrap();
+    let frames = dataset.read_episode(&dataset.episodes[0]).unwrap();
+    let taken = frames.iter().filter(|f| f.intervention).count();
+    assert!((9..=11).contains(&taken), "{taken} intervention frames");
+    assert!(frames.iter().filter(|f| f.intervention).all(|f| f.source == Source::Human as i64));
+    assert!(frames.iter().filter(|f| !f.intervention).all(|f| f.source == Source::Autopilot as i64));
+    assert_eq!(dataset.episodes[0].meta.as_ref().unwrap().driver, "autopilot");
+}
+
+#[test]
+fn the_model_steers_and_the_person_works_the_pedals_in_split_mode() {
+    let dir = scratch("window-split");
+    let mut h = ui::harness(app(&dir, Mode::Autopilot, 7), SIZE);
+    h.get_by_label("model steers, person works gas/brake").click();
+    h.step();
+    assert_eq!(h.state().split, pitlane::drive::autopilot::Split::SteerOnly);
+    hold(&mut h, Key::ArrowUp, 60);
+    let live = h.state().board.borrow().live.clone();
+    assert!(!live.intervention, "pedals alone do not take over in split mode");
+    assert!(h.state().session.last_step().unwrap().sensors[0] > 3.0, "the person's gas moves the car");
+}
+
+#[test]
+fn assists_toggled_in_the_panel_take_effect_at_once() {
+    let dir = scratch("window-assists");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 1), SIZE);
+    h.step();
+    assert!(h.state().config.assists.gas_cut.enabled);
+    h.get_by_label("gas cut while turning").click();
+    h.step();
+    h.step();
+    let app = h.state_mut();
+    assert!(!app.config.assists.gas_cut.enabled);
+    let driver = app.session.driver_mut().assists_mut().map(|a| a.settings);
+    assert_eq!(driver.map(|s| s.gas_cut.enabled), Some(false), "the driver's assists follow the panel");
+}
+
+#[test]
+fn m_cycles_the_modes_and_review_scrubs_a_saved_episode_frame_by_frame() {
+    let dir = scratch("window-review");
+    let mut h = ui::harness(app(&dir, Mode::Expert, 5), SIZE);
+    h.key_press(Key::C);
+    frames(&mut h, 60);
+    // The window applies the expert's controls before the frame's step.
+    let n = h.state().session.open_episode().unwrap().1 as usize;
+    h.key_press(Key::Enter);
+    h.step();
+    wait_for_episodes(&mut h, 1);
+    assert_eq!(h.state().dataset.episodes[0].driver, "expert");
+    // Expert → Review (M), then scrub.
+    h.key_press(Key::M);
+    h.step();
+    assert_eq!(h.state().mode, Mode::Review);
+    let review = h.state().review.as_ref().expect("the last episode opens");
+    assert_eq!((review.episode, review.cursor, review.frames.len()), (0, 0, n));
+    h.key_press(Key::ArrowRight);
+    h.key_press(Key::ArrowRight);
+    h.key_press(Key::PageDown);
+    h.step();
+    assert_eq!(h.state().review.as_ref().unwrap().cursor, 52);
+    h.key_press(Key::End);
+    h.step();
+    assert_eq!(h.state().review.as_ref().unwrap().cursor, n - 1);
+    h.get_by_label_contains(&format!("Review: episode 0 (seed 5), {n} frames"));
+    // The simulation waits while reviewing.
+    let frames_before = h.state().session.open_episode().unwrap().1;
+    frames(&mut h, 5);
+    assert_eq!(h.state().session.open_episode().unwrap().1, frames_before);
+    h.key_press(Key::M);
+    h.step();
+    assert_eq!(h.state().mode, Mode::Manual, "Review → Manual");
+}
+
+#[test]
+fn pause_step_and_reset_to_a_chosen_seed() {
+    let dir = scratch("window-pause");
+    let mut h = ui::harness(app(&dir, Mode::Expert, 11), SIZE);
+    frames(&mut h, 10);
+    h.key_press(Key::Space);
+    h.step();
+    assert!(h.state().session.paused);
+    let at = h.state().session.open_episode().unwrap().1;
+    frames(&mut h, 10);
+    assert_eq!(h.state().session.open_episode().unwrap().1, at, "paused");
+    h.get_by_label("step").click();
+    // The click lands in one frame; the step runs in the next.
+    h.step();
+    h.step();
+    assert_eq!(h.state().session.open_episode().unwrap().1, at + 1, "one step");
+    h.state_mut().seed_text = "42".into();
+    h.get_by_label("go").click();
+    h.step();
+    assert_eq!(h.state().session.open_episode().map(|(s, _)| s), Some(42));
+}
+
+#[test]
+fn the_whole_window_renders_offscreen_with_wgpu() {
+    let dir = scratch("window-render");
+    let shot = dir.join("autopilot.png");
+    let options = Options { recordings: dir.clone(), dataset: "kt".into(), seed: Some(7), mode: Mode::Autopilot, ..Options::default() };
+    let report = ui::run_headless(options, 80, Some(&shot), SIZE).unwrap();
+    assert_eq!(report.mode, "Autopilot");
+    let image = image::open(&shot).unwrap().to_rgb8();
+    assert_eq!(image.dimensions(), (1500, 900));
+    // The world view is drawn: road grey and grass green cover much of the picture.
+    let (mut road, mut grass) = (0, 0);
+    for p in image.pixels() {
+        let [r, g, b] = p.0;
+        if r.abs_diff(102) < 8 && g.abs_diff(102) < 8 && b.abs_diff(102) < 8 {
+            road += 1;
+        }
+        if g > 180 && r.abs_diff(102) < 20 && b.abs_diff(102) < 20 {
+            grass += 1;
+        }
+    }
+    let total = 1500 * 900;
+    assert!(road > total / 50 && grass > total / 20, "road {road}, grass {grass} of {total} pixels");
+}
+
+#[test]
+fn without_a_display_the_window_says_so_and_points_to_the_headless_commands() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pitlane")).arg("run").env_remove("DISPLAY").env_remove("WAYLAND_DISPLAY").output().unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no display") && stderr.contains("--headless") && !stderr.contains("panicked"), "{stderr}");
+}
