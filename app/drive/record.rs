@@ -125,6 +125,12 @@ impl Sink for Recorder {
             return Ok(());
         }
         open.meta.erased_frames += erase as i64;
+        let at_end = end.driver_settings.to_string();
+        if !end.driver_settings.is_null() && at_end != open.meta.settings {
+            // Changed while driving (the window's assists panel): keep both.
+            let at_start: serde_json::Value = serde_json::from_str(&open.meta.settings).unwrap_or_default();
+            open.meta.settings = serde_json::json!({ "at_start": at_start, "at_end": end.driver_settings }).to_string();
+        }
         open.meta.score = end.score;
         open.meta.ending = serde_json::to_value(end.ending).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
         open.meta.tiles = end.tiles as i64;

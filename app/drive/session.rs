@@ -77,6 +77,9 @@ pub struct EpisodeEnd {
     pub score: f64,
     pub tiles: usize,
     pub tiles_total: usize,
+    /// The driver's settings at the end (the window can change the assists while driving).
+    #[serde(skip)]
+    pub driver_settings: serde_json::Value,
 }
 
 pub trait Sink {
@@ -231,6 +234,7 @@ impl Session {
             score: open.score,
             tiles: open.last.info.tiles_visited,
             tiles_total: world.map_or(0, |w| w.tiles.len()),
+            driver_settings: self.driver.settings(),
         };
         for sink in &mut self.sinks {
             sink.episode_end(&end)?;

@@ -307,6 +307,12 @@ impl Cockpit {
         Cockpit { keyboard: Keyboard::new(erase_seconds), pads, gilrs }
     }
 
+    /// What the erase key and pad button drop from the open episode.
+    pub fn set_erase_seconds(&mut self, seconds: f64) {
+        self.keyboard.erase_seconds = seconds;
+        self.pads.erase_seconds = seconds;
+    }
+
     /// One line for the window: how many pads, which one drives, or why there are none.
     pub fn gamepad_status(&self) -> String {
         match (&self.gilrs, self.pads.connected(), self.pads.active()) {

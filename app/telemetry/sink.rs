@@ -24,6 +24,9 @@ pub struct Telemetry {
     open_classes: Vec<ActionClass>,
     /// Frames the recorder drops from the end of kept episodes (`--erase-last`).
     erase_at_end: u32,
+    /// The track is logged with the recording's first frame (which is not frame 0 when the
+    /// window starts streaming midway).
+    statics_logged: bool,
 }
 
 impl Telemetry {
@@ -43,6 +46,7 @@ impl Telemetry {
             balance,
             open_classes: Vec::new(),
             erase_at_end,
+            statics_logged: false,
         }
     }
 
@@ -69,6 +73,7 @@ impl Sink for Telemetry {
         self.off_track = false;
         self.intervening = false;
         self.open_classes.clear();
+        self.statics_logged = false;
         Ok(())
     }
 
@@ -76,7 +81,7 @@ impl Sink for Telemetry {
         let Some(rec) = self.rec.as_ref() else {
             anyhow::bail!("telemetry got a frame outside an episode");
         };
-        if frame.index == 0 {
+        if !std::mem::replace(&mut self.statics_logged, true) {
             scene::log_statics(rec, Some(&frame.world.track))?;
         }
         scene::set_time(rec, frame.index);

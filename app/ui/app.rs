@@ -149,6 +149,8 @@ pub struct App {
     pub split: Split,
     pub policy: Option<Arc<Policy>>,
     pub model_path: String,
+    /// Checkpoints found in `assets/models` and the recordings folder.
+    pub checkpoints: Vec<PathBuf>,
     pub dataset: DatasetPanel,
     pub world_view: WorldView,
     pub review: Option<Review>,
@@ -189,6 +191,7 @@ impl App {
             split: Split::Full,
             policy,
             model_path: model_path.display().to_string(),
+            checkpoints: find_checkpoints(&recordings),
             dataset,
             world_view: WorldView::default(),
             review: None,
@@ -475,6 +478,29 @@ impl App {
         }
         self.drain_reports();
     }
+}
+
+/// `.safetensors` files in the bundled models' folder and up to three levels into `recordings`
+/// (where `pitlane train` and `pitlane dagger` write them), sorted.
+pub fn find_checkpoints(recordings: &std::path::Path) -> Vec<PathBuf> {
+    fn walk(dir: &std::path::Path, depth: usize, found: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.is_dir() && depth > 0 {
+                walk(&path, depth - 1, found);
+            } else if path.extension().is_some_and(|e| e == "safetensors") {
+                found.push(path);
+            }
+        }
+    }
+    let mut found = Vec::new();
+    if let Some(models) = crate::learn::policy::bundled_model().parent() {
+        walk(models, 0, &mut found);
+    }
+    walk(recordings, 3, &mut found);
+    found.sort();
+    found
 }
 
 /// The keys the drive loop listens to, in egui's terms (arrows or WASD drive).

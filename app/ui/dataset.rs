@@ -93,26 +93,37 @@ impl DatasetPanel {
     }
 }
 
-/// A bar chart of a class histogram (class names under the bars).
-fn histogram_plot(ui: &mut Ui, id: &str, title: &str, histogram: &ClassHistogram, color: egui::Color32, height: f32) {
-    ui.vertical(|ui| {
-        let total: u64 = histogram.iter().sum();
-        ui.label(format!("{title}: {total} frames"));
-        let bars = ActionClass::ALL.iter().map(|c| Bar::new(c.index() as f64, histogram[c.index()] as f64).name(c.name()).fill(color).width(0.7)).collect();
-        Plot::new(id)
-            .height(height)
-            .width(ui.available_width().min(260.0))
-            .allow_drag(false)
-            .allow_zoom(false)
-            .allow_scroll(false)
-            .allow_boxed_zoom(false)
-            .show_grid([false, true])
-            .include_y(0.0)
-            .x_axis_formatter(|mark, _| ActionClass::from_index(mark.value.round() as i64).filter(|_| (mark.value - mark.value.round()).abs() < 1e-6).map_or(String::new(), |c| short(c).to_string()))
-            .show(ui, |plot| plot.bar_chart(BarChart::new(title, bars)));
-    });
+/// One bar per action class, short class names under the bars.
+pub fn class_chart(ui: &mut Ui, id: &str, title: &str, values: [f64; ActionClass::COUNT], color: impl Fn(ActionClass) -> egui::Color32, height: f32, y_max: f64) {
+    let bars = ActionClass::ALL.iter().map(|&c| Bar::new(c.index() as f64, values[c.index()]).name(c.name()).fill(color(c)).width(0.7)).collect();
+    Plot::new(id)
+        .height(height)
+        .width(ui.available_width().min(280.0))
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .show_grid([false, true])
+        .include_y(0.0)
+        .include_y(y_max)
+        .include_x(-0.5)
+        .include_x(ActionClass::COUNT as f64 - 0.5)
+        .x_grid_spacer(egui_plot::uniform_grid_spacer(|_| [1.0, 1.0, 1.0]))
+        // Seven labels in under 300 points: closer together than egui_plot's default allows.
+        .custom_x_axes(vec![egui_plot::AxisHints::new_x().label_spacing(20.0..=30.0).formatter(|mark, _| {
+            let i = mark.value.round();
+            ActionClass::from_index(i as i64).filter(|_| (mark.value - i).abs() < 1e-6).map_or(String::new(), |c| short(c).to_string())
+        })])
+        .show(ui, |plot| plot.bar_chart(BarChart::new(title, bars)));
 }
 
+/// A class histogram with its total above it.
+fn histogram_plot(ui: &mut Ui, id: &str, title: &str, histogram: &ClassHistogram, color: egui::Color32, height: f32) {
+    ui.label(format!("{title}: {} frames", histogram.iter().sum::<u64>()));
+    class_chart(ui, id, title, histogram.map(|n| n as f64), |_| color, height, 1.0);
+}
+
+/// A class name short enough to sit under its bar.
 fn short(class: ActionClass) -> &'static str {
     match class {
         ActionClass::Left => "L",

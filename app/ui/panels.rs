@@ -10,7 +10,6 @@ use crate::drive::autopilot::Split;
 use crate::telemetry::RerunTarget;
 use crate::telemetry::sink::Telemetry;
 use egui::{Color32, RichText, Ui};
-use egui_plot::{Bar, BarChart, Plot};
 
 const RECORDING: Color32 = Color32::from_rgb(220, 50, 50);
 
@@ -75,8 +74,13 @@ fn recording_controls(app: &mut App, ui: &mut Ui) {
             push(app, Control::ReRecord);
         }
         let seconds = app.config.record.erase_seconds;
-        if ui.button(format!("erase last {seconds:.0} s")).on_hover_text("E / pad X").clicked() {
+        if ui.button("erase last").on_hover_text("E / pad X: drop the last seconds from the recording").clicked() {
             push(app, Control::EraseLast(seconds));
+        }
+        let mut seconds = seconds;
+        if ui.add(egui::DragValue::new(&mut seconds).range(0.5..=30.0).speed(0.1).suffix(" s")).on_hover_text("seconds the erase key drops").changed() {
+            app.config.record.erase_seconds = seconds;
+            app.cockpit.borrow_mut().set_erase_seconds(seconds);
         }
     });
     if recording {
@@ -99,7 +103,7 @@ pub fn notices(app: &mut App, ui: &mut Ui) {
 }
 
 pub fn left(app: &mut App, ui: &mut Ui) {
-    egui::Panel::left("controls").resizable(true).default_size(250.0).show(ui, |ui| {
+    egui::Panel::left("controls").resizable(true).default_size(290.0).show(ui, |ui| {
         egui::ScrollArea::vertical().show(ui, |ui| {
             if app.mode == Mode::Autopilot {
                 autopilot(app, ui);
@@ -138,8 +142,19 @@ fn autopilot(app: &mut App, ui: &mut Ui) {
             app.load_model();
         }
     });
-    if ui.small_button("bundled model").clicked() {
-        app.model_path = crate::learn::policy::bundled_model().display().to_string();
+    let mut picked = None;
+    egui::ComboBox::from_label("checkpoints").selected_text(format!("{} found", app.checkpoints.len())).show_ui(ui, |ui| {
+        for path in &app.checkpoints {
+            if ui.selectable_label(path.display().to_string() == app.model_path, path.display().to_string()).clicked() {
+                picked = Some(path.display().to_string());
+            }
+        }
+    });
+    if ui.small_button("rescan").on_hover_text("look for .safetensors in assets/models and the recordings folder").clicked() {
+        app.checkpoints = super::app::find_checkpoints(&app.dataset.recordings);
+    }
+    if let Some(path) = picked {
+        app.model_path = path;
         app.load_model();
     }
     let before = app.split;
@@ -153,25 +168,9 @@ fn autopilot(app: &mut App, ui: &mut Ui) {
         ui.label("waiting for the first step");
         return;
     };
-    let bars = ActionClass::ALL
-        .iter()
-        .map(|&c| {
-            let chosen = c == decision.class;
-            Bar::new(c.index() as f64, f64::from(decision.probs[c.index()]))
-                .name(c.name())
-                .width(0.7)
-                .fill(if chosen { Color32::from_rgb(240, 160, 40) } else { Color32::from_rgb(90, 140, 220) })
-        })
-        .collect();
-    Plot::new("policy_probs")
-        .height(130.0)
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .include_y(0.0)
-        .include_y(1.0)
-        .x_axis_formatter(|mark, _| ActionClass::from_index(mark.value.round() as i64).filter(|_| (mark.value - mark.value.round()).abs() < 1e-6).map_or(String::new(), |c| c.name().chars().take(5).collect()))
-        .show(ui, |plot| plot.bar_chart(BarChart::new("class probabilities", bars)));
+    let chosen = decision.class;
+    let colour = |c: ActionClass| if c == chosen { Color32::from_rgb(240, 160, 40) } else { Color32::from_rgb(90, 140, 220) };
+    super::dataset::class_chart(ui, "policy_probs", "class probabilities", decision.probs.map(f64::from), colour, 130.0, 1.0);
     ui.label(RichText::new(format!("chose {} ({:.0}%)", decision.class, 100.0 * decision.probs[decision.class.index()])).strong());
     action_bars(ui, live.action);
     if live.intervention {
@@ -259,7 +258,7 @@ fn rerun(app: &mut App, ui: &mut Ui) {
             ui.add(egui::TextEdit::singleline(&mut app.rerun.url).desired_width(140.0)).labelled_by(radio.id);
         });
         ui.horizontal(|ui| {
-            let radio = ui.radio_value(&mut app.rerun.target, RerunChoice::Save, "save");
+            let radio = ui.radio_value(&mut app.rerun.target, RerunChoice::Save, "save .rrd");
             ui.add(egui::TextEdit::singleline(&mut app.rerun.file).desired_width(140.0)).labelled_by(radio.id);
         });
     });
@@ -305,8 +304,9 @@ pub fn central(app: &mut App, ui: &mut Ui) {
     ui.horizontal_top(|ui| {
         ui.vertical(|ui| {
             app.world_view.controls(ui);
-            let size = ui.available_size() - egui::vec2(side + 12.0, 0.0);
+            let size = ui.available_size() - egui::vec2(side + 12.0, 170.0);
             app.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
+            action_history(ui, &live, ui.available_width() - side - 12.0);
         });
         ui.vertical(|ui| {
             ui.set_width(side);
@@ -333,6 +333,27 @@ pub fn central(app: &mut App, ui: &mut Ui) {
             world_view::minimap(ui, world, &live.trail, side.min(ui.available_height()).max(80.0));
         });
     });
+}
+
+/// Steer, gas and brake over the last ten seconds.
+fn action_history(ui: &mut Ui, live: &super::plugboard::Live, width: f32) {
+    let first = live.frames as usize - live.history.len();
+    let series = |k: usize| -> Vec<[f64; 2]> { live.history.iter().enumerate().map(|(i, a)| [(first + i) as f64 * crate::sim::consts::DT, a[k]]).collect() };
+    egui_plot::Plot::new("action_history")
+        .height(150.0)
+        .width(width.max(200.0))
+        .legend(egui_plot::Legend::default())
+        .include_y(-1.0)
+        .include_y(1.0)
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .x_axis_label("s")
+        .show(ui, |plot| {
+            plot.line(egui_plot::Line::new("steer", series(0)));
+            plot.line(egui_plot::Line::new("gas", series(1)));
+            plot.line(egui_plot::Line::new("brake", series(2)));
+        });
 }
 
 pub fn help(app: &mut App, ctx: &egui::Context) {

@@ -28,7 +28,12 @@ pub struct Live {
     pub decision: Option<Decision>,
     /// Frames a person took over in this episode.
     pub interventions: u32,
+    /// `[steer, gas, brake]` of the last [`HISTORY`] steps, oldest first.
+    pub history: std::collections::VecDeque<[f64; 3]>,
 }
+
+/// Steps of action history the window plots (10 s).
+pub const HISTORY: usize = 500;
 
 /// A plugged sink and whether it saw the open episode start.
 struct Plug<S> {
@@ -142,6 +147,10 @@ impl Sink for Plugboard {
         live.intervention = frame.intervention;
         live.interventions += u32::from(frame.intervention);
         live.decision = frame.decision;
+        if live.history.len() == HISTORY {
+            live.history.pop_front();
+        }
+        live.history.push_back(frame.action);
         self.each("frame", |sink, open, _| if *open { sink.frame(frame) } else { Ok(()) });
         Ok(())
     }

@@ -245,3 +245,30 @@ fn without_a_display_the_window_says_so_and_points_to_the_headless_commands() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("no display") && stderr.contains("--headless") && !stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn the_rerun_toggle_streams_the_session_from_the_open_episode_on_into_an_rrd() {
+    let dir = scratch("window-rerun");
+    let rrd = dir.join("session.rrd");
+    let mut h = ui::harness(app(&dir, Mode::Autopilot, 7), SIZE);
+    frames(&mut h, 20);
+    // (The file field is labelled by the radio button too.)
+    h.get_by_role_and_label(egui::accesskit::Role::RadioButton, "save .rrd").click();
+    h.state_mut().rerun.file = rrd.display().to_string();
+    h.step();
+    h.get_by_label("stream the session").click();
+    h.step();
+    assert!(h.state().board.borrow().streaming(), "{:?}", h.state().notices);
+    frames(&mut h, 30);
+    h.get_by_label("stop streaming").click();
+    h.step();
+    assert!(!h.state().board.borrow().streaming());
+    assert!(h.state().notices.iter().any(|n| n.text.contains("session.rrd")), "{:?}", h.state().notices);
+    let streamed = crate::telemetry::read_rrd(&rrd);
+    let (id, entities) = streamed.recordings.iter().next().expect("one recording");
+    assert!(id.starts_with("kt/episode_"), "{id}");
+    let steps = |path: &str| entities.get(path).map_or(0, |e| e.1);
+    assert!((29..=33).contains(&steps("camera/obs")), "{} observation rows", steps("camera/obs"));
+    assert!(steps("policy/probs") >= 29, "the autopilot's decisions are streamed");
+    assert!(entities.contains_key("world/track/road"), "the track is logged when the stream starts midway");
+}
