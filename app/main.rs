@@ -29,6 +29,10 @@ enum Command {
         /// Write the offscreen window to this PNG at the end (with --headless).
         #[arg(long)]
         screenshot: Option<PathBuf>,
+        /// Key script for the offscreen window (with --headless): lines `FRAME +KEY` / `FRAME -KEY`,
+        /// pressed as real key events (keys as in `record --keys`; `c` records, `m` switches mode).
+        #[arg(long)]
+        keys: Option<PathBuf>,
         /// Where datasets live.
         #[arg(long, default_value = "recordings")]
         recordings: PathBuf,
@@ -413,9 +417,9 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Run { headless, mode, frames, screenshot, recordings, dataset, model, seed, record, episode, config, render, size, json } => {
+        Command::Run { headless, mode, frames, screenshot, keys, recordings, dataset, model, seed, record, episode, config, render, size, json } => {
             let size = parse_size(&size)?;
-            cli::window::run(cli::window::RunOptions { headless, mode, frames, screenshot, recordings, dataset, model, seed, record, episode, config, render, size, json })
+            cli::window::run(cli::window::RunOptions { headless, mode, frames, screenshot, keys, recordings, dataset, model, seed, record, episode, config, render, size, json })
         }
         Command::Track { seed, json, domain_randomize } => cli::track(seed, json, domain_randomize),
         Command::Rollout { seed, actions, render, json } => {

@@ -10,6 +10,7 @@ pub struct RunOptions {
     pub mode: Mode,
     pub frames: u32,
     pub screenshot: Option<PathBuf>,
+    pub keys: Option<PathBuf>,
     pub recordings: PathBuf,
     pub dataset: String,
     pub model: Option<PathBuf>,
@@ -37,13 +38,20 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         ..Options::default()
     };
     if !o.headless {
-        if o.screenshot.is_some() {
-            anyhow::bail!("--screenshot renders the window offscreen: add --headless");
+        if o.screenshot.is_some() || o.keys.is_some() {
+            anyhow::bail!("--screenshot and --keys are for the offscreen window: add --headless");
         }
         return ui::run_window(options);
     }
+    let keys = match &o.keys {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|err| anyhow::anyhow!("cannot read the key script {}: {err}", path.display()))?;
+            Some(crate::drive::teleop::KeyScript::parse(&text)?)
+        }
+        None => None,
+    };
     let size = [o.size.0 as f32, o.size.1 as f32];
-    let report = ui::run_headless(options, o.frames, o.screenshot.as_deref(), size)?;
+    let report = ui::run_headless(options, o.frames, keys.as_ref(), o.screenshot.as_deref(), size)?;
     if o.json {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());

@@ -411,7 +411,8 @@ impl KeyScript {
         Ok(KeyScript { events })
     }
 
-    fn at(&self, step: u64) -> &[(Key, bool)] {
+    /// The key events of `step`: `(key, pressed)`.
+    pub fn at(&self, step: u64) -> &[(Key, bool)] {
         self.events.get(&step).map_or(&[], Vec::as_slice)
     }
 }

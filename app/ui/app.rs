@@ -504,7 +504,7 @@ pub fn find_checkpoints(recordings: &std::path::Path) -> Vec<PathBuf> {
 }
 
 /// The keys the drive loop listens to, in egui's terms (arrows or WASD drive).
-fn pitlane_key(key: egui::Key) -> Option<Key> {
+pub fn pitlane_key(key: egui::Key) -> Option<Key> {
     use egui::Key as E;
     Some(match key {
         E::ArrowLeft | E::A => Key::Left,
@@ -521,6 +521,24 @@ fn pitlane_key(key: egui::Key) -> Option<Key> {
         E::C => Key::Record,
         _ => return None,
     })
+}
+
+/// The egui key that [`pitlane_key`] reads as `key` (key scripts replayed in the window).
+pub fn egui_key(key: Key) -> egui::Key {
+    use egui::Key as E;
+    match key {
+        Key::Left => E::ArrowLeft,
+        Key::Right => E::ArrowRight,
+        Key::Up => E::ArrowUp,
+        Key::Down => E::ArrowDown,
+        Key::Save => E::Enter,
+        Key::Discard => E::Backspace,
+        Key::ReRecord => E::R,
+        Key::Erase => E::E,
+        Key::Pause => E::Space,
+        Key::Mode => E::M,
+        Key::Record => E::C,
+    }
 }
 
 impl eframe::App for App {

@@ -61,14 +61,19 @@ pub struct HeadlessReport {
     pub notices: Vec<String>,
 }
 
-/// Runs the window offscreen for `frames` frames, one 50 Hz step each, and writes a screenshot
-/// of the whole window.
-pub fn run_headless(mut options: Options, frames: u32, screenshot: Option<&Path>, size: [f32; 2]) -> anyhow::Result<HeadlessReport> {
+/// Runs the window offscreen for `frames` frames, one 50 Hz step each, pressing the keys of
+/// `keys` (a key script: its steps are frames) as key events, and writes a screenshot of the
+/// whole window.
+pub fn run_headless(mut options: Options, frames: u32, keys: Option<&crate::drive::teleop::KeyScript>, screenshot: Option<&Path>, size: [f32; 2]) -> anyhow::Result<HeadlessReport> {
     options.clock = Clock::Fixed(1);
     let app = App::new(options)?;
     let saved_before = app.dataset.episodes.len();
     let mut harness = harness(app, size);
-    for _ in 0..frames {
+    for frame in 0..frames {
+        for &(key, pressed) in keys.map_or(&[][..], |k| k.at(u64::from(frame))) {
+            let event = egui::Event::Key { key: app::egui_key(key), physical_key: None, pressed, repeat: false, modifiers: egui::Modifiers::NONE };
+            harness.input_mut().events.push(event);
+        }
         harness.step();
     }
     if let Some(path) = screenshot {
@@ -78,6 +83,7 @@ pub fn run_headless(mut options: Options, frames: u32, screenshot: Option<&Path>
         }
         image.save(path).with_context(|| format!("cannot write the screenshot {}", path.display()))?;
     }
+    // As when the window closes: an open recording is saved and the recorder's thread finishes.
     let app = harness.state_mut();
     app.close();
     Ok(HeadlessReport {

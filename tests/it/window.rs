@@ -219,7 +219,7 @@ fn the_whole_window_renders_offscreen_with_wgpu() {
     let dir = scratch("window-render");
     let shot = dir.join("autopilot.png");
     let options = Options { recordings: dir.clone(), dataset: "kt".into(), seed: Some(7), mode: Mode::Autopilot, ..Options::default() };
-    let report = ui::run_headless(options, 80, Some(&shot), SIZE).unwrap();
+    let report = ui::run_headless(options, 80, None, Some(&shot), SIZE).unwrap();
     assert_eq!(report.mode, "Autopilot");
     let image = image::open(&shot).unwrap().to_rgb8();
     assert_eq!(image.dimensions(), (1500, 900));
@@ -271,4 +271,35 @@ fn the_rerun_toggle_streams_the_session_from_the_open_episode_on_into_an_rrd() {
     assert!((29..=33).contains(&steps("camera/obs")), "{} observation rows", steps("camera/obs"));
     assert!(steps("policy/probs") >= 29, "the autopilot's decisions are streamed");
     assert!(entities.contains_key("world/track/road"), "the track is logged when the stream starts midway");
+}
+
+#[test]
+fn pitlane_run_headless_replays_a_key_script_through_the_window_and_saves_what_it_recorded() {
+    let dir = scratch("window-headless-keys");
+    let keys = dir.join("drive.keys");
+    // Record from frame 1, full gas, a left turn, save at frame 120, then drive on unsaved.
+    std::fs::write(&keys, "1 +c\n2 -c\n3 +up\n60 +left\n70 -left\n120 +enter\n121 -enter\n").unwrap();
+    let shot = dir.join("manual.png");
+    let dir_s = dir.display().to_string();
+    let out = crate::ok(&["run", "--headless", "--seed", "4", "--frames", "160", "--recordings", &dir_s, "--dataset", "keys", "--keys", &keys.display().to_string(), "--screenshot", &shot.display().to_string(), "--json"]);
+    let report: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    // The episode saved at frame 120, and the one still open when the run ended.
+    assert_eq!(report["episodes_saved"], 2, "{report}");
+    assert_eq!(report["mode"], "Manual");
+    let dataset = Dataset::open(&dir.join("keys")).unwrap();
+    let first = dataset.read_episode(&dataset.episodes[0]).unwrap();
+    assert_eq!(dataset.episodes[0].meta.as_ref().unwrap().seed, 4);
+    assert!((117..=120).contains(&first.len()), "{} frames", first.len());
+    assert!(first.iter().any(|f| f.class == ActionClass::Left as i64), "the left turn was recorded");
+    assert!(image::open(&shot).is_ok());
+    let bad = crate::fails(&["run", "--headless", "--frames", "1", "--recordings", &dir_s, "--keys", &dir.join("missing.keys").display().to_string()]);
+    assert!(bad.contains("cannot read the key script"), "{bad}");
+}
+
+#[test]
+fn egui_keys_and_pitlane_keys_map_both_ways() {
+    use pitlane::drive::teleop::Key as P;
+    for key in [P::Left, P::Right, P::Up, P::Down, P::Save, P::Discard, P::ReRecord, P::Erase, P::Pause, P::Mode, P::Record] {
+        assert_eq!(pitlane::ui::app::pitlane_key(pitlane::ui::app::egui_key(key)), Some(key));
+    }
 }
