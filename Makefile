@@ -2,19 +2,26 @@
 # Both install what is missing first (`make deps`).
 
 REFERENCE ?= ../shared/reference/reference-dev.json
-# Debian packages the build needs: gilrs (gamepads) links libudev through pkg-config.
-SYSTEM_PACKAGES ?= pkg-config libudev-dev
+# Debian packages the build needs: gilrs (gamepads) links libudev through pkg-config; the window
+# needs libxkbcommon-x11 (keyboard on X11) and a Vulkan driver — mesa's lavapipe renders without a
+# GPU, which is how the tests draw the window offscreen.
+SYSTEM_PACKAGES ?= pkg-config libudev-dev libxkbcommon-x11-0 mesa-vulkan-drivers
 
-.PHONY: deps run parity test bench bench-venvs
+.PHONY: deps run demo parity test bench bench-venvs
 
 deps:
 	@command -v cargo >/dev/null || { echo "cargo is missing: install Rust with rustup (https://rustup.rs)"; exit 1; }
 	@missing=""; for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then echo "installing:$$missing"; apt-get update -qq && apt-get install -y -qq $$missing; fi
 
-# Three episodes of the scripted expert, recorded as a LeRobot v3.0 dataset and a Rerun file.
-# The dev profile is optimised (see Cargo.toml) and shares its build with `make test`.
+# The window: drive, record into recordings/window, watch the balance, autopilot, review.
+# Without a display it says so and names the headless commands. The dev profile is optimised
+# (see Cargo.toml) and shares its build with `make test`.
 run: deps
+	cargo run -q -- run
+
+# Headless: three episodes of the scripted expert, as a LeRobot v3.0 dataset and a Rerun file.
+demo: deps
 	cargo run -q -- record --driver expert --episodes 3 --seed 0 --out recordings/demo --rerun save=recordings/demo.rrd
 	cargo run -q -- dataset info recordings/demo
 

@@ -357,8 +357,13 @@ impl App {
             self.cockpit.borrow_mut().keyboard.release_all();
         }
         for event in events {
-            let egui::Event::Key { key, pressed, repeat, .. } = event else { continue };
+            let egui::Event::Key { key, pressed, repeat, modifiers, .. } = event else { continue };
             if repeat {
+                continue;
+            }
+            if pressed && modifiers.command && key == egui::Key::Q {
+                // Closing goes through `on_exit`, which saves an open recording.
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
                 continue;
             }
             if pressed {

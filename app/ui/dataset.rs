@@ -127,12 +127,12 @@ fn histogram_plot(ui: &mut Ui, id: &str, title: &str, histogram: &ClassHistogram
 fn short(class: ActionClass) -> &'static str {
     match class {
         ActionClass::Left => "L",
-        ActionClass::LeftBrake => "L+brk",
+        ActionClass::LeftBrake => "L+B",
         ActionClass::Right => "R",
-        ActionClass::RightBrake => "R+brk",
+        ActionClass::RightBrake => "R+B",
         ActionClass::Keep => "keep",
         ActionClass::Accelerate => "gas",
-        ActionClass::Brake => "brake",
+        ActionClass::Brake => "brk",
     }
 }
 
@@ -149,7 +149,8 @@ pub fn right(app: &mut App, ui: &mut Ui) {
                 app.switch_dataset(&name);
             }
         });
-        ui.label(format!("{} episodes in {}", app.dataset.episodes.len(), app.dataset.root.display()));
+        let n = app.dataset.episodes.len();
+        ui.label(format!("{n} episode{} in {}", if n == 1 { "" } else { "s" }, app.dataset.root.display()));
         ui.separator();
         ui.label("Action classes (Table 1 of the paper)");
         let balanced = app.dataset.balanced();

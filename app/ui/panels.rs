@@ -358,7 +358,7 @@ fn action_history(ui: &mut Ui, live: &super::plugboard::Live, width: f32) {
 
 pub fn help(app: &mut App, ctx: &egui::Context) {
     let mut open = app.show_help;
-    egui::Window::new("Keys and buttons").open(&mut open).collapsible(false).resizable(false).show(ctx, |ui| {
+    egui::Window::new("Keys and buttons").open(&mut open).collapsible(false).resizable(false).anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0]).show(ctx, |ui| {
         egui::Grid::new("help").num_columns(3).striped(true).show(ui, |ui| {
             for (what, key, pad) in [
                 ("steer, gas, brake", "arrows / WASD", "left stick or d-pad, RT, LT"),
@@ -373,6 +373,7 @@ pub fn help(app: &mut App, ctx: &egui::Context) {
                 ("new seed", "N", ""),
                 ("review: frame, second, ends", "Left Right, PgUp PgDn, Home End", ""),
                 ("this help", "F1 / H", ""),
+                ("quit (saves an open recording)", "Ctrl+Q", ""),
             ] {
                 ui.label(what);
                 ui.monospace(key);
