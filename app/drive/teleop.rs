@@ -364,6 +364,19 @@ impl Input {
         Ok(Input::Gamepad { gilrs, pads })
     }
 
+    /// Controls pressed since the last poll, without stepping a key script (a paused session
+    /// still has to hear "resume").
+    fn controls(&mut self) -> Vec<Control> {
+        match self {
+            Input::Cockpit(cockpit) => cockpit.borrow_mut().take_controls(),
+            Input::KeyScript { .. } => Vec::new(),
+            Input::Gamepad { gilrs, pads } => {
+                pads.poll(gilrs);
+                pads.take_controls()
+            }
+        }
+    }
+
     fn poll(&mut self) -> (RawCommand, Vec<Control>) {
         match self {
             Input::Cockpit(cockpit) => cockpit.borrow_mut().poll(),
@@ -452,7 +465,9 @@ impl Driver for Teleop {
     }
 
     fn take_controls(&mut self) -> Vec<Control> {
-        std::mem::take(&mut self.pending)
+        let mut controls = std::mem::take(&mut self.pending);
+        controls.extend(self.input.controls());
+        controls
     }
 
     fn settings(&self) -> serde_json::Value {

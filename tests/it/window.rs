@@ -195,7 +195,7 @@ fn m_cycles_the_modes_and_review_scrubs_a_saved_episode_frame_by_frame() {
 #[test]
 fn pause_step_and_reset_to_a_chosen_seed() {
     let dir = scratch("window-pause");
-    let mut h = ui::harness(app(&dir, Mode::Expert, 11), SIZE);
+    let mut h = ui::harness(app(&dir, Mode::Manual, 11), SIZE);
     frames(&mut h, 10);
     h.key_press(Key::Space);
     h.step();
@@ -208,6 +208,10 @@ fn pause_step_and_reset_to_a_chosen_seed() {
     h.step();
     h.step();
     assert_eq!(h.state().session.open_episode().unwrap().1, at + 1, "one step");
+    h.key_press(Key::Space);
+    frames(&mut h, 3);
+    assert!(!h.state().session.paused, "Space resumes a paused session");
+    assert!(h.state().session.open_episode().unwrap().1 > at + 1);
     h.state_mut().seed_text = "42".into();
     h.get_by_label("go").click();
     h.step();
