@@ -114,6 +114,11 @@ impl Canvas {
     /// Fills a polygon (non-zero winding) with exact-area anti-aliasing, composited over
     /// what is there.
     pub fn fill_polygon(&mut self, pts: &[[f32; 2]], color: [u8; 3]) {
+        // The background always covers the whole picture: no coverage to compute.
+        if pts.len() <= 8 && self.covers(pts) {
+            self.pixels.fill(color.map(f32::from));
+            return;
+        }
         let Some(bbox) = self.rasterize(pts) else { return };
         let color = color.map(f32::from);
         for_each_coverage(&self.cover, self.width, bbox, |i, cov| {
@@ -164,10 +169,11 @@ impl Canvas {
             miny = miny.min(p[1]);
             maxy = maxy.max(p[1]);
         }
-        let x0 = minx.floor().max(0.0) as usize;
-        let y0 = miny.floor().max(0.0) as usize;
-        let x1 = (maxx.ceil().max(0.0) as usize).min(self.width);
-        let y1 = (maxy.ceil().max(0.0) as usize).min(self.height);
+        // Clamped first, so the cheap non-negative rounding applies (same values as floor/ceil).
+        let x0 = minx.max(0.0) as usize;
+        let y0 = miny.max(0.0) as usize;
+        let x1 = (ceil_non_negative(maxx.max(0.0)) as usize).min(self.width);
+        let y1 = (ceil_non_negative(maxy.max(0.0)) as usize).min(self.height);
         if x0 >= x1 || y0 >= y1 {
             return None;
         }
@@ -197,12 +203,58 @@ impl Canvas {
     }
 
     pub fn write_rgb(&self, out: &mut Vec<u8>) {
-        out.resize(self.pixels.len() * 3, 0);
-        for (o, p) in out.chunks_exact_mut(3).zip(&self.pixels) {
-            for k in 0..3 {
-                o[k] = (p[k] + 0.5).clamp(0.0, 255.0) as u8;
+        let channels = self.pixels.as_flattened();
+        out.resize(channels.len(), 0);
+        to_u8(channels, out);
+    }
+
+    /// Whether the convex polygon `pts` covers the whole canvas (every corner inside it).
+    fn covers(&self, pts: &[[f32; 2]]) -> bool {
+        let (w, h) = (self.width as f32, self.height as f32);
+        let n = pts.len();
+        let side = |p: [f32; 2], a: [f32; 2], b: [f32; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+        let mut sign = 0.0f32;
+        for i in 0..n {
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            for corner in [[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]] {
+                let s = side(corner, a, b);
+                if s == 0.0 || s * sign < 0.0 {
+                    return false;
+                }
+                sign = s;
             }
         }
+        n >= 3
+    }
+}
+
+/// `out[i] = (channels[i] + 0.5).clamp(0, 255)` truncated. Rust's saturating float → int casts
+/// stay scalar (a NaN and range check per value: a fifth of a fast-mode step), so on x86_64 the
+/// conversion runs 16 values at a time in SSE2, which gives the same bytes.
+fn to_u8(channels: &[f32], out: &mut [u8]) {
+    let scalar = |c: f32| (c + 0.5).clamp(0.0, 255.0) as u8;
+    let n = channels.len().min(out.len());
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = 0;
+    #[cfg(target_arch = "x86_64")]
+    let done = {
+        use std::arch::x86_64::{_mm_add_ps, _mm_cvttps_epi32, _mm_loadu_ps, _mm_max_ps, _mm_min_ps, _mm_packs_epi32, _mm_packus_epi16, _mm_set1_ps, _mm_setzero_ps, _mm_storeu_si128};
+        for (src, dst) in channels[..n].chunks_exact(16).zip(out[..n].chunks_exact_mut(16)) {
+            // SAFETY: SSE2 is part of the x86_64 baseline; the unaligned loads read 4×4 floats of
+            // `src` and the store writes the 16 bytes of `dst`, both exactly 16 long.
+            unsafe {
+                let (half, zero, top) = (_mm_set1_ps(0.5), _mm_setzero_ps(), _mm_set1_ps(255.0));
+                // max(NaN, 0) is 0, as the scalar cast gives for NaN.
+                let quad = |k: usize| _mm_cvttps_epi32(_mm_min_ps(_mm_max_ps(_mm_add_ps(_mm_loadu_ps(src.as_ptr().add(k)), half), zero), top));
+                let low = _mm_packs_epi32(quad(0), quad(4));
+                let high = _mm_packs_epi32(quad(8), quad(12));
+                _mm_storeu_si128(dst.as_mut_ptr().cast(), _mm_packus_epi16(low, high));
+            }
+        }
+        n - n % 16
+    };
+    for (o, &c) in out[done..n].iter_mut().zip(&channels[done..n]) {
+        *o = scalar(c);
     }
 }
 
@@ -236,7 +288,12 @@ pub fn area_patch(grey: &[u8], w: usize, h: usize, origin: [f32; 2], scale: [f32
         let split = (first + 1.0).min(hi);
         [(first as isize, split - lo), (first as isize + 1, hi - split)]
     };
-    let mut sums: std::collections::BTreeMap<usize, (f32, f32)> = Default::default();
+    // Σ value·fraction and Σ fraction per target pixel, densely over the patch's box.
+    let x_lo = origin[0].floor() as isize;
+    let y_lo = origin[1].floor() as isize;
+    let bw = (w as f32 * scale[0]).ceil() as usize + 2;
+    let bh = (h as f32 * scale[1]).ceil() as usize + 2;
+    let mut sums = vec![(0.0f32, 0.0f32); bw * bh];
     for r in 0..h {
         let ys = spans(origin[1], scale[1], r);
         for c in 0..w {
@@ -245,8 +302,9 @@ pub fn area_patch(grey: &[u8], w: usize, h: usize, origin: [f32; 2], scale: [f32
             for &(ty, wy) in &ys {
                 for &(tx, wx) in &xs {
                     let f = wx * wy;
-                    if f > 0.0 && tx >= 0 && ty >= 0 && (tx as usize) < tw && (ty as usize) < th {
-                        let e = sums.entry(ty as usize * tw + tx as usize).or_default();
+                    let (bx, by) = (tx - x_lo, ty - y_lo);
+                    if f > 0.0 && bx >= 0 && by >= 0 && (bx as usize) < bw && (by as usize) < bh {
+                        let e = &mut sums[by as usize * bw + bx as usize];
                         e.0 += v * f;
                         e.1 += f;
                     }
@@ -254,7 +312,14 @@ pub fn area_patch(grey: &[u8], w: usize, h: usize, origin: [f32; 2], scale: [f32
             }
         }
     }
-    sums.into_iter().map(|(i, (vf, f))| (i, vf, f.min(1.0))).collect()
+    let mut patch = Vec::new();
+    for (k, &(vf, f)) in sums.iter().enumerate() {
+        let (tx, ty) = (x_lo + (k % bw) as isize, y_lo + (k / bw) as isize);
+        if f > 0.0 && tx >= 0 && ty >= 0 && (tx as usize) < tw && (ty as usize) < th {
+            patch.push((ty as usize * tw + tx as usize, vf, f.min(1.0)));
+        }
+    }
+    patch
 }
 
 /// Splits an edge at the bounding box's left and right sides and clamps the outer parts onto
@@ -276,6 +341,13 @@ fn clipped_edge(cover: &mut [f32], stride: usize, bw: f32, bh: usize, a: [f32; 2
     }
 }
 
+/// `x.ceil()` for finite `x > -1` (as a value: −0 comes out as 0), without the libm call that
+/// `ceil` is on baseline x86_64.
+fn ceil_non_negative(x: f32) -> f32 {
+    let t = x as u32 as f32;
+    if t < x { t + 1.0 } else { t }
+}
+
 /// Adds the signed area a line contributes to each cell (font-rs's `draw_line`).
 fn accumulate_line(cover: &mut [f32], stride: usize, bh: usize, p0: [f32; 2], p1: [f32; 2]) {
     if (p0[1] - p1[1]).abs() <= f32::EPSILON {
@@ -288,16 +360,17 @@ fn accumulate_line(cover: &mut [f32], stride: usize, bh: usize, p0: [f32; 2], p1
         x -= p0[1] * dxdy;
     }
     let y_start = p0[1].max(0.0) as usize;
-    let y_end = (p1[1].ceil().max(0.0) as usize).min(bh);
+    let y_end = (ceil_non_negative(p1[1].max(0.0)) as usize).min(bh);
     for y in y_start..y_end {
         let line = y * stride;
         let dy = ((y + 1) as f32).min(p1[1]) - (y as f32).max(p0[1]);
         let xnext = x + dxdy * dy;
         let d = dy * dir;
         let (xa, xb) = if x < xnext { (x, xnext) } else { (xnext, x) };
-        let xa_floor = xa.floor();
+        // The edge was clipped to [0, bw], so a cast floors xa (bar a rounding error below 0).
+        let xa_floor = if xa >= 0.0 { xa as usize as f32 } else { xa.floor() };
         let xai = xa_floor as usize;
-        let xb_ceil = xb.ceil();
+        let xb_ceil = ceil_non_negative(xb);
         let xbi = xb_ceil as usize;
         if xbi <= xai + 1 {
             let xmf = 0.5 * (x + xnext) - xa_floor;
