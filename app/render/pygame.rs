@@ -8,6 +8,10 @@ pub struct Surface {
     pub width: usize,
     pub height: usize,
     pub pixels: Vec<u32>,
+    /// Row `y` is stored at row `height − 1 − y` while set. Drawing mirrored and then clearing
+    /// the flag leaves exactly what drawing plainly and then flipping
+    /// (`pygame.transform.flip(surf, False, True)`) would, without moving any pixel.
+    pub mirrored: bool,
 }
 
 pub fn pack(c: [u8; 3]) -> u32 {
@@ -20,7 +24,7 @@ pub fn unpack(p: u32) -> [u8; 3] {
 
 impl Surface {
     pub fn new(width: usize, height: usize) -> Surface {
-        Surface { width, height, pixels: vec![0; width * height] }
+        Surface { width, height, pixels: vec![0; width * height], mirrored: false }
     }
 
     pub fn clear(&mut self) {
@@ -32,6 +36,12 @@ impl Surface {
         self.pixels.iter().flat_map(|&p| unpack(p)).collect()
     }
 
+    /// Where row `y` (in range) is stored.
+    fn row_start(&self, y: usize) -> usize {
+        let row = if self.mirrored { self.height - 1 - y } else { y };
+        row * self.width
+    }
+
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
         if y < 0 || y >= self.height as i32 {
             return;
@@ -40,13 +50,14 @@ impl Surface {
         if lo > hi {
             return;
         }
-        let row = y as usize * self.width;
+        let row = self.row_start(y as usize);
         self.pixels[row + lo as usize..=row + hi as usize].fill(pack(color));
     }
 
     fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            self.pixels[y as usize * self.width + x as usize] = pack(color);
+            let i = self.row_start(y as usize) + x as usize;
+            self.pixels[i] = pack(color);
         }
     }
 
@@ -59,22 +70,14 @@ impl Surface {
         if alpha == 0 {
             return;
         }
-        let px = &mut self.pixels[y as usize * self.width + x as usize];
+        let i = self.row_start(y as usize) + x as usize;
+        let px = &mut self.pixels[i];
         let mut rgb = unpack(*px);
         for c in 0..3 {
             let old = i32::from(rgb[c]);
             rgb[c] = (old + (((i32::from(color[c]) - old) * alpha) >> 8)) as u8;
         }
         *px = pack(rgb);
-    }
-
-    /// Mirrors the rows (`pygame.transform.flip(surf, False, True)`).
-    pub fn flip_vertical(&mut self) {
-        let w = self.width;
-        for r in 0..self.height / 2 {
-            let (top, bottom) = self.pixels.split_at_mut((self.height - 1 - r) * w);
-            top[r * w..(r + 1) * w].swap_with_slice(&mut bottom[..w]);
-        }
     }
 }
 
@@ -475,17 +478,18 @@ impl Plan {
     }
 
     /// The x pass over one row of packed pixels. The sums of whole pixels stay below 2¹⁶
-    /// (at most 11 · 255 plus a carry), so u32 sums equal the 16-bit wrapping ones.
+    /// (at most 11 · 255 plus a carry), so u32 sums equal the 16-bit wrapping ones — and red
+    /// and blue can share one u32 as two 16-bit lanes (`0x00RR00BB` per pixel).
     fn run_packed(&self, row: &[u32], line: &mut [[u8; 3]]) {
         let mut carry = [0u32; 3];
         for (seg, out) in self.segments.iter().zip(line.iter_mut()) {
-            let (mut r, mut g, mut b) = (carry[0], carry[1], carry[2]);
+            let (mut rb, mut g) = (0u32, carry[1]);
             for &p in &row[seg.first..seg.first + seg.whole] {
-                r += (p >> 16) & 0xFF;
+                rb += p & 0x00FF_00FF;
                 g += (p >> 8) & 0xFF;
-                b += p & 0xFF;
             }
-            *out = self.boundary(seg, [r, g, b], unpack(row[seg.boundary]), &mut carry);
+            let sums = [carry[0] + (rb >> 16), g, carry[2] + (rb & 0xFFFF)];
+            *out = self.boundary(seg, sums, unpack(row[seg.boundary]), &mut carry);
         }
     }
 

@@ -44,7 +44,15 @@ impl ExactRenderer {
     /// Draws `scene` onto the 1000x800 surface exactly as Gymnasium does (flip included).
     pub fn draw_surface(&mut self, scene: &Scene) {
         let surf = &mut self.surface;
-        surf.clear();
+        // The background covers the whole surface but while the camera zooms in: then the
+        // surface needs clearing first. (A pixel off by one either way is still covered.)
+        let (w, h) = (surf.width as f64, surf.height as f64);
+        let covered = scene.world.first().is_some_and(|bg| covers_rect(scene.shape_points(bg).iter().copied(), [-2.0, -2.0], [w + 2.0, h + 2.0]));
+        if !covered {
+            surf.clear();
+        }
+        // The world is drawn mirrored, so that the reference's flip costs nothing.
+        surf.mirrored = true;
         for shape in &scene.world {
             let pts = scene.shape_points(shape);
             match shape.fill {
@@ -59,7 +67,7 @@ impl ExactRenderer {
                 Fill::Solid => draw_solid(surf, pts, shape.color, &mut self.ix, &mut self.iy, &mut self.ints),
             }
         }
-        surf.flip_vertical();
+        surf.mirrored = false;
         for shape in &scene.hud {
             draw_solid(surf, scene.shape_points(shape), shape.color, &mut self.ix, &mut self.iy, &mut self.ints);
         }
@@ -115,7 +123,7 @@ impl Canvas {
     /// what is there.
     pub fn fill_polygon(&mut self, pts: &[[f32; 2]], color: [u8; 3]) {
         // The background always covers the whole picture: no coverage to compute.
-        if pts.len() <= 8 && self.covers(pts) {
+        if self.covers(pts) {
             self.pixels.fill(color.map(f32::from));
             return;
         }
@@ -208,24 +216,37 @@ impl Canvas {
         to_u8(channels, out);
     }
 
-    /// Whether the convex polygon `pts` covers the whole canvas (every corner inside it).
+    /// Whether the polygon `pts` covers the whole canvas.
     fn covers(&self, pts: &[[f32; 2]]) -> bool {
-        let (w, h) = (self.width as f32, self.height as f32);
-        let n = pts.len();
-        let side = |p: [f32; 2], a: [f32; 2], b: [f32; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
-        let mut sign = 0.0f32;
-        for i in 0..n {
-            let (a, b) = (pts[i], pts[(i + 1) % n]);
-            for corner in [[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]] {
-                let s = side(corner, a, b);
-                if s == 0.0 || s * sign < 0.0 {
-                    return false;
-                }
-                sign = s;
-            }
-        }
-        n >= 3
+        let pts = pts.iter().map(|p| [f64::from(p[0]), f64::from(p[1])]);
+        covers_rect(pts, [0.0, 0.0], [self.width as f64, self.height as f64])
     }
+}
+
+/// Whether the polygon `pts` (at most 8 points) is convex and holds the rectangle `lo`..`hi`:
+/// every corner strictly on the same side of every edge.
+fn covers_rect(pts: impl Iterator<Item = [f64; 2]>, lo: [f64; 2], hi: [f64; 2]) -> bool {
+    let mut ring = [[0.0; 2]; 8];
+    let mut n = 0;
+    for p in pts {
+        if n == ring.len() {
+            return false;
+        }
+        ring[n] = p;
+        n += 1;
+    }
+    let mut sign = 0.0f64;
+    for i in 0..n {
+        let (a, b) = (ring[i], ring[(i + 1) % n]);
+        for corner in [lo, [hi[0], lo[1]], [lo[0], hi[1]], hi] {
+            let s = (b[0] - a[0]) * (corner[1] - a[1]) - (b[1] - a[1]) * (corner[0] - a[0]);
+            if s == 0.0 || s * sign < 0.0 {
+                return false;
+            }
+            sign = s;
+        }
+    }
+    n >= 3
 }
 
 /// `out[i] = (channels[i] + 0.5).clamp(0, 255)` truncated. Rust's saturating float → int casts
