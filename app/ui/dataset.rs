@@ -43,10 +43,12 @@ impl DatasetPanel {
         }
         let root = recordings.join(name);
         let mut panel = DatasetPanel { recordings: recordings.to_path_buf(), root: root.clone(), name: name.to_string(), episodes: Vec::new(), raw: [0; ActionClass::COUNT], reports: None };
-        if !root.join("meta/info.json").exists() {
+        let unfinished = journal::journal_path(&root).exists();
+        if !root.join("meta/info.json").exists() && !unfinished {
             return Ok(panel);
         }
-        let mut dataset = Dataset::open(&root)?;
+        // (A first episode cut short leaves a journal before there is a dataset.)
+        let mut dataset = Dataset::open_or_create(&root)?;
         match journal::recover(&mut dataset, true)? {
             Some(journal::Recovery::Kept { index, frames, seed }) => notices.push(Notice { text: format!("recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}"), error: false }),
             Some(journal::Recovery::Discarded { .. }) | None => {}

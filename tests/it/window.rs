@@ -307,3 +307,27 @@ fn egui_keys_and_pitlane_keys_map_both_ways() {
         assert_eq!(pitlane::ui::app::pitlane_key(pitlane::ui::app::egui_key(key)), Some(key));
     }
 }
+
+#[test]
+fn an_episode_cut_short_by_a_crash_comes_back_when_the_window_opens_again() {
+    let dir = scratch("window-crash");
+    let root = dir.join("kt");
+    let mut h = ui::harness(app(&dir, Mode::Expert, 9), SIZE);
+    h.key_press(Key::C);
+    frames(&mut h, 40);
+    let driven = h.state().session.open_episode().unwrap().1 as usize;
+    // The recorder's thread journals every frame it is handed.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while pitlane::data::journal::read(&root).ok().flatten().map_or(0, |j| j.frames.len()) < driven {
+        assert!(Instant::now() < deadline, "the journal did not fill");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // A crash: nothing is closed, saved or flushed by the window.
+    std::mem::forget(h);
+    let reopened = app(&dir, Mode::Manual, 9);
+    assert!(reopened.notices.iter().any(|n| n.text.contains("recovered the unfinished episode")), "{:?}", reopened.notices);
+    assert_eq!(reopened.dataset.episodes.len(), 1);
+    let dataset = Dataset::open(&root).unwrap();
+    let meta = dataset.episodes[0].meta.clone().unwrap();
+    assert!(meta.recovered && meta.seed == 9 && dataset.episodes[0].length as usize == driven, "{meta:?}");
+}
