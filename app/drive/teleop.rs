@@ -258,10 +258,11 @@ impl Gamepads {
     }
 }
 
-/// gilrs' event in Pitlane's terms (`None` for what Pitlane ignores).
-pub fn pad_input(event: gilrs::EventType) -> Option<PadInput> {
-    use gilrs::{Axis, Button, EventType};
-    let pressed_button = |b: Button| match b {
+/// What pressing gilrs' button `b` means to Pitlane. (gilrs calls the bumpers `LeftTrigger` and
+/// `RightTrigger`, the analog triggers `…Trigger2`.)
+pub fn pressed_button(b: gilrs::Button) -> Option<PadInput> {
+    use gilrs::Button;
+    match b {
         Button::South => Some(PadInput::Button(PadButton::South)),
         Button::East => Some(PadInput::Button(PadButton::East)),
         Button::North => Some(PadInput::Button(PadButton::North)),
@@ -272,7 +273,12 @@ pub fn pad_input(event: gilrs::EventType) -> Option<PadInput> {
         Button::DPadLeft => Some(PadInput::DpadLeft(true)),
         Button::DPadRight => Some(PadInput::DpadRight(true)),
         _ => None,
-    };
+    }
+}
+
+/// gilrs' event in Pitlane's terms (`None` for what Pitlane ignores).
+pub fn pad_input(event: gilrs::EventType) -> Option<PadInput> {
+    use gilrs::{Axis, Button, EventType};
     match event {
         EventType::Connected => Some(PadInput::Connected),
         EventType::Disconnected => Some(PadInput::Disconnected),

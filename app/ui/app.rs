@@ -78,7 +78,8 @@ impl Clock {
     /// many steps rather than racing to catch up.
     const MAX_CATCH_UP: f64 = 5.0;
 
-    fn steps_due(&mut self) -> u32 {
+    /// The steps to run this frame.
+    pub fn steps_due(&mut self) -> u32 {
         match self {
             Clock::Fixed(n) => *n,
             Clock::RealTime { owed, last } => {

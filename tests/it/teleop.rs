@@ -135,13 +135,16 @@ fn the_first_active_pad_drives_until_it_idles_or_leaves() {
 #[test]
 fn pad_buttons_are_episode_controls() {
     let mut pads = Gamepads::new(GamepadSettings::default(), 4.0);
-    for b in [PadButton::South, PadButton::East, PadButton::North, PadButton::West, PadButton::Start, PadButton::Select] {
+    for b in [PadButton::South, PadButton::East, PadButton::North, PadButton::West, PadButton::Start, PadButton::Select, PadButton::RightBumper] {
         pads.input(0, PadInput::Button(b));
     }
     assert_eq!(
         pads.take_controls(),
-        vec![Control::Save, Control::Discard, Control::ReRecord, Control::EraseLast(4.0), Control::TogglePause, Control::NextMode]
+        vec![Control::Save, Control::Discard, Control::ReRecord, Control::EraseLast(4.0), Control::TogglePause, Control::NextMode, Control::ToggleRecording]
     );
+    use pitlane::drive::teleop::pressed_button;
+    assert_eq!(pressed_button(gilrs::Button::RightTrigger), Some(PadInput::Button(PadButton::RightBumper)), "RB is gilrs' RightTrigger");
+    assert_eq!(pressed_button(gilrs::Button::RightTrigger2), None, "RT is gas, an axis");
 }
 
 #[test]

@@ -331,3 +331,13 @@ fn an_episode_cut_short_by_a_crash_comes_back_when_the_window_opens_again() {
     let meta = dataset.episodes[0].meta.clone().unwrap();
     assert!(meta.recovered && meta.seed == 9 && dataset.episodes[0].length as usize == driven, "{meta:?}");
 }
+
+#[test]
+fn the_real_time_clock_runs_50_steps_a_second_and_skips_ahead_after_a_stall() {
+    let mut clock = Clock::real_time();
+    assert_eq!(clock.steps_due(), 0, "nothing is due at the first frame");
+    std::thread::sleep(Duration::from_millis(250));
+    assert_eq!(clock.steps_due(), 5, "12 steps came due, but a stall is not raced through");
+    let mut fixed = Clock::Fixed(3);
+    assert_eq!((fixed.steps_due(), fixed.steps_due()), (3, 3));
+}
