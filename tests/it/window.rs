@@ -341,3 +341,29 @@ fn the_real_time_clock_runs_50_steps_a_second_and_skips_ahead_after_a_stall() {
     let mut fixed = Clock::Fixed(3);
     assert_eq!((fixed.steps_due(), fixed.steps_due()), (3, 3));
 }
+
+#[test]
+fn the_world_view_follows_the_car_north_up_and_pans_freely_when_dragged() {
+    use pitlane::ui::world_view::CameraMode;
+    let dir = scratch("window-camera");
+    let mut h = ui::harness(app(&dir, Mode::Expert, 3), SIZE);
+    frames(&mut h, 100);
+    h.state_mut().world_view.camera = CameraMode::Follow;
+    h.step();
+    let hull = h.state().session.world().unwrap().car.hull_pose();
+    let center = h.state().world_view.center;
+    assert!((center[0] - hull.x).abs() < 1.0 && (center[1] - hull.y).abs() < 1.0, "follow centres the car");
+    // Dragging the view turns it into the free camera, which stays where it was dragged.
+    let at = egui::pos2(500.0, 300.0);
+    h.drag_at(at);
+    h.step();
+    h.hover_at(at + egui::vec2(-120.0, 0.0));
+    h.step();
+    h.drop_at(at + egui::vec2(-120.0, 0.0));
+    h.step();
+    assert_eq!(h.state().world_view.camera, CameraMode::Free);
+    let moved = h.state().world_view.center;
+    assert!(moved[0] > center[0] + 1.0, "dragging left moves the view east: {center:?} → {moved:?}");
+    frames(&mut h, 20);
+    assert_eq!(h.state().world_view.center, moved, "the free view does not follow the car");
+}
