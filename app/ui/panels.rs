@@ -337,7 +337,7 @@ pub fn central(app: &mut App, ui: &mut Ui) {
 
 /// Steer, gas and brake over the last ten seconds.
 fn action_history(ui: &mut Ui, live: &super::plugboard::Live, width: f32) {
-    let first = live.frames as usize - live.history.len();
+    let first = (live.frames as usize).saturating_sub(live.history.len());
     let series = |k: usize| -> Vec<[f64; 2]> { live.history.iter().enumerate().map(|(i, a)| [(first + i) as f64 * crate::sim::consts::DT, a[k]]).collect() };
     egui_plot::Plot::new("action_history")
         .height(150.0)
