@@ -422,21 +422,75 @@ pub fn blit_text(surf: &mut Surface, font: &Font, text: &str) {
 
 /// pygame-ce's SSE2 `smoothscale`: an x pass then a y pass of 16.16 area averaging on
 /// 8-bit values (fact sheet §8.4). The fixed-point walk is the same for every line, so it is
-/// planned once and each line is a run of short sums.
-pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<[u8; 3]>) {
+/// planned once. Each output is the sum of whole source pixels plus its shares of the two
+/// boundary pixels around it, and those shares depend only on the boundary pixels — so the
+/// fixed-point arithmetic runs over all outputs and channels at once, as flat `u16` lanes
+/// (`mulhi` is SSE2's `pmulhuw`, which is what pygame uses), and vectorises.
+pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>) {
     let (sw, sh) = (src.width, src.height);
+    let lanes = dst_w * 3;
     tmp.clear();
-    tmp.resize(dst_w * sh, [0; 3]);
+    tmp.resize(lanes * sh, 0);
     let xs = Plan::new(sw, dst_w);
-    for (row, line) in src.pixels.chunks_exact(sw).zip(tmp.chunks_exact_mut(dst_w)) {
-        xs.run_packed(row, line);
+    let mut scratch = Lanes::new(&xs);
+    for (row, line) in src.pixels.chunks_exact(sw).zip(tmp.chunks_exact_mut(lanes)) {
+        for (j, seg) in xs.segments.iter().enumerate() {
+            let (mut rb, mut g) = (0u32, 0u32);
+            // Below 2¹⁶ per channel (at most 11 · 255), so red and blue share a u32.
+            for &p in &row[seg.first..seg.first + seg.whole] {
+                rb += p & 0x00FF_00FF;
+                g += (p >> 8) & 0xFF;
+            }
+            scratch.whole[j * 3..j * 3 + 3].copy_from_slice(&[(rb >> 16) as u16, g as u16, (rb & 0xFFFF) as u16]);
+            let v = unpack(row[seg.boundary]);
+            scratch.boundary[j * 3..j * 3 + 3].copy_from_slice(&v.map(|c| u16::from(c) * 4));
+        }
+        xs.close(&scratch, line);
     }
     let ys = Plan::new(sh, dst_h);
-    for x in 0..dst_w {
-        ys.run(|i| tmp[i * dst_w + x], |k, v| {
-            let o = (k * dst_w + x) * 3;
-            out[o..o + 3].copy_from_slice(&v);
-        });
+    let (mut whole, mut carry) = (vec![0u16; lanes], vec![0u16; lanes]);
+    for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(lanes)) {
+        whole.fill(0);
+        for line in tmp[seg.first * lanes..(seg.first + seg.whole) * lanes].chunks_exact(lanes) {
+            for (w, &v) in whole.iter_mut().zip(line) {
+                *w += u16::from(v);
+            }
+        }
+        let boundary = &tmp[seg.boundary * lanes..(seg.boundary + 1) * lanes];
+        let (counter, frac, recip) = (seg.counter as u16, seg.frac as u16, ys.recip as u16);
+        for (((o, &w), &v), c) in out_row.iter_mut().zip(whole.iter()).zip(boundary).zip(carry.iter_mut()) {
+            let v4 = u16::from(v) * 4;
+            let sum = mulhi(v4, counter).wrapping_add(w).wrapping_add(*c);
+            *c = mulhi(v4, frac);
+            *o = saturate(mulhi(sum, recip));
+        }
+    }
+}
+
+/// `(a · b) >> 16`, SSE2's `pmulhuw` (LLVM emits it for this pattern on u16 lanes).
+fn mulhi(a: u16, b: u16) -> u16 {
+    ((u32::from(a) * u32::from(b)) >> 16) as u16
+}
+
+/// `packus_epi16` of one lane: negative (as i16) → 0, above 255 → 255.
+fn saturate(d: u16) -> u8 {
+    if d >= 0x8000 { 0 } else { d.min(255) as u8 }
+}
+
+/// One x-pass line as lanes, three per output (r, g, b): the sums of whole pixels, 4 × the
+/// boundary pixel, and the plan's shares of it.
+struct Lanes {
+    whole: Vec<u16>,
+    boundary: Vec<u16>,
+    counter: Vec<u16>,
+    frac: Vec<u16>,
+}
+
+impl Lanes {
+    fn new(plan: &Plan) -> Lanes {
+        let spread = |f: fn(&Segment) -> u32| plan.segments.iter().flat_map(|s| [f(s) as u16; 3]).collect::<Vec<u16>>();
+        let n = plan.segments.len() * 3;
+        Lanes { whole: vec![0; n], boundary: vec![0; n], counter: spread(|s| s.counter), frac: spread(|s| s.frac) }
     }
 }
 
@@ -477,49 +531,22 @@ impl Plan {
         Plan { recip: (0x4000_0000 / space) & 0xFFFF, segments }
     }
 
-    /// The x pass over one row of packed pixels. The sums of whole pixels stay below 2¹⁶
-    /// (at most 11 · 255 plus a carry), so u32 sums equal the 16-bit wrapping ones — and red
-    /// and blue can share one u32 as two 16-bit lanes (`0x00RR00BB` per pixel).
-    fn run_packed(&self, row: &[u32], line: &mut [[u8; 3]]) {
-        let mut carry = [0u32; 3];
-        for (seg, out) in self.segments.iter().zip(line.iter_mut()) {
-            let (mut rb, mut g) = (0u32, carry[1]);
-            for &p in &row[seg.first..seg.first + seg.whole] {
-                rb += p & 0x00FF_00FF;
-                g += (p >> 8) & 0xFF;
-            }
-            let sums = [carry[0] + (rb >> 16), g, carry[2] + (rb & 0xFFFF)];
-            *out = self.boundary(seg, sums, unpack(row[seg.boundary]), &mut carry);
+    /// Closes every output of one x-pass line at once: its share of its boundary pixel
+    /// (`counter`, ≤ 0x4000), the previous output's leftover share (`frac`), the whole sums,
+    /// then the scale (all values stay below 2¹⁶, so u16 lanes equal pygame's 16-bit ones).
+    fn close(&self, lanes: &Lanes, line: &mut [u8]) {
+        let recip = self.recip as u16;
+        let Lanes { whole, boundary, counter, frac } = lanes;
+        let n = whole.len().min(line.len());
+        // The first output has no previous one; every other gets the previous output's
+        // leftover share of the boundary pixel between them (three lanes back).
+        for k in 0..3.min(n) {
+            line[k] = saturate(mulhi(mulhi(boundary[k], counter[k]).wrapping_add(whole[k]), recip));
         }
-    }
-
-    /// Closes one output: adds this output's share of the boundary pixel `v` to the sums
-    /// `acc`, scales, saturates like `packus_epi16`, and leaves the next output's share in
-    /// `carry`. (Sums stay below 2¹⁶, so u32 arithmetic equals pygame's 16-bit lanes.)
-    fn boundary(&self, seg: &Segment, acc: [u32; 3], v: [u8; 3], carry: &mut [u32; 3]) -> [u8; 3] {
-        let mut px = [0u8; 3];
-        for c in 0..3 {
-            let v4 = u32::from(v[c]) * 4;
-            let sum = (((v4 * seg.counter) >> 16) + acc[c]) & 0xFFFF;
-            carry[c] = (v4 * seg.frac) >> 16;
-            let d = (sum * self.recip) >> 16;
-            px[c] = if d >= 0x8000 { 0 } else { d.min(255) as u8 };
-        }
-        px
-    }
-
-    fn run(&self, get: impl Fn(usize) -> [u8; 3], mut emit: impl FnMut(usize, [u8; 3])) {
-        // The carry of the previous boundary pixel ((v4 * frac) >> 16), per channel.
-        let mut carry = [0u32; 3];
-        for (k, seg) in self.segments.iter().enumerate() {
-            let mut acc = carry;
-            for i in seg.first..seg.first + seg.whole {
-                let v = get(i);
-                for c in 0..3 {
-                    acc[c] += u32::from(v[c]);
-                }
-            }
-            emit(k, self.boundary(seg, acc, get(seg.boundary), &mut carry));
+        for k in 3..n {
+            let carry = mulhi(boundary[k - 3], frac[k - 3]);
+            let sum = mulhi(boundary[k], counter[k]).wrapping_add(whole[k]).wrapping_add(carry);
+            line[k] = saturate(mulhi(sum, recip));
         }
     }
 }

@@ -15,7 +15,7 @@ pub struct ExactRenderer {
     shapes: CarShapes,
     font: Font,
     surface: Surface,
-    tmp: Vec<[u8; 3]>,
+    tmp: Vec<u8>,
     ints: Vec<i32>,
     vx: Vec<i16>,
     vy: Vec<i16>,
