@@ -294,7 +294,16 @@ pub fn central(app: &mut App, ui: &mut Ui) {
         return;
     };
     let Some(step) = app.session.last_step() else { return };
-    let image = egui::ColorImage::from_rgb([96, 96], &step.obs);
+    // A grayscale autopilot sees the observation as luma: show it that way.
+    let gray_model = app.mode == Mode::Autopilot && app.policy.as_ref().is_some_and(|p| p.meta.pipeline.grayscale);
+    let image = if gray_model {
+        let mut luma = Vec::new();
+        crate::data::pipeline::planes(&step.obs, true, &mut luma);
+        let grey: Vec<u8> = luma.iter().map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8).collect();
+        egui::ColorImage::from_gray([96, 96], &grey)
+    } else {
+        egui::ColorImage::from_rgb([96, 96], &step.obs)
+    };
     match &mut app.obs_texture {
         Some(texture) => texture.set(image, egui::TextureOptions::NEAREST),
         None => app.obs_texture = Some(ctx.load_texture("obs", image, egui::TextureOptions::NEAREST)),
@@ -310,7 +319,7 @@ pub fn central(app: &mut App, ui: &mut Ui) {
         });
         ui.vertical(|ui| {
             ui.set_width(side);
-            ui.label("observation (96x96, what the model sees)");
+            ui.label(if gray_model { "observation (96x96, as the grayscale model sees it)" } else { "observation (96x96, what the model sees)" });
             if let Some(texture) = &app.obs_texture {
                 ui.add(egui::Image::new((texture.id(), egui::vec2(288.0, 288.0))));
             }
