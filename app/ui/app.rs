@@ -173,6 +173,8 @@ impl App {
         let model_path = model.clone().unwrap_or_else(crate::learn::policy::bundled_model);
         let policy = match crate::learn::policy::load_policy(model.as_deref()) {
             Ok(policy) => Some(Arc::new(policy)),
+            // A model that was asked for must load; without one the window still drives.
+            Err(err) if model.is_some() || mode == Mode::Autopilot => return Err(err),
             Err(err) => {
                 notices.push(Notice { text: format!("{err:#}"), error: true });
                 None

@@ -298,6 +298,8 @@ fn pitlane_run_headless_replays_a_key_script_through_the_window_and_saves_what_i
     assert!(image::open(&shot).is_ok());
     let bad = crate::fails(&["run", "--headless", "--frames", "1", "--recordings", &dir_s, "--keys", &dir.join("missing.keys").display().to_string()]);
     assert!(bad.contains("cannot read the key script"), "{bad}");
+    let bad = crate::fails(&["run", "--headless", "--driver", "autopilot", "--frames", "1", "--recordings", &dir_s, "--model", &keys.display().to_string()]);
+    assert!(bad.contains("cannot use") && bad.contains("as an autopilot"), "a model that does not load is an error, not a silent manual run: {bad}");
 }
 
 #[test]
