@@ -369,3 +369,19 @@ fn the_world_view_follows_the_car_north_up_and_pans_freely_when_dragged() {
     frames(&mut h, 20);
     assert_eq!(h.state().world_view.center, moved, "the free view does not follow the car");
 }
+
+#[test]
+fn f1_opens_the_help_overlay_listing_keys_and_pad_buttons() {
+    let dir = scratch("window-help");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 1), SIZE);
+    h.key_press(Key::F1);
+    h.step();
+    assert!(h.state().show_help);
+    h.get_by_label("Keys and buttons");
+    h.get_by_label("start / stop recording");
+    h.get_by_label("RB");
+    h.key_press(Key::F1);
+    h.step();
+    assert!(!h.state().show_help);
+    assert!(h.query_by_label("Keys and buttons").is_none());
+}
