@@ -8,7 +8,7 @@ use crate::drive::eval::{self, EvalReport};
 use crate::drive::autopilot::{Autopilot, Split};
 use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::record::Recorder;
-use crate::drive::session::{Pacing, Seeds, Session, Sink, Tick};
+use crate::drive::session::{Pacing, Seeds, Session, SharedSink, Sink, Tick};
 use crate::drive::teleop::{Input, KeyScript, Teleop};
 use crate::drive::Driver;
 use crate::render::{ObsMode, new_env};
@@ -270,24 +270,6 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// A sink behind a shared handle (the caller keeps one to finish it after the session).
-struct SharedSink<S: Sink>(std::rc::Rc<std::cell::RefCell<S>>);
-
-impl<S: Sink> Sink for SharedSink<S> {
-    fn episode_start(&mut self, start: &crate::drive::session::EpisodeStart) -> anyhow::Result<()> {
-        self.0.borrow_mut().episode_start(start)
-    }
-    fn frame(&mut self, frame: &crate::drive::session::Frame<'_>) -> anyhow::Result<()> {
-        self.0.borrow_mut().frame(frame)
-    }
-    fn erase_last(&mut self, frames: u32) -> anyhow::Result<()> {
-        self.0.borrow_mut().erase_last(frames)
-    }
-    fn episode_end(&mut self, end: &crate::drive::session::EpisodeEnd) -> anyhow::Result<()> {
-        self.0.borrow_mut().episode_end(end)
-    }
 }
 
 pub fn view(dir: &Path, episode: Option<i64>, rerun: &[crate::telemetry::RerunTarget]) -> anyhow::Result<()> {

@@ -92,6 +92,25 @@ pub trait Sink {
     fn episode_end(&mut self, end: &EpisodeEnd) -> anyhow::Result<()>;
 }
 
+/// A sink behind a shared handle: the owner keeps one to look at it or finish it while (and
+/// after) the session drives it.
+pub struct SharedSink<S: Sink>(pub std::rc::Rc<std::cell::RefCell<S>>);
+
+impl<S: Sink> Sink for SharedSink<S> {
+    fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()> {
+        self.0.borrow_mut().episode_start(start)
+    }
+    fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()> {
+        self.0.borrow_mut().frame(frame)
+    }
+    fn erase_last(&mut self, frames: u32) -> anyhow::Result<()> {
+        self.0.borrow_mut().erase_last(frames)
+    }
+    fn episode_end(&mut self, end: &EpisodeEnd) -> anyhow::Result<()> {
+        self.0.borrow_mut().episode_end(end)
+    }
+}
+
 /// Real time for a person; as fast as possible for headless runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pacing {

@@ -8,14 +8,14 @@
 //! sends behind its queue, so a frame never waits for either.
 
 use super::dataset::DatasetPanel;
-use super::plugboard::{PlugSink, Plugboard};
+use super::plugboard::Plugboard;
 use super::review::Review;
 use super::world_view::WorldView;
 use super::{RerunPanel, panels};
 use crate::drive::autopilot::{Autopilot, Split};
 use crate::drive::config::Config;
 use crate::drive::expert::Expert;
-use crate::drive::session::{Ending, Seeds, Session, Tick};
+use crate::drive::session::{Ending, Seeds, Session, SharedSink, Tick};
 use crate::drive::teleop::{Cockpit, Input, Key, Teleop};
 use crate::drive::{Control, Driver};
 use crate::learn::policy::Policy;
@@ -183,7 +183,7 @@ impl App {
         let dataset = DatasetPanel::open(&recordings, &dataset, &mut notices)?;
         let teleop = Teleop::new(Input::Cockpit(cockpit.clone()), config.assists);
         let seeds = seed.map_or(Seeds::Random, Seeds::From);
-        let session = Session::new(new_env(EnvConfig::default(), obs), Box::new(teleop), vec![Box::new(PlugSink(board.clone()))], crate::drive::session::Pacing::AsFastAsPossible, seeds);
+        let session = Session::new(new_env(EnvConfig::default(), obs), Box::new(teleop), vec![Box::new(SharedSink(board.clone()))], crate::drive::session::Pacing::AsFastAsPossible, seeds);
         let mut app = App {
             session,
             board,
@@ -324,16 +324,13 @@ impl App {
         }
         self.board.borrow_mut().unplug_recorder();
         self.drain_reports();
-        let recordings = self.dataset.recordings.clone();
-        let mut notices = Vec::new();
-        match DatasetPanel::open(&recordings, name, &mut notices) {
+        match DatasetPanel::open(&self.dataset.recordings, name, &mut self.notices) {
             Ok(panel) => {
                 self.dataset = panel;
                 self.review = None;
             }
-            Err(err) => notices.push(Notice { text: format!("{err:#}"), error: true }),
+            Err(err) => self.error(format!("{err:#}")),
         }
-        self.notices.extend(notices);
     }
 
     pub fn new_episode(&mut self, seed: Option<u64>) {
@@ -344,10 +341,8 @@ impl App {
 
     /// Saved episodes and failures reported by the recorder's thread.
     fn drain_reports(&mut self) {
-        let mut notices = Vec::new();
-        self.dataset.drain(&mut notices);
-        notices.extend(self.board.borrow_mut().errors.drain(..).map(|text| Notice { text, error: true }));
-        self.notices.extend(notices);
+        self.dataset.drain(&mut self.notices);
+        self.notices.extend(self.board.borrow_mut().errors.drain(..).map(|text| Notice { text, error: true }));
     }
 
     /// Keys of this frame: driving keys to the cockpit, the window's own keys handled here.

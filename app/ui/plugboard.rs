@@ -1,5 +1,5 @@
 //! The window's one sink. Recording into the dataset and streaming to Rerun are switched on and
-//! off while driving, so the session holds a single [`PlugSink`] and the board decides who gets
+//! off while driving, so the session holds the board itself (a `SharedSink`) and it decides who gets
 //! each frame; it also keeps what the window shows of the episode (the trail, the last action and
 //! decision).
 //!
@@ -169,23 +169,5 @@ impl Sink for Plugboard {
             sink.episode_end(end)
         });
         Ok(())
-    }
-}
-
-/// The session's handle on the board.
-pub struct PlugSink(pub Rc<RefCell<Plugboard>>);
-
-impl Sink for PlugSink {
-    fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()> {
-        self.0.borrow_mut().episode_start(start)
-    }
-    fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()> {
-        self.0.borrow_mut().frame(frame)
-    }
-    fn erase_last(&mut self, frames: u32) -> anyhow::Result<()> {
-        self.0.borrow_mut().erase_last(frames)
-    }
-    fn episode_end(&mut self, end: &EpisodeEnd) -> anyhow::Result<()> {
-        self.0.borrow_mut().episode_end(end)
     }
 }
