@@ -191,6 +191,15 @@ impl Gamepads {
         Gamepads { settings, pads: BTreeMap::new(), active: None, controls: Vec::new(), erase_seconds }
     }
 
+    /// The pads gilrs already sees, registered as connected.
+    pub fn from_gilrs(gilrs: &gilrs::Gilrs, settings: GamepadSettings, erase_seconds: f64) -> Gamepads {
+        let mut pads = Gamepads::new(settings, erase_seconds);
+        for (id, _) in gilrs.gamepads() {
+            pads.input(usize::from(id), PadInput::Connected);
+        }
+        pads
+    }
+
     pub fn connected(&self) -> usize {
         self.pads.len()
     }
@@ -303,13 +312,11 @@ pub struct Cockpit {
 
 impl Cockpit {
     pub fn new(settings: GamepadSettings, erase_seconds: f64) -> Cockpit {
-        let mut pads = Gamepads::new(settings, erase_seconds);
         let gilrs = gilrs::Gilrs::new().map_err(|err| format!("cannot read gamepads ({err}); check that /dev/input is readable"));
-        if let Ok(gilrs) = &gilrs {
-            for (id, _) in gilrs.gamepads() {
-                pads.input(usize::from(id), PadInput::Connected);
-            }
-        }
+        let pads = match &gilrs {
+            Ok(gilrs) => Gamepads::from_gilrs(gilrs, settings, erase_seconds),
+            Err(_) => Gamepads::new(settings, erase_seconds),
+        };
         Cockpit { keyboard: Keyboard::new(erase_seconds), pads, gilrs }
     }
 
@@ -363,10 +370,7 @@ impl Input {
         let gilrs = gilrs::Gilrs::new().map_err(|err| {
             anyhow::anyhow!("cannot read gamepads ({err}); check that /dev/input is readable, or drive with --driver keyboard")
         })?;
-        let mut pads = Gamepads::new(settings, erase_seconds);
-        for (id, _) in gilrs.gamepads() {
-            pads.input(usize::from(id), PadInput::Connected);
-        }
+        let pads = Gamepads::from_gilrs(&gilrs, settings, erase_seconds);
         Ok(Input::Gamepad { gilrs, pads })
     }
 
