@@ -163,7 +163,8 @@ fn autopilot(app: &mut App, ui: &mut Ui) {
     if app.split != before {
         app.rebuild_autopilot();
     }
-    let live = app.board.borrow().live.clone();
+    let board = app.board.borrow();
+    let live = &board.live;
     let Some(decision) = live.decision else {
         ui.label("waiting for the first step");
         return;
@@ -271,19 +272,21 @@ fn rerun(app: &mut App, ui: &mut Ui) {
     }
 }
 
+/// One `name  value` row of a two-column grid.
+pub fn grid_row(ui: &mut Ui, name: &str, value: String) {
+    ui.label(name);
+    ui.monospace(value);
+    ui.end_row();
+}
+
 /// The seven sensors as rows of a grid.
 pub fn sensor_rows(ui: &mut Ui, sensors: &[f64; 7]) {
     let [speed, fl, fr, rl, rr, steering, gyro] = *sensors;
-    let mut row = |name: &str, value: String| {
-        ui.label(name);
-        ui.monospace(value);
-        ui.end_row();
-    };
-    row("speed", format!("{speed:6.1} m/s"));
-    row("ABS front", format!("{fl:6.1} {fr:6.1} rad/s"));
-    row("ABS rear", format!("{rl:6.1} {rr:6.1} rad/s"));
-    row("steering", format!("{:+6.1}°", steering.to_degrees()));
-    row("gyro", format!("{gyro:+6.2} rad/s"));
+    grid_row(ui, "speed", format!("{speed:6.1} m/s"));
+    grid_row(ui, "ABS front", format!("{fl:6.1} {fr:6.1} rad/s"));
+    grid_row(ui, "ABS rear", format!("{rl:6.1} {rr:6.1} rad/s"));
+    grid_row(ui, "steering", format!("{:+6.1}°", steering.to_degrees()));
+    grid_row(ui, "gyro", format!("{gyro:+6.2} rad/s"));
 }
 
 /// The driving view: the world, and beside it the observation, the HUD and the minimap.
@@ -308,14 +311,15 @@ pub fn central(app: &mut App, ui: &mut Ui) {
         Some(texture) => texture.set(image, egui::TextureOptions::NEAREST),
         None => app.obs_texture = Some(ctx.load_texture("obs", image, egui::TextureOptions::NEAREST)),
     }
-    let live = app.board.borrow().live.clone();
+    let board = app.board.borrow();
+    let live = &board.live;
     let side = 300.0;
     ui.horizontal_top(|ui| {
         ui.vertical(|ui| {
             app.world_view.controls(ui);
             let size = ui.available_size() - egui::vec2(side + 12.0, 170.0);
             app.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
-            action_history(ui, &live, ui.available_width() - side - 12.0);
+            action_history(ui, live, ui.available_width() - side - 12.0);
         });
         ui.vertical(|ui| {
             ui.set_width(side);
@@ -327,17 +331,12 @@ pub fn central(app: &mut App, ui: &mut Ui) {
                 sensor_rows(ui, &step.sensors);
                 let tiles = (step.info.tiles_visited, world.tiles.len());
                 let score = app.session.score().unwrap_or(0.0);
-                let mut row = |name: &str, value: String| {
-                    ui.label(name);
-                    ui.monospace(value);
-                    ui.end_row();
-                };
-                row("reward", format!("{score:7.1}"));
-                row("tiles", format!("{} / {}", tiles.0, tiles.1));
-                row("lap time", format!("{:6.2} s", f64::from(live.frames) * crate::sim::consts::DT));
+                grid_row(ui, "reward", format!("{score:7.1}"));
+                grid_row(ui, "tiles", format!("{} / {}", tiles.0, tiles.1));
+                grid_row(ui, "lap time", format!("{:6.2} s", f64::from(live.frames) * crate::sim::consts::DT));
                 let seed = app.session.open_episode().map_or(0, |(s, _)| s);
-                row("seed", seed.to_string());
-                row("driver", format!("{}{}", live.source.map_or("-", |s| s.name()), if app.session.paused { " (paused)" } else { "" }));
+                grid_row(ui, "seed", seed.to_string());
+                grid_row(ui, "driver", format!("{}{}", live.source.map_or("-", |s| s.name()), if app.session.paused { " (paused)" } else { "" }));
             });
             world_view::minimap(ui, world, &live.trail, side.min(ui.available_height()).max(80.0));
         });

@@ -83,11 +83,7 @@ pub fn central(app: &mut App, ui: &mut Ui) {
             let class = ActionClass::from_index(frame.class).map_or("?", ActionClass::name);
             let source = usize::try_from(frame.source).ok().and_then(|s| Source::NAMES.get(s)).copied().unwrap_or("?");
             egui::Grid::new("review_frame").num_columns(2).show(ui, |ui| {
-                let row = |ui: &mut Ui, name: &str, value: String| {
-                    ui.label(name);
-                    ui.monospace(value);
-                    ui.end_row();
-                };
+                use super::panels::grid_row as row;
                 row(ui, "frame", format!("{} / {}  (t = {:.2} s)", review.cursor, last, review.cursor as f64 * crate::sim::consts::DT));
                 row(ui, "action", format!("steer {:+.2}  gas {:.2}  brake {:.2}", frame.action[0], frame.action[1], frame.action[2]));
                 row(ui, "class", class.to_string());
