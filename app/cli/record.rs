@@ -163,12 +163,8 @@ fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys:
 /// Recovers (or discards) an unfinished episode of `out` and reports what happened.
 pub fn settle_journal(dataset: &mut Dataset, discard: bool) -> anyhow::Result<Option<Recovery>> {
     let recovery = journal::recover(dataset, !discard)?;
-    match &recovery {
-        Some(Recovery::Kept { index, frames, seed }) => {
-            eprintln!("recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}")
-        }
-        Some(Recovery::Discarded { frames, seed }) => eprintln!("discarded the unfinished episode of an earlier run (seed {seed}, {frames} frames)"),
-        None => {}
+    if let Some(recovery) = &recovery {
+        eprintln!("{recovery}");
     }
     Ok(recovery)
 }

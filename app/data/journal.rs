@@ -177,6 +177,15 @@ pub enum Recovery {
     Discarded { frames: usize, seed: u64 },
 }
 
+impl std::fmt::Display for Recovery {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Recovery::Kept { index, frames, seed } => write!(f, "recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}"),
+            Recovery::Discarded { frames, seed } => write!(f, "discarded the unfinished episode of an earlier run (seed {seed}, {frames} frames)"),
+        }
+    }
+}
+
 /// Restores (`keep`) or deletes the unfinished episode of `dataset`, if there is one. A journal
 /// without frames is simply removed.
 pub fn recover(dataset: &mut super::lerobot::Dataset, keep: bool) -> anyhow::Result<Option<Recovery>> {

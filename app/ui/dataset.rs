@@ -49,9 +49,9 @@ impl DatasetPanel {
         }
         // (A first episode cut short leaves a journal before there is a dataset.)
         let mut dataset = Dataset::open_or_create(&root)?;
-        match journal::recover(&mut dataset, true)? {
-            Some(journal::Recovery::Kept { index, frames, seed }) => notices.push(Notice { text: format!("recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}"), error: false }),
-            Some(journal::Recovery::Discarded { .. }) | None => {}
+        // (An empty journal is removed without a word, as before any frame was driven.)
+        if let Some(recovery @ journal::Recovery::Kept { .. }) = journal::recover(&mut dataset, true)? {
+            notices.push(Notice { text: recovery.to_string(), error: false });
         }
         panel.raw = dataset.class_histogram()?;
         panel.episodes = dataset
