@@ -388,6 +388,9 @@ enum BenchCommand {
         seconds: f64,
         #[arg(long, default_value_t = 500)]
         latency_calls: usize,
+        /// Time candle's autograd instead of MyNet's written-out training step (the path it replaces).
+        #[arg(long)]
+        autograd: bool,
         #[arg(long)]
         json: bool,
     },
@@ -484,18 +487,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             DatasetCommand::Recover { dir, keep, discard: _ } => cli::dataset::recover(&dir, keep),
         },
-        Command::Bench { what: BenchCommand::Train { arch, input, batch, seconds, latency_calls, json } } => {
+        Command::Bench { what: BenchCommand::Train { arch, input, batch, seconds, latency_calls, autograd, json } } => {
             if batch == 0 || !(seconds.is_finite() && seconds > 0.0) {
                 bail!("--batch must be at least 1 and --seconds positive");
             }
             let spec = pitlane::learn::nets::NetSpec { arch, input, sensors: true };
-            let r = pitlane::learn::train::bench(spec, batch, seconds, latency_calls)?;
+            let r = pitlane::learn::train::bench(spec, batch, seconds, latency_calls, autograd)?;
             if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
                 println!(
-                    "{arch:?} {input:?}: training {:.0} samples/s (batch {batch}), inference {:.3} ms per sample (batch 1), {:.0} samples/s (batch {batch})",
-                    r.train_samples_per_second, r.inference_ms, r.inference_samples_per_second
+                    "{arch:?} {input:?}: training {:.0} samples/s (batch {batch}, {} backward pass), inference {:.3} ms per sample (batch 1), {:.0} samples/s (batch {batch})",
+                    r.train_samples_per_second, r.backprop, r.inference_ms, r.inference_samples_per_second
                 );
             }
             Ok(())

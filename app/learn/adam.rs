@@ -2,11 +2,12 @@
 //!
 //! `candle_nn::AdamW` builds its update from about a dozen tensor operations per variable, each a
 //! pass over memory with a fresh allocation: 11 ms of MyNet's step for half a million weights.
-//! Here the moments live in `Vec`s and each variable is updated in one pass.
+//! Here the moments live in `Vec`s and each variable is updated in place, in one pass.
 
-use candle_core::backprop::GradStore;
-use candle_core::{Result, Tensor, Var};
+use super::step::GradientSource;
+use candle_core::{CpuStorage, InplaceOp1, Layout, Result, Tensor, Var, bail};
 use rayon::prelude::*;
+use std::cell::RefCell;
 
 pub struct Adam {
     vars: Vec<Var>,
@@ -32,22 +33,64 @@ impl Adam {
         self.step(&grads)
     }
 
-    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+    /// One step with the gradients of `grads` (candle's `GradStore`, or [`super::step`]'s).
+    pub fn step(&mut self, grads: &impl GradientSource) -> Result<()> {
         self.steps += 1;
-        let correction1 = (1.0 - BETA1.powi(self.steps)) as f32;
-        let correction2 = (1.0 - BETA2.powi(self.steps)) as f32;
-        let (b1, b2, lr, eps) = (BETA1 as f32, BETA2 as f32, self.lr as f32, EPS as f32);
+        let constants = Constants {
+            b1: BETA1 as f32,
+            b2: BETA2 as f32,
+            lr: self.lr as f32,
+            eps: EPS as f32,
+            correction1: (1.0 - BETA1.powi(self.steps)) as f32,
+            correction2: (1.0 - BETA2.powi(self.steps)) as f32,
+        };
         for (var, (m, v)) in self.vars.iter().zip(&mut self.moments) {
-            let Some(grad) = grads.get(var) else { continue };
-            let grad = grad.flatten_all()?.to_vec1::<f32>()?;
-            let mut w = var.flatten_all()?.to_vec1::<f32>()?;
-            w.par_iter_mut().zip(m.par_iter_mut()).zip(v.par_iter_mut()).zip(grad.par_iter()).with_min_len(4096).for_each(|(((w, m), v), g)| {
-                *m = b1 * *m + (1.0 - b1) * g;
-                *v = b2 * *v + (1.0 - b2) * g * g;
-                *w -= lr * (*m / correction1) / ((*v / correction2).sqrt() + eps);
-            });
-            var.set(&Tensor::from_vec(w, var.shape(), var.device())?)?;
+            let Some(grad) = grads.gradient(var.as_tensor())? else { continue };
+            if grad.len() != m.len() {
+                bail!("adam: {} gradients for a weight of {} elements", grad.len(), m.len());
+            }
+            var.as_tensor().inplace_op1(&Update { constants, m: RefCell::new(m), v: RefCell::new(v), grad: &grad })?;
         }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Constants {
+    b1: f32,
+    b2: f32,
+    lr: f32,
+    eps: f32,
+    correction1: f32,
+    correction2: f32,
+}
+
+/// Adam's update of one weight tensor, applied to its storage in place.
+struct Update<'a> {
+    constants: Constants,
+    m: RefCell<&'a mut Vec<f32>>,
+    v: RefCell<&'a mut Vec<f32>>,
+    grad: &'a [f32],
+}
+
+impl InplaceOp1 for Update<'_> {
+    fn name(&self) -> &'static str {
+        "pitlane-adam"
+    }
+
+    fn cpu_fwd(&self, storage: &mut CpuStorage, layout: &Layout) -> Result<()> {
+        let CpuStorage::F32(data) = storage else { bail!("adam: weights must be f32") };
+        let Some((start, end)) = layout.contiguous_offsets() else { bail!("adam: weights must be contiguous") };
+        if end - start != self.grad.len() {
+            bail!("adam: {} gradients for a weight of {} elements", self.grad.len(), end - start);
+        }
+        let Constants { b1, b2, lr, eps, correction1, correction2 } = self.constants;
+        let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
+        data[start..end].par_iter_mut().zip(m.par_iter_mut()).zip(v.par_iter_mut()).zip(self.grad.par_iter()).with_min_len(4096).for_each(|(((w, m), v), g)| {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *w -= lr * (*m / correction1) / ((*v / correction2).sqrt() + eps);
+        });
         Ok(())
     }
 }

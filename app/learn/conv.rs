@@ -25,21 +25,21 @@ pub struct ConvShape {
 
 /// The sizes of one convolution applied to one input.
 #[derive(Clone, Copy, Debug)]
-struct Geometry {
+pub(crate) struct Geometry {
     batch: usize,
     cin: usize,
     h: usize,
     w: usize,
-    cout: usize,
+    pub(crate) cout: usize,
     k: usize,
     stride: usize,
     pad: usize,
-    ho: usize,
-    wo: usize,
+    pub(crate) ho: usize,
+    pub(crate) wo: usize,
 }
 
 impl Geometry {
-    fn new(input: &[usize], weight: &[usize], s: ConvShape) -> Result<Geometry> {
+    pub(crate) fn new(input: &[usize], weight: &[usize], s: ConvShape) -> Result<Geometry> {
         let (&[batch, cin, h, w], &[cout, wcin, k1, k2]) = (input, weight) else {
             bail!("conv: expected a (N, C, H, W) input and a (O, C, k, k) kernel, got {input:?} and {weight:?}");
         };
@@ -55,16 +55,16 @@ impl Geometry {
     }
 
     /// Rows of the column matrix: one per (input channel, kernel row, kernel column).
-    fn patch(&self) -> usize {
+    pub(crate) fn patch(&self) -> usize {
         self.cin * self.k * self.k
     }
 
     /// Output positions per image.
-    fn positions(&self) -> usize {
+    pub(crate) fn positions(&self) -> usize {
         self.ho * self.wo
     }
 
-    fn image(&self) -> usize {
+    pub(crate) fn image(&self) -> usize {
         self.cin * self.h * self.w
     }
 
@@ -88,6 +88,14 @@ impl Geometry {
     /// kernel rows, so no pass is spent zeroing it first and the copies are contiguous.
     fn patches(&self, image: &[f32]) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.patch() * self.positions());
+        self.patches_into(image, &mut out);
+        out
+    }
+
+    /// [`Geometry::patches`] into `out` (cleared first), reusing its allocation.
+    pub(crate) fn patches_into(&self, image: &[f32], out: &mut Vec<f32>) {
+        out.clear();
+        out.reserve(self.patch() * self.positions());
         for oy in 0..self.ho {
             for ox in 0..self.wo {
                 let x0 = (ox * self.stride).checked_sub(self.pad).filter(|x| x + self.k <= self.w);
@@ -100,19 +108,18 @@ impl Geometry {
                         };
                         let line = &plane[y * self.w..(y + 1) * self.w];
                         match x0 {
-                            Some(x0) => extend_row(&mut out, &line[x0..x0 + self.k]),
+                            Some(x0) => extend_row(out, &line[x0..x0 + self.k]),
                             None => out.extend((0..self.k).map(|kx| self.source(ox, kx, self.w).map_or(0.0, |x| line[x]))),
                         }
                     }
                 }
             }
         }
-        out
     }
 
     /// Adds each entry of a column matrix — the transpose of [`Geometry::patches`], `(C·k·k) ×
     /// (Ho·Wo)` — back onto its pixel.
-    fn col2im(&self, cols: &[f32], image: &mut [f32]) {
+    pub(crate) fn col2im(&self, cols: &[f32], image: &mut [f32]) {
         let l = self.positions();
         image.fill(0.0);
         for c in 0..self.cin {
@@ -155,10 +162,22 @@ fn extend_row(out: &mut Vec<f32>, row: &[f32]) {
 
 /// A row-major or transposed view of a matrix in a slice: element (i, j) at `i*rs + j*cs`.
 #[derive(Clone, Copy)]
-struct Mat<'a> {
-    data: &'a [f32],
-    rs: usize,
-    cs: usize,
+pub(crate) struct Mat<'a> {
+    pub data: &'a [f32],
+    pub rs: usize,
+    pub cs: usize,
+}
+
+impl<'a> Mat<'a> {
+    /// A row-major matrix with `cols` columns.
+    pub fn rows(data: &'a [f32], cols: usize) -> Mat<'a> {
+        Mat { data, rs: cols, cs: 1 }
+    }
+
+    /// The transpose of a row-major matrix with `cols` columns.
+    pub fn transposed(data: &'a [f32], cols: usize) -> Mat<'a> {
+        Mat { data, rs: 1, cs: cols }
+    }
 }
 
 impl Mat<'_> {
@@ -169,7 +188,17 @@ impl Mat<'_> {
 }
 
 /// `dst (m×n, row-major) = [dst +] lhs (m×k) · rhs (k×n)`, on this thread.
-fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: Mat<'_>, rhs: Mat<'_>) {
+pub(crate) fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: Mat<'_>, rhs: Mat<'_>) {
+    product(m, n, k, dst, accumulate, lhs, rhs, gemm::Parallelism::None)
+}
+
+/// [`matmul`] split over rayon's threads, for products too large for one.
+pub(crate) fn matmul_parallel(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: Mat<'_>, rhs: Mat<'_>) {
+    product(m, n, k, dst, accumulate, lhs, rhs, gemm::Parallelism::Rayon(0))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn product(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: Mat<'_>, rhs: Mat<'_>, parallelism: gemm::Parallelism) {
     assert!(dst.len() >= m * n && lhs.covers(m, k) && rhs.covers(k, n), "conv: matmul operands out of bounds");
     // SAFETY: the assert above checks that every element the product reads or writes lies in
     // its slice; `dst` is borrowed mutably, so it aliases neither operand.
@@ -193,7 +222,7 @@ fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: 
             false,
             false,
             false,
-            gemm::Parallelism::None,
+            parallelism,
         )
     }
 }
@@ -362,6 +391,10 @@ impl ConvRelu {
 
     pub fn bias(&self) -> &Tensor {
         &self.bias
+    }
+
+    pub fn shape(&self) -> ConvShape {
+        self.shape
     }
 }
 

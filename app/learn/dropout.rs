@@ -30,13 +30,22 @@ impl Dropout {
         if self.p >= 1.0 {
             return x.zeros_like();
         }
-        let key = self.calls.fetch_add(1, Ordering::Relaxed);
-        x.contiguous()?.apply_op1(Mask { p: self.p, key })
+        x.contiguous()?.apply_op1(self.next_mask())
+    }
+
+    /// The mask of the next call, for a training step that applies it itself
+    /// ([`super::step`]); `None` when nothing is dropped.
+    pub(crate) fn next_training_mask(&self) -> Option<Mask> {
+        (self.p > 0.0).then(|| self.next_mask())
+    }
+
+    fn next_mask(&self) -> Mask {
+        Mask { p: self.p, key: self.calls.fetch_add(1, Ordering::Relaxed) }
     }
 }
 
 /// Multiplies by the mask of call `key`; its own derivative.
-struct Mask {
+pub(crate) struct Mask {
     p: f32,
     key: u64,
 }
@@ -50,20 +59,27 @@ fn mix(mut z: u64) -> u64 {
 
 impl Mask {
     fn apply(&self, data: &[f32]) -> Vec<f32> {
+        let mut out = data.to_vec();
+        const CHUNK: usize = 1 << 14;
+        out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| self.apply_in_place(c * CHUNK, out));
+        out
+    }
+
+    /// What the kept activations are multiplied by.
+    pub(crate) fn scale(&self) -> f32 {
+        1.0 / (1.0 - self.p)
+    }
+
+    /// Masks `data`, elements `offset..offset + data.len()` of the (flattened) tensor, in place.
+    pub(crate) fn apply_in_place(&self, offset: usize, data: &mut [f32]) {
         // Keep when the top 24 bits of the hash, as a fraction, are at least p.
         let threshold = (f64::from(self.p) * f64::from(1u32 << 24)) as u64;
-        let scale = 1.0 / (1.0 - self.p);
-        let base = mix(self.key);
-        let mut out = vec![0f32; data.len()];
-        const CHUNK: usize = 1 << 14;
-        out.par_chunks_mut(CHUNK).zip(data.par_chunks(CHUNK)).enumerate().for_each(|(c, (out, data))| {
-            for (i, (o, x)) in out.iter_mut().zip(data).enumerate() {
-                let index = (c * CHUNK + i) as u64;
-                let keep = mix(base ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15)) >> 40 >= threshold;
-                *o = if keep { x * scale } else { 0.0 };
-            }
-        });
-        out
+        let (scale, base) = (self.scale(), mix(self.key));
+        for (i, x) in data.iter_mut().enumerate() {
+            let index = (offset + i) as u64;
+            let keep = mix(base ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15)) >> 40 >= threshold;
+            *x = if keep { *x * scale } else { 0.0 };
+        }
     }
 }
 

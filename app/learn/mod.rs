@@ -8,6 +8,7 @@ pub mod init;
 pub mod nets;
 pub mod policy;
 pub mod pool;
+pub mod step;
 pub mod train;
 
 /// The f32 elements of a custom op's operand, which must be contiguous; `what` names the operand

@@ -66,7 +66,7 @@ fn conv(cin: usize, cout: usize, kernel: usize, stride: usize, padding: usize, v
 }
 
 /// The sensor branch shared by the three nets.
-struct SensorBranch(Linear);
+pub(crate) struct SensorBranch(pub(crate) Linear);
 
 impl SensorBranch {
     fn new(vb: VarBuilder) -> Result<SensorBranch> {
@@ -82,13 +82,14 @@ impl SensorBranch {
 }
 
 pub struct MyNet {
-    conv1: ConvRelu,
-    conv2: ConvRelu,
-    dropout1: Dropout,
-    dropout2: Dropout,
-    sensors: Option<SensorBranch>,
-    dense: Linear,
-    out: Linear,
+    pub(crate) channels: usize,
+    pub(crate) conv1: ConvRelu,
+    pub(crate) conv2: ConvRelu,
+    pub(crate) dropout1: Dropout,
+    pub(crate) dropout2: Dropout,
+    pub(crate) sensors: Option<SensorBranch>,
+    pub(crate) dense: Linear,
+    pub(crate) out: Linear,
 }
 
 impl MyNet {
@@ -96,6 +97,7 @@ impl MyNet {
         let flat = 32 * 11 * 11;
         let joined = flat + if with_sensors { SENSOR_FEATURES } else { 0 };
         Ok(MyNet {
+            channels: input.channels(),
             conv1: conv(input.channels(), 16, 5, 4, 0, vb.pp("conv1"))?,
             conv2: conv(16, 32, 3, 2, 0, vb.pp("conv2"))?,
             dropout1: Dropout::new(0.2, 1),
@@ -104,6 +106,19 @@ impl MyNet {
             dense: linear(joined, 128, vb.pp("dense"))?,
             out: linear(128, CLASSES, vb.pp("out"))?,
         })
+    }
+}
+
+impl MyNet {
+    /// The weights in the order [`super::step`] reads them: conv1 kernel and bias, conv2 kernel
+    /// and bias, dense weight and bias, output weight and bias, then the sensor branch's.
+    pub(crate) fn weights(&self) -> Vec<Tensor> {
+        let mut w = vec![self.conv1.weight().clone(), self.conv1.bias().clone(), self.conv2.weight().clone(), self.conv2.bias().clone()];
+        for layer in [&self.dense, &self.out].into_iter().chain(self.sensors.as_ref().map(|s| &s.0)) {
+            w.push(layer.weight().clone());
+            w.extend(layer.bias().cloned());
+        }
+        w
     }
 }
 

@@ -5,6 +5,7 @@
 use super::adam::Adam;
 use super::checkpoint::{self, CheckpointMeta};
 use super::nets::{CLASSES, Net, NetSpec};
+use super::step::MyNetStep;
 use crate::data::pipeline::{self, Loaded, PipelineSettings, Plan, Sample};
 use crate::sim::rng::Pcg64;
 use candle_core::{DType, Device, Tensor};
@@ -53,30 +54,92 @@ pub enum Progress<'a> {
     Epoch(&'a EpochReport),
 }
 
+/// A batch as the nets take it: images `(N, C, 96, 96)` in [0, 1], sensors `(N, 7)` (normalised
+/// when the pipeline says so) and class labels.
+pub struct Batch {
+    pub channels: usize,
+    pub images: Vec<f32>,
+    pub sensors: Vec<f32>,
+    pub labels: Vec<u32>,
+}
+
+impl Batch {
+    pub fn new(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings) -> Batch {
+        let channels = s.channels();
+        let plane = channels * pipeline::SIDE * pipeline::SIDE;
+        let mut images = vec![0f32; samples.len() * plane];
+        images.par_chunks_mut(plane).zip(samples.par_iter()).for_each_init(Vec::new, |buf, (out, sample)| {
+            buf.clear();
+            pipeline::picture(loaded, sample, s.grayscale, buf);
+            out.copy_from_slice(buf);
+        });
+        let sensors = samples
+            .iter()
+            .flat_map(|x| {
+                let raw = pipeline::sensors(loaded, x);
+                if s.normalise_sensors { loaded.normalisation.apply(&raw) } else { raw }
+            })
+            .collect();
+        let labels = samples.iter().map(|x| pipeline::label(loaded, x).index() as u32).collect();
+        Batch { channels, images, sensors, labels }
+    }
+
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    /// Images, sensors and labels as tensors.
+    pub fn tensors(&self, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+        let n = self.len();
+        Ok((
+            Tensor::from_slice(&self.images, (n, self.channels, pipeline::SIDE, pipeline::SIDE), device)?,
+            Tensor::from_slice(&self.sensors, (n, 7), device)?,
+            Tensor::from_slice(&self.labels, n, device)?,
+        ))
+    }
+}
+
 /// Images, sensors and labels of a batch as tensors.
 pub fn batch(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
-    let c = s.channels();
-    let plane = c * pipeline::SIDE * pipeline::SIDE;
-    let mut images = vec![0f32; samples.len() * plane];
-    images.par_chunks_mut(plane).zip(samples.par_iter()).for_each(|(out, sample)| {
-        let mut buf = Vec::with_capacity(plane);
-        pipeline::picture(loaded, sample, s.grayscale, &mut buf);
-        out.copy_from_slice(&buf);
-    });
-    let sensors: Vec<f32> = samples
-        .iter()
-        .flat_map(|x| {
-            let raw = pipeline::sensors(loaded, x);
-            if s.normalise_sensors { loaded.normalisation.apply(&raw) } else { raw }
-        })
-        .collect();
-    let labels: Vec<u32> = samples.iter().map(|x| pipeline::label(loaded, x).index() as u32).collect();
-    let n = samples.len();
-    Ok((
-        Tensor::from_vec(images, (n, c, pipeline::SIDE, pipeline::SIDE), device)?,
-        Tensor::from_vec(sensors, (n, 7), device)?,
-        Tensor::from_vec(labels, n, device)?,
-    ))
+    Batch::new(loaded, samples, s).tensors(device)
+}
+
+/// How a training step gets its gradients: MyNet's written-out step ([`super::step`]), or
+/// candle's autograd for the other nets.
+pub enum Backprop {
+    Autograd,
+    MyNet(Box<MyNetStep>),
+}
+
+impl Backprop {
+    pub fn for_net(net: &Net) -> Backprop {
+        match net {
+            Net::MyNet(_) => Backprop::MyNet(Box::new(MyNetStep::new())),
+            _ => Backprop::Autograd,
+        }
+    }
+
+    /// One optimisation step on `batch` (dropout on): the mean loss and the predicted classes.
+    pub fn step(&mut self, net: &Net, spec: NetSpec, batch: &Batch, opt: &mut Adam) -> candle_core::Result<(f32, Vec<u32>)> {
+        match (self, net) {
+            (Backprop::MyNet(step), Net::MyNet(n)) => {
+                let out = step.run(n, &batch.images, spec.sensors.then_some(batch.sensors.as_slice()), &batch.labels)?;
+                opt.step(&out.gradients)?;
+                Ok((out.loss, out.predicted))
+            }
+            _ => {
+                let (images, sensors, labels) = batch.tensors(&Device::Cpu)?;
+                let logits = net.forward(&images, spec.sensors.then_some(&sensors), true)?;
+                let loss = candle_nn::loss::cross_entropy(&logits, &labels)?;
+                opt.backward_step(&loss)?;
+                Ok((loss.to_scalar::<f32>()?, logits.argmax(1)?.to_vec1::<u32>()?))
+            }
+        }
+    }
 }
 
 /// Loss, accuracy and confusion of `net` on `samples` (no dropout).
@@ -101,7 +164,6 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
     if plan.train.is_empty() {
         anyhow::bail!("the pipeline left no training samples (too few frames after the zoom-in skip?)");
     }
-    let device = Device::Cpu;
     let (net, vars) = match &t.resume {
         Some(path) => {
             let (net, vars, _) = checkpoint::load(path, Some(t.spec))?;
@@ -114,6 +176,7 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
         }
     };
     let mut opt = Adam::new(vars.all_vars(), t.lr);
+    let mut backprop = Backprop::for_net(&net);
     let mut rng = Pcg64::from_seed(t.seed);
     let mut order = plan.train.clone();
     let mut best: Option<f64> = None;
@@ -129,13 +192,10 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
         let total = order.len().div_ceil(t.batch);
         for (k, chunk) in order.chunks(t.batch).enumerate() {
-            let (images, sensors, labels) = batch(loaded, chunk, &t.pipeline, &device)?;
-            let logits = net.forward(&images, t.spec.sensors.then_some(&sensors), true)?;
-            let loss = candle_nn::loss::cross_entropy(&logits, &labels)?;
-            opt.backward_step(&loss)?;
-            let predicted = logits.argmax(1)?.to_vec1::<u32>()?;
-            correct += predicted.iter().zip(labels.to_vec1::<u32>()?).filter(|(p, l)| **p == *l).count();
-            loss_sum += f64::from(loss.to_scalar::<f32>()?) * chunk.len() as f64;
+            let batch = Batch::new(loaded, chunk, &t.pipeline);
+            let (loss, predicted) = backprop.step(&net, t.spec, &batch, &mut opt)?;
+            correct += predicted.iter().zip(&batch.labels).filter(|(p, l)| p == l).count();
+            loss_sum += f64::from(loss) * chunk.len() as f64;
             seen += chunk.len();
             progress(Progress::Batch {
                 epoch,
@@ -202,6 +262,8 @@ pub fn fingerprint(datasets: &[PathBuf]) -> anyhow::Result<String> {
 pub struct TrainBench {
     pub spec: NetSpec,
     pub batch: usize,
+    /// Which backward pass the training figure timed: "written-out" (MyNet's) or "autograd".
+    pub backprop: &'static str,
     /// Forward + backward + Adam step: batch / median step time, samples per second.
     pub train_samples_per_second: f64,
     /// Median latency of one sample through the net (no dropout), milliseconds.
@@ -210,17 +272,24 @@ pub struct TrainBench {
     pub inference_samples_per_second: f64,
 }
 
-pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usize) -> candle_core::Result<TrainBench> {
+/// `autograd`: time candle's autograd even for MyNet (the path [`Backprop::MyNet`] replaces).
+pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usize, autograd: bool) -> candle_core::Result<TrainBench> {
     let device = Device::Cpu;
     let vars = VarMap::new();
     let net = Net::new(spec, VarBuilder::from_varmap(&vars, DType::F32, &device))?;
     let mut opt = Adam::new(vars.all_vars(), 1e-5);
+    let mut backprop = if autograd { Backprop::Autograd } else { Backprop::for_net(&net) };
     let c = spec.input.channels();
     let images = Tensor::rand(0f32, 1f32, (batch_size, c, 96, 96), &device)?;
     let sensors = Tensor::rand(-1f32, 1f32, (batch_size, 7), &device)?;
-    let labels = Tensor::from_vec((0..batch_size as u32).map(|i| i % CLASSES as u32).collect::<Vec<_>>(), batch_size, &device)?;
+    let data = Batch {
+        channels: c,
+        images: images.flatten_all()?.to_vec1()?,
+        sensors: sensors.flatten_all()?.to_vec1()?,
+        labels: (0..batch_size as u32).map(|i| i % CLASSES as u32).collect(),
+    };
     let s = spec.sensors.then_some(&sensors);
-    let step = |opt: &mut Adam| -> candle_core::Result<()> { opt.backward_step(&candle_nn::loss::cross_entropy(&net.forward(&images, s, true)?, &labels)?) };
+    let mut step = |opt: &mut Adam| backprop.step(&net, spec, &data, opt).map(drop);
     for _ in 0..3 {
         step(&mut opt)?;
     }
@@ -252,5 +321,6 @@ pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usiz
         batches += 1;
     }
     let inference_samples_per_second = (batches * batch_size) as f64 / started.elapsed().as_secs_f64();
-    Ok(TrainBench { spec, batch: batch_size, train_samples_per_second, inference_ms, inference_samples_per_second })
+    let backprop = if matches!(backprop, Backprop::MyNet(_)) { "written-out" } else { "autograd" };
+    Ok(TrainBench { spec, batch: batch_size, backprop, train_samples_per_second, inference_ms, inference_samples_per_second })
 }

@@ -241,3 +241,73 @@ fn a_seeded_net_starts_from_the_same_weights_with_candles_distributions() {
 fn params_of(weights: &[(String, Vec<f32>)]) -> usize {
     weights.iter().map(|(_, w)| w.len()).sum()
 }
+
+#[test]
+fn mynets_written_out_step_computes_what_candles_autograd_does() {
+    use pitlane::learn::step::{GradientSource, MyNetStep};
+    let dev = Device::Cpu;
+    for (input, sensors) in [(InputMode::Rgb, true), (InputMode::Gray, true), (InputMode::Gray, false)] {
+        let spec = NetSpec { arch: Arch::Mynet, input, sensors };
+        // Two identical nets (seeded weights, dropout masks keyed alike): one trained by the
+        // written-out step, one by candle's autograd.
+        let (ours_vars, theirs_vars) = (VarMap::new(), VarMap::new());
+        let ours = Net::new(spec, pitlane::learn::init::seeded(&ours_vars, 11)).unwrap();
+        let theirs = Net::new(spec, pitlane::learn::init::seeded(&theirs_vars, 11)).unwrap();
+        let Net::MyNet(ours_mynet) = &ours else { unreachable!() };
+        let (mut ours_opt, mut theirs_opt) = (Adam::new(ours_vars.all_vars(), 1e-3), Adam::new(theirs_vars.all_vars(), 1e-3));
+        let mut step = MyNetStep::new();
+        for round in 0..2 {
+            let n = 5 + round;
+            let images = Tensor::rand(0f32, 1f32, (n, input.channels(), 96, 96), &dev).unwrap();
+            let s = Tensor::rand(-1f32, 1f32, (n, 7), &dev).unwrap();
+            let labels: Vec<u32> = (0..n as u32).map(|i| (i * 3) % 7).collect();
+            let out = step
+                .run(ours_mynet, &images.flatten_all().unwrap().to_vec1::<f32>().unwrap(), sensors.then(|| s.flatten_all().unwrap().to_vec1::<f32>().unwrap()).as_deref(), &labels)
+                .unwrap();
+            let logits = theirs.forward(&images, sensors.then_some(&s), true).unwrap();
+            let loss = candle_nn::loss::cross_entropy(&logits, &Tensor::new(labels.as_slice(), &dev).unwrap()).unwrap();
+            let grads = loss.backward().unwrap();
+            let context = format!("{input:?} sensors {sensors} step {round}");
+            assert!((out.loss - loss.to_scalar::<f32>().unwrap()).abs() < 1e-5, "{context}: loss {} vs {loss}", out.loss);
+            assert_eq!(out.predicted, logits.argmax(1).unwrap().to_vec1::<u32>().unwrap(), "{context}");
+            let (ours_data, theirs_data) = (ours_vars.data().lock().unwrap(), theirs_vars.data().lock().unwrap());
+            assert_eq!(ours_data.len(), if sensors { 10 } else { 8 });
+            for (name, var) in ours_data.iter() {
+                let ours_grad = out.gradients.gradient(var.as_tensor()).unwrap().unwrap_or_else(|| panic!("{context}: no gradient for {name}"));
+                let theirs_grad = grads.get(&theirs_data[name]).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                let scale = theirs_grad.iter().fold(1e-6f32, |m, g| m.max(g.abs()));
+                let worst = ours_grad.iter().zip(&theirs_grad).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+                assert!(worst <= 1e-4 * scale, "{context}: {name} gradient off by {worst} (largest {scale})");
+            }
+            drop((ours_data, theirs_data));
+            ours_opt.step(&out.gradients).unwrap();
+            theirs_opt.step(&grads).unwrap();
+        }
+        // After two Adam steps on each, the weights agree. Adam divides each gradient by its own
+        // running magnitude, so a gradient within rounding of zero may move its weight by up to
+        // lr a step on one side and not the other: a few such weights in a million are allowed.
+        let theirs_data = theirs_vars.data().lock().unwrap();
+        for (name, var) in ours_vars.data().lock().unwrap().iter() {
+            let a = var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let b = theirs_data[name].as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            let off: Vec<(usize, f32, f32)> = a.iter().zip(&b).enumerate().filter(|(_, (x, y))| (*x - *y).abs() >= 1e-5).map(|(i, (x, y))| (i, *x, *y)).collect();
+            let (few, small) = (off.len() <= 1 + a.len() / 100_000, off.iter().all(|(_, x, y)| (x - y).abs() <= 2.0 * 1e-3));
+            assert!(few && small, "{input:?} {name}: {} of {} off, e.g. {:?}", off.len(), a.len(), &off[..off.len().min(5)]);
+        }
+    }
+}
+
+#[test]
+fn mynets_written_out_step_refuses_a_malformed_batch() {
+    use pitlane::learn::step::MyNetStep;
+    let (net, _) = net(NetSpec { arch: Arch::Mynet, input: InputMode::Gray, sensors: true });
+    let Net::MyNet(n) = &net else { unreachable!() };
+    let image = vec![0.5f32; 96 * 96];
+    let mut step = MyNetStep::new();
+    let err = |r: candle_core::Result<_>| r.err().map(|e: candle_core::Error| e.to_string()).unwrap_or_default();
+    assert!(err(step.run(n, &image, Some(&[0.0; 7]), &[7]).map(drop)).contains("label 7"));
+    assert!(err(step.run(n, &image[1..], Some(&[0.0; 7]), &[0]).map(drop)).contains("image values"));
+    assert!(err(step.run(n, &image, None, &[0]).map(drop)).contains("pass the 7 sensors"));
+    assert!(err(step.run(n, &image, Some(&[0.0; 6]), &[0]).map(drop)).contains("sensor values"));
+    assert!(step.run(n, &image, Some(&[0.0; 7]), &[0]).unwrap().loss.is_finite());
+}

@@ -1,0 +1,342 @@
+//! MyNet's training step written out: forward pass, cross-entropy and backward pass over a batch
+//! in plain slices, with the gradients handed to [`Adam`](super::adam::Adam). It computes what
+//! candle's autograd computes on [`Net::forward`](super::nets::Net::forward) for MyNet (same
+//! weights, same dropout masks; `tests/it/nets.rs` checks the loss and every gradient against it).
+//!
+//! Why: MyNet's layers are small, and candle's bookkeeping around them cost as much as the
+//! arithmetic. Its backward pass zero-fills a gradient for every tensor of the graph before
+//! adding into it, takes each ReLU, dropout, reshape and concatenation as a pass of its own, and
+//! runs elementwise ops on a thread pool of its own beside rayon's. Here each image goes through
+//! both convolutions, their ReLUs and dropouts in one task on the way forward and one on the way
+//! back, the buffers are kept from step to step, and the dense layers are one `gemm` each over
+//! the batch. AlexNet and VGG16, whose time is all in large convolutions, keep candle's autograd.
+
+use super::conv::{Geometry, Mat, matmul, matmul_parallel};
+use super::dropout::Mask;
+use super::nets::{CLASSES, MyNet};
+use super::f32_elements;
+use candle_core::{Result, Storage, Tensor, TensorId, bail};
+use rayon::prelude::*;
+use std::borrow::Cow;
+
+/// The gradient of each weight of the net, by the weight's tensor id.
+#[derive(Default)]
+pub struct Gradients(Vec<(TensorId, Vec<f32>)>);
+
+impl Gradients {
+    pub fn get(&self, id: TensorId) -> Option<&[f32]> {
+        self.0.iter().find(|(i, _)| *i == id).map(|(_, g)| g.as_slice())
+    }
+}
+
+/// What [`Adam`](super::adam::Adam) reads a weight's gradient from.
+pub trait GradientSource {
+    /// The gradient of `weight`, flattened in its element order; `None` if it has none.
+    fn gradient(&self, weight: &Tensor) -> Result<Option<Cow<'_, [f32]>>>;
+}
+
+impl GradientSource for Gradients {
+    fn gradient(&self, weight: &Tensor) -> Result<Option<Cow<'_, [f32]>>> {
+        Ok(self.get(weight.id()).map(Cow::Borrowed))
+    }
+}
+
+impl GradientSource for candle_core::backprop::GradStore {
+    fn gradient(&self, weight: &Tensor) -> Result<Option<Cow<'_, [f32]>>> {
+        self.get(weight).map(|g| Ok(Cow::Owned(g.flatten_all()?.to_vec1::<f32>()?))).transpose()
+    }
+}
+
+/// One step's result.
+pub struct StepOutput {
+    /// Mean cross-entropy over the batch.
+    pub loss: f32,
+    /// The class each sample's logits rank first.
+    pub predicted: Vec<u32>,
+    pub gradients: Gradients,
+}
+
+/// One image's activations, kept from the forward pass for the backward pass.
+#[derive(Default)]
+struct ImageState {
+    /// conv1's patch matrix.
+    cols1: Vec<f32>,
+    /// conv1's output after ReLU and dropout.
+    out1: Vec<f32>,
+    /// conv2's patch matrix.
+    cols2: Vec<f32>,
+}
+
+/// A convolution's weights as slices, and its geometry for one image.
+struct ConvWeights<'a> {
+    geometry: Geometry,
+    kernel: &'a [f32],
+    bias: &'a [f32],
+}
+
+/// A linear layer's weights as slices: `weight` is `(out, in)` row-major, as candle stores it.
+struct LinearWeights<'a> {
+    inputs: usize,
+    outputs: usize,
+    weight: &'a [f32],
+    bias: &'a [f32],
+}
+
+/// The buffers of MyNet's training step, kept between steps so that no step allocates or
+/// page-faults its activations again.
+#[derive(Default)]
+pub struct MyNetStep {
+    images: Vec<ImageState>,
+    /// The dense layer's input, `(N, features [+ sensor features])`.
+    joined: Vec<f32>,
+    /// The sensor branch's output after its ReLU, `(N, SENSOR_FEATURES)`.
+    sensor_features: Vec<f32>,
+    hidden: Vec<f32>,
+    logits: Vec<f32>,
+}
+
+/// A read lock on a weight's storage (the weights cannot change during a step).
+struct Held<'a> {
+    storage: candle_core::StorageRef<'a>,
+    layout: &'a candle_core::Layout,
+}
+
+impl<'a> Held<'a> {
+    fn new(t: &'a Tensor) -> Held<'a> {
+        let (storage, layout) = t.storage_and_layout();
+        Held { storage, layout }
+    }
+
+    fn slice(&self) -> Result<&[f32]> {
+        match &*self.storage {
+            Storage::Cpu(s) => f32_elements(s, self.layout, "weight"),
+            _ => bail!("MyNet's training step runs on the CPU"),
+        }
+    }
+}
+
+impl MyNetStep {
+    pub fn new() -> MyNetStep {
+        MyNetStep::default()
+    }
+
+    /// Forward and backward pass of `net` in training mode (dropout on) on a batch:
+    /// `images` `(N, C, 96, 96)`, `sensors` `(N, 7)` (normalised; `None` for the image-only
+    /// net) and `labels` (class indices).
+    pub fn run(&mut self, net: &MyNet, images: &[f32], sensors: Option<&[f32]>, labels: &[u32]) -> Result<StepOutput> {
+        let n = labels.len();
+        let c = net.channels;
+        if n == 0 || images.len() != n * c * 96 * 96 {
+            bail!("MyNet step: {} image values for {n} samples of {c}x96x96", images.len());
+        }
+        if let Some(&bad) = labels.iter().find(|&&l| l as usize >= CLASSES) {
+            bail!("MyNet step: label {bad} is not one of the {CLASSES} classes");
+        }
+        let weights = net.weights();
+        let held: Vec<Held> = weights.iter().map(Held::new).collect();
+        let w: Vec<&[f32]> = held.iter().map(Held::slice).collect::<Result<_>>()?;
+        let [k1, b1, k2, b2, dw, db, ow, ob] = w[..8] else { bail!("MyNet step: the net has too few weights") };
+        let conv1 = ConvWeights { geometry: Geometry::new(&[1, c, 96, 96], net.conv1.weight().dims(), net.conv1.shape())?, kernel: k1, bias: b1 };
+        let g1 = conv1.geometry;
+        let conv2 = ConvWeights { geometry: Geometry::new(&[1, 16, g1.ho, g1.wo], net.conv2.weight().dims(), net.conv2.shape())?, kernel: k2, bias: b2 };
+        let flat = conv2.geometry.cout * conv2.geometry.positions();
+        let dense = LinearWeights { inputs: dw.len() / db.len(), outputs: db.len(), weight: dw, bias: db };
+        let out = LinearWeights { inputs: ow.len() / ob.len(), outputs: ob.len(), weight: ow, bias: ob };
+        let sensor_layer = match (&net.sensors, sensors) {
+            (Some(_), Some(s)) if s.len() == n * 7 => {
+                let (sw, sb) = (w.get(8).copied(), w.get(9).copied());
+                let (Some(sw), Some(sb)) = (sw, sb) else { bail!("MyNet step: the sensor branch has no weights") };
+                Some((LinearWeights { inputs: 7, outputs: sb.len(), weight: sw, bias: sb }, s))
+            }
+            (Some(_), Some(s)) => bail!("MyNet step: {} sensor values for {n} samples of 7", s.len()),
+            (Some(_), None) => bail!("this net was built with sensors: pass the 7 sensors"),
+            (None, _) => None,
+        };
+        let joined = flat + sensor_layer.as_ref().map_or(0, |(l, _)| l.outputs);
+        if dense.inputs != joined || out.inputs != dense.outputs || out.outputs != CLASSES {
+            bail!("MyNet step: dense layers {}→{} and {}→{} do not fit {joined} features", dense.inputs, dense.outputs, out.inputs, out.outputs);
+        }
+        let masks = (net.dropout1.next_training_mask(), net.dropout2.next_training_mask());
+
+        // Forward: each image through both convolutions, into its row of `joined`.
+        self.images.resize_with(n, ImageState::default);
+        self.joined.resize(n * joined, 0.0);
+        let image_size = g1.image();
+        let (l1, l2) = (g1.cout * g1.positions(), flat);
+        self.images.par_iter_mut().zip(self.joined.par_chunks_mut(joined)).enumerate().for_each(|(i, (state, row))| {
+            let image = &images[i * image_size..(i + 1) * image_size];
+            conv_forward(&conv1, image, &mut state.cols1, &mut state.out1, masks.0.as_ref(), i * l1);
+            conv2.geometry.patches_into(&state.out1, &mut state.cols2);
+            let (features, _) = row.split_at_mut(flat);
+            conv_relu(&conv2, &state.cols2, features);
+            if let Some(m) = &masks.1 {
+                m.apply_in_place(i * l2, features);
+            }
+        });
+        if let Some((layer, s)) = &sensor_layer {
+            self.sensor_features.resize(n * layer.outputs, 0.0);
+            linear_forward(layer, n, Mat::rows(s, 7), &mut self.sensor_features);
+            self.sensor_features.iter_mut().for_each(|v| *v = v.max(0.0));
+            for (row, s) in self.joined.chunks_mut(joined).zip(self.sensor_features.chunks(layer.outputs)) {
+                row[flat..].copy_from_slice(s);
+            }
+        }
+        self.hidden.resize(n * dense.outputs, 0.0);
+        linear_forward(&dense, n, Mat::rows(&self.joined, joined), &mut self.hidden);
+        self.logits.resize(n * CLASSES, 0.0);
+        linear_forward(&out, n, Mat::rows(&self.hidden, dense.outputs), &mut self.logits);
+
+        // The loss, and its gradient with respect to the logits (turned into it in place).
+        let (loss, predicted) = softmax_cross_entropy(&mut self.logits, labels);
+        let d_logits = &self.logits;
+
+        // Backward through the dense layers.
+        let (d_out_w, d_out_b) = linear_weight_grad(&out, n, d_logits, &self.hidden);
+        let mut d_hidden = vec![0f32; n * dense.outputs];
+        matmul(n, dense.outputs, CLASSES, &mut d_hidden, false, Mat::rows(d_logits, CLASSES), Mat::rows(out.weight, dense.outputs));
+        let (d_dense_w, d_dense_b) = linear_weight_grad(&dense, n, &d_hidden, &self.joined);
+        let mut d_joined = vec![0f32; n * joined];
+        matmul_parallel(n, joined, dense.outputs, &mut d_joined, false, Mat::rows(&d_hidden, dense.outputs), Mat::rows(dense.weight, joined));
+        let sensor_grads = sensor_layer.as_ref().map(|(layer, s)| {
+            // Through the branch's ReLU: where its output was positive.
+            let d: Vec<f32> = d_joined.chunks(joined).zip(self.sensor_features.chunks(layer.outputs)).flat_map(|(d, f)| d[flat..].iter().zip(f).map(|(d, f)| if *f > 0.0 { *d } else { 0.0 })).collect();
+            linear_weight_grad(layer, n, &d, s)
+        });
+
+        // Backward through the convolutions, image by image, summing the kernel gradients.
+        let scales = (masks.0.as_ref().map_or(1.0, Mask::scale), masks.1.as_ref().map_or(1.0, Mask::scale));
+        let (kk1, kk2) = (g1.patch(), conv2.geometry.patch());
+        let zero = || ConvGrads::new(g1.cout, kk1, conv2.geometry.cout, kk2);
+        let grads = self
+            .images
+            .par_iter()
+            .zip(self.joined.par_chunks(joined))
+            .zip(d_joined.par_chunks_mut(joined))
+            .fold(zero, |mut acc, ((state, row), d_row)| {
+                let d2 = &mut d_row[..flat];
+                through_relu_and_dropout(d2, &row[..flat], scales.1);
+                kernel_grad(&conv2.geometry, d2, &state.cols2, &mut acc.kernel2, &mut acc.bias2);
+                let mut d_cols = vec![0f32; kk2 * conv2.geometry.positions()];
+                matmul(kk2, conv2.geometry.positions(), conv2.geometry.cout, &mut d_cols, false, Mat::transposed(conv2.kernel, kk2), Mat::rows(d2, conv2.geometry.positions()));
+                let mut d1 = vec![0f32; l1];
+                conv2.geometry.col2im(&d_cols, &mut d1);
+                through_relu_and_dropout(&mut d1, &state.out1, scales.0);
+                kernel_grad(&g1, &d1, &state.cols1, &mut acc.kernel1, &mut acc.bias1);
+                acc
+            })
+            .reduce(zero, ConvGrads::sum);
+
+        let mut gradients = vec![(net.conv1.weight().id(), grads.kernel1), (net.conv1.bias().id(), grads.bias1), (net.conv2.weight().id(), grads.kernel2), (net.conv2.bias().id(), grads.bias2)];
+        let (dense_layer, out_layer) = (net.dense.weight().id(), net.out.weight().id());
+        gradients.extend([(dense_layer, d_dense_w), (bias_id(&net.dense)?, d_dense_b), (out_layer, d_out_w), (bias_id(&net.out)?, d_out_b)]);
+        if let (Some(branch), Some((w, b))) = (&net.sensors, sensor_grads) {
+            gradients.extend([(branch.0.weight().id(), w), (bias_id(&branch.0)?, b)]);
+        }
+        drop(held);
+        Ok(StepOutput { loss, predicted, gradients: Gradients(gradients) })
+    }
+}
+
+fn bias_id(layer: &candle_nn::Linear) -> Result<TensorId> {
+    match layer.bias() {
+        Some(b) => Ok(b.id()),
+        None => bail!("MyNet step: a dense layer without a bias"),
+    }
+}
+
+/// The kernel and bias gradients of both convolutions, summed over images.
+struct ConvGrads {
+    kernel1: Vec<f32>,
+    bias1: Vec<f32>,
+    kernel2: Vec<f32>,
+    bias2: Vec<f32>,
+}
+
+impl ConvGrads {
+    fn new(o1: usize, kk1: usize, o2: usize, kk2: usize) -> ConvGrads {
+        ConvGrads { kernel1: vec![0.0; o1 * kk1], bias1: vec![0.0; o1], kernel2: vec![0.0; o2 * kk2], bias2: vec![0.0; o2] }
+    }
+
+    fn sum(mut self, other: ConvGrads) -> ConvGrads {
+        for (a, b) in [(&mut self.kernel1, &other.kernel1), (&mut self.bias1, &other.bias1), (&mut self.kernel2, &other.kernel2), (&mut self.bias2, &other.bias2)] {
+            a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+        }
+        self
+    }
+}
+
+/// `out (O×L) = relu(kernel (O×CKK) · colsᵀ (CKK×L) + bias)` for one image.
+fn conv_relu(conv: &ConvWeights<'_>, cols: &[f32], out: &mut [f32]) {
+    let (kk, l) = (conv.geometry.patch(), conv.geometry.positions());
+    for (row, b) in out.chunks_mut(l).zip(conv.bias) {
+        row.fill(*b);
+    }
+    matmul(conv.geometry.cout, l, kk, out, true, Mat::rows(conv.kernel, kk), Mat::transposed(cols, kk));
+    out.iter_mut().for_each(|v| *v = v.max(0.0));
+}
+
+/// One image through a convolution, its ReLU and its dropout (whose elements start at `offset`
+/// of the batch's tensor), keeping the patch matrix.
+fn conv_forward(conv: &ConvWeights<'_>, image: &[f32], cols: &mut Vec<f32>, out: &mut Vec<f32>, mask: Option<&Mask>, offset: usize) {
+    conv.geometry.patches_into(image, cols);
+    out.resize(conv.geometry.cout * conv.geometry.positions(), 0.0);
+    conv_relu(conv, cols, out);
+    if let Some(m) = mask {
+        m.apply_in_place(offset, out);
+    }
+}
+
+/// The gradient through a ReLU followed by dropout, from the layer's output: the output is
+/// positive exactly where the ReLU passed and dropout kept, and was scaled there by `scale`.
+fn through_relu_and_dropout(grad: &mut [f32], out: &[f32], scale: f32) {
+    for (g, o) in grad.iter_mut().zip(out) {
+        *g = if *o > 0.0 { *g * scale } else { 0.0 };
+    }
+}
+
+/// `kernel += grad (O×L) · cols (L×CKK)`, `bias += Σ_L grad`.
+fn kernel_grad(g: &Geometry, grad: &[f32], cols: &[f32], kernel: &mut [f32], bias: &mut [f32]) {
+    let (kk, l) = (g.patch(), g.positions());
+    matmul(g.cout, kk, l, kernel, true, Mat::rows(grad, l), Mat::rows(cols, kk));
+    for (b, row) in bias.iter_mut().zip(grad.chunks(l)) {
+        *b += row.iter().sum::<f32>();
+    }
+}
+
+/// `out (N×O) = input (N×I) · weightᵀ + bias`.
+fn linear_forward(layer: &LinearWeights<'_>, n: usize, input: Mat<'_>, out: &mut [f32]) {
+    for row in out.chunks_mut(layer.outputs) {
+        row.copy_from_slice(layer.bias);
+    }
+    matmul_parallel(n, layer.outputs, layer.inputs, out, true, input, Mat::transposed(layer.weight, layer.inputs));
+}
+
+/// A linear layer's weight gradient `gradᵀ (O×N) · input (N×I)` and bias gradient `Σ_N grad`.
+fn linear_weight_grad(layer: &LinearWeights<'_>, n: usize, grad: &[f32], input: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    let mut weight = vec![0f32; layer.outputs * layer.inputs];
+    matmul_parallel(layer.outputs, layer.inputs, n, &mut weight, false, Mat::transposed(grad, layer.outputs), Mat::rows(input, layer.inputs));
+    let mut bias = vec![0f32; layer.outputs];
+    for row in grad.chunks(layer.outputs) {
+        bias.iter_mut().zip(row).for_each(|(b, g)| *b += g);
+    }
+    (weight, bias)
+}
+
+/// The mean cross-entropy of `logits` `(N, 7)` against `labels` and each row's first-ranked
+/// class; `logits` becomes the loss's gradient with respect to them, `(softmax − one-hot) / N`.
+fn softmax_cross_entropy(logits: &mut [f32], labels: &[u32]) -> (f32, Vec<u32>) {
+    let n = labels.len() as f32;
+    let mut loss = 0.0f64;
+    let mut predicted = Vec::with_capacity(labels.len());
+    for (row, &label) in logits.chunks_mut(CLASSES).zip(labels) {
+        let (best, max) = row.iter().enumerate().fold((0, f32::NEG_INFINITY), |(bi, bm), (i, &v)| if v > bm { (i, v) } else { (bi, bm) });
+        predicted.push(best as u32);
+        let sum: f32 = row.iter().map(|v| (v - max).exp()).sum();
+        let log_sum = max + sum.ln();
+        loss += f64::from(log_sum - row[label as usize]);
+        for (i, v) in row.iter_mut().enumerate() {
+            *v = ((*v - log_sum).exp() - if i == label as usize { 1.0 } else { 0.0 }) / n;
+        }
+    }
+    ((loss / f64::from(n)) as f32, predicted)
+}
