@@ -82,43 +82,83 @@ impl Geometry {
         (lo, hi.max(lo), (lo * self.stride + kx).saturating_sub(self.pad))
     }
 
-    /// The patch matrix of one image, `(Ho·Wo) × (C·k·k)` row-major: row `(oy, ox)` is the
-    /// receptive field of that output, `patches[(oy, ox), (c, ky, kx)] =
-    /// image[c, oy*s + ky - p, ox*s + kx - p]` (0 in the padding). Built by appending whole
-    /// kernel rows, so no pass is spent zeroing it first and the copies are contiguous.
-    fn patches(&self, image: &[f32]) -> Vec<f32> {
-        let mut out = Vec::with_capacity(self.patch() * self.positions());
-        self.patches_into(image, &mut out);
-        out
+    /// Output positions per image rounded up to a multiple of 8 (gemm's SIMD width): the row
+    /// length of [`Geometry::columns_into`]'s matrix. With rows of that length gemm reads the
+    /// matrix in place; with 529 or 121 it copies ("packs") it first.
+    pub(crate) fn padded_positions(&self) -> usize {
+        self.positions().next_multiple_of(8)
     }
 
-    /// [`Geometry::patches`] into `out` (cleared first), reusing its allocation.
-    pub(crate) fn patches_into(&self, image: &[f32], out: &mut Vec<f32>) {
-        out.clear();
-        out.reserve(self.patch() * self.positions());
-        for oy in 0..self.ho {
-            for ox in 0..self.wo {
-                let x0 = (ox * self.stride).checked_sub(self.pad).filter(|x| x + self.k <= self.w);
-                for c in 0..self.cin {
-                    let plane = &image[c * self.h * self.w..(c + 1) * self.h * self.w];
-                    for ky in 0..self.k {
-                        let Some(y) = self.source(oy, ky, self.h) else {
-                            out.extend(std::iter::repeat_n(0.0, self.k));
-                            continue;
-                        };
-                        let line = &plane[y * self.w..(y + 1) * self.w];
-                        match x0 {
-                            Some(x0) => extend_row(out, &line[x0..x0 + self.k]),
-                            None => out.extend((0..self.k).map(|kx| self.source(ox, kx, self.w).map_or(0.0, |x| line[x]))),
-                        }
+    /// The column matrix of one image, `(C·k·k) × Lp` row-major (Lp the padded positions): row
+    /// `(c, ky, kx)`, column `(oy, ox)` holds `image[c, oy*s + ky - p, ox*s + kx - p]`, 0 in the
+    /// padding and in the columns past the last position. Every element is written, so `out`
+    /// is reused from call to call without being cleared.
+    ///
+    /// A strided convolution reads every `s`-th pixel of a row. So that each piece of the
+    /// matrix is one contiguous copy rather than a gather, the image's rows are first split into
+    /// their `s` phases (`phases`: pixels `r, r+s, r+2s, …` of each row together, for each `r`).
+    pub(crate) fn columns_into(&self, image: &[f32], phases: &mut Vec<f32>, out: &mut Vec<f32>) {
+        let (l, lp, s) = (self.positions(), self.padded_positions(), self.stride);
+        // Where phase r starts within a row: after the (w - q) / s pixels (rounded up) of each phase q < r.
+        let starts: Vec<usize> = (0..s).scan(0, |at, r| Some(std::mem::replace(at, *at + self.w.saturating_sub(r).div_ceil(s)))).collect();
+        let rows: &[f32] = if s == 1 {
+            image
+        } else {
+            phases.resize(image.len(), 0.0);
+            for (line, phased) in image.chunks(self.w).zip(phases.chunks_mut(self.w)) {
+                for (j, pixels) in line.chunks(s).enumerate() {
+                    for (r, v) in pixels.iter().enumerate() {
+                        phased[starts[r] + j] = *v;
                     }
                 }
             }
+            phases
+        };
+        out.resize(self.patch() * lp, 0.0);
+        for (tap, row) in out.chunks_mut(lp).enumerate() {
+            let (c, ky, kx) = (tap / (self.k * self.k), tap / self.k % self.k, tap % self.k);
+            let (lo, hi, x0) = self.inside(kx);
+            let from = starts[x0 % s] + x0 / s;
+            for (oy, dst) in row[..l].chunks_mut(self.wo).enumerate() {
+                let Some(y) = self.source(oy, ky, self.h) else {
+                    dst.fill(0.0);
+                    continue;
+                };
+                let line = &rows[(c * self.h + y) * self.w..][..self.w];
+                dst[..lo].fill(0.0);
+                dst[hi..].fill(0.0);
+                dst[lo..hi].copy_from_slice(&line[from..from + hi - lo]);
+            }
+            row[l..].fill(0.0);
         }
     }
 
-    /// Adds each entry of a column matrix — the transpose of [`Geometry::patches`], `(C·k·k) ×
-    /// (Ho·Wo)` — back onto its pixel.
+    /// `out (O×L) = relu(kernel (O×CKK) · columns (CKK×Lp) + bias)` for one image, through
+    /// `scratch` (the `O×Lp` product).
+    pub(crate) fn conv_relu(&self, kernel: &[f32], bias: &[f32], columns: &[f32], scratch: &mut Vec<f32>, out: &mut [f32]) {
+        let (kk, l, lp) = (self.patch(), self.positions(), self.padded_positions());
+        scratch.resize(self.cout * lp, 0.0);
+        for (row, b) in scratch.chunks_mut(lp).zip(bias) {
+            row.fill(*b);
+        }
+        matmul(self.cout, lp, kk, scratch, true, Mat::rows(kernel, kk), Mat::rows(columns, lp));
+        for (out, row) in out.chunks_mut(l).zip(scratch.chunks(lp)) {
+            out.iter_mut().zip(row).for_each(|(o, v)| *o = v.max(0.0));
+        }
+    }
+
+    /// `kernelᵀ (CKK×O) += columns (CKK×L) · gradᵀ (L×O)`, `bias += Σ_L grad`, from one image's
+    /// `grad (O×L)` with respect to the pre-activation. The kernel gradient is summed transposed
+    /// because in that orientation gemm reads the columns in place.
+    pub(crate) fn kernel_grad(&self, grad: &[f32], columns: &[f32], kernel_t: &mut [f32], bias: &mut [f32]) {
+        let (kk, l, lp) = (self.patch(), self.positions(), self.padded_positions());
+        matmul(kk, self.cout, l, kernel_t, true, Mat { data: columns, rs: lp, cs: 1 }, Mat::transposed(grad, l));
+        for (b, row) in bias.iter_mut().zip(grad.chunks(l)) {
+            *b += row.iter().sum::<f32>();
+        }
+    }
+
+    /// Adds each entry of a column matrix `(C·k·k) × (Ho·Wo)` (unpadded) back onto its pixel.
     pub(crate) fn col2im(&self, cols: &[f32], image: &mut [f32]) {
         let l = self.positions();
         image.fill(0.0);
@@ -142,22 +182,15 @@ impl Geometry {
     }
 }
 
-/// Appends one kernel row of pixels. The nets' kernels are 3, 5 or 11 wide: copies of a size
-/// known at compile time are inlined moves, where a slice copy of a few floats is a `memcpy`
-/// call (a tenth of MyNet's step went to those calls).
-fn extend_row(out: &mut Vec<f32>, row: &[f32]) {
-    fn fixed<const K: usize>(out: &mut Vec<f32>, row: &[f32]) {
-        match <&[f32; K]>::try_from(row) {
-            Ok(row) => out.extend_from_slice(row),
-            Err(_) => out.extend_from_slice(row),
-        }
-    }
-    match row.len() {
-        3 => fixed::<3>(out, row),
-        5 => fixed::<5>(out, row),
-        11 => fixed::<11>(out, row),
-        _ => out.extend_from_slice(row),
-    }
+/// A thread's buffers for convolving one image after another.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    /// The image's rows split into phases ([`Geometry::columns_into`]).
+    pub phases: Vec<f32>,
+    /// The padded product of [`Geometry::conv_relu`] (or any other product).
+    pub product: Vec<f32>,
+    /// A column matrix.
+    pub columns: Vec<f32>,
 }
 
 /// A row-major or transposed view of a matrix in a slice: element (i, j) at `i*rs + j*cs`.
@@ -246,23 +279,19 @@ impl CustomOp3 for ConvReluOp {
         if bias.len() != g.cout {
             bail!("conv: {} biases for {} output channels", bias.len(), g.cout);
         }
-        let (kk, l) = (g.patch(), g.positions());
+        let l = g.positions();
         let mut out = vec![0f32; g.batch * g.cout * l];
-        let each = |(image, out): (&[f32], &mut [f32])| {
-            let cols = g.patches(image);
-            for (row, b) in out.chunks_mut(l).zip(bias) {
-                row.fill(*b);
-            }
-            // out (O×L) = kernel (O×CKK) · patchesᵀ (CKK×L)
-            matmul(g.cout, l, kk, out, true, Mat { data: weight, rs: kk, cs: 1 }, Mat { data: &cols, rs: 1, cs: kk });
-            out.iter_mut().for_each(|v| *v = v.max(0.0));
-            cols
+        let each = |scratch: &mut Scratch, (image, out): (&[f32], &mut [f32])| {
+            let mut columns = Vec::new();
+            g.columns_into(image, &mut scratch.phases, &mut columns);
+            g.conv_relu(weight, bias, &columns, &mut scratch.product, out);
+            columns
         };
         let cols: Vec<Vec<f32>> = if g.batch == 1 {
             // A single image (the autopilot's step): no thread hand-off.
-            vec![each((input, &mut out))]
+            vec![each(&mut Scratch::default(), (input, &mut out))]
         } else {
-            input.par_chunks(g.image()).zip(out.par_chunks_mut(g.cout * l)).map(each).collect()
+            input.par_chunks(g.image()).zip(out.par_chunks_mut(g.cout * l)).map_init(Scratch::default, each).collect()
         };
         *self.cols.lock().map_err(poisoned)? = Some(Arc::new(cols));
         Ok((CpuStorage::F32(out), Shape::from((g.batch, g.cout, g.ho, g.wo))))
@@ -322,23 +351,21 @@ impl CustomOp1 for KernelGrad {
         if grad.len() != g.batch * g.cout * l || self.cols.len() != g.batch {
             bail!("conv: gradient {:?} does not match the forward pass", layout.dims());
         }
-        let zero = || (vec![0f32; g.cout * kk], vec![0f32; g.cout]);
-        let (kernel, bias) = grad
+        let zero = || (vec![0f32; kk * g.cout], vec![0f32; g.cout]);
+        let (kernel_t, bias) = grad
             .par_chunks(g.cout * l)
             .zip(self.cols.par_iter())
-            .fold(zero, |(mut kernel, mut bias), (grad, cols)| {
-                matmul(g.cout, kk, l, &mut kernel, true, Mat { data: grad, rs: l, cs: 1 }, Mat { data: cols, rs: kk, cs: 1 });
-                for (b, row) in bias.iter_mut().zip(grad.chunks(l)) {
-                    *b += row.iter().sum::<f32>();
-                }
-                (kernel, bias)
+            .fold(zero, |(mut kernel_t, mut bias), (grad, cols)| {
+                g.kernel_grad(grad, cols, &mut kernel_t, &mut bias);
+                (kernel_t, bias)
             })
             .reduce(zero, |(mut k1, mut b1), (k2, b2)| {
                 k1.iter_mut().zip(k2).for_each(|(x, y)| *x += y);
                 b1.iter_mut().zip(b2).for_each(|(x, y)| *x += y);
                 (k1, b1)
             });
-        let both: Vec<f32> = kernel.chunks(kk).zip(bias).flat_map(|(row, b)| row.iter().copied().chain([b])).collect();
+        let kernel_t = &kernel_t;
+        let both: Vec<f32> = (0..g.cout).flat_map(|o| (0..kk).map(move |t| kernel_t[t * g.cout + o]).chain([bias[o]])).collect();
         Ok((CpuStorage::F32(both), Shape::from((g.cout, kk + 1))))
     }
 }

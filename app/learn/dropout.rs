@@ -50,7 +50,7 @@ pub(crate) struct Mask {
     key: u64,
 }
 
-/// SplitMix64's output function: a well-mixed 64-bit hash of the element index and call key.
+/// SplitMix64's output function: a well-mixed 64-bit hash of the call key.
 fn mix(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -72,15 +72,46 @@ impl Mask {
 
     /// Masks `data`, elements `offset..offset + data.len()` of the (flattened) tensor, in place.
     pub(crate) fn apply_in_place(&self, offset: usize, data: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.apply_avx2(offset, data) };
+        }
+        self.apply_any(offset, data)
+    }
+
+    /// [`Mask::apply_in_place`] compiled for AVX2: eight hashes per instruction.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn apply_avx2(&self, offset: usize, data: &mut [f32]) {
+        self.apply_any(offset, data)
+    }
+
+    #[inline(always)]
+    fn apply_any(&self, offset: usize, data: &mut [f32]) {
         // Keep when the top 24 bits of the hash, as a fraction, are at least p.
-        let threshold = (f64::from(self.p) * f64::from(1u32 << 24)) as u64;
-        let (scale, base) = (self.scale(), mix(self.key));
+        let threshold = (f64::from(self.p) * f64::from(1u32 << 24)) as u32;
+        let key = mix(self.key);
+        let (scale, key) = (self.scale(), (key ^ (key >> 32)) as u32);
         for (i, x) in data.iter_mut().enumerate() {
-            let index = (offset + i) as u64;
-            let keep = mix(base ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15)) >> 40 >= threshold;
+            // Indices wrap at 2³² elements: masks of larger tensors repeat, harmlessly.
+            let keep = hash32(key ^ (offset + i) as u32) >> 8 >= threshold;
             *x = if keep { *x * scale } else { 0.0 };
         }
     }
+}
+
+/// The keep decision's hash of (call key, element index): the golden-ratio multiply spreads
+/// consecutive indices, MurmurHash3's finaliser mixes them. 32-bit arithmetic, so the loop
+/// over a tensor vectorises.
+#[inline(always)]
+fn hash32(x: u32) -> u32 {
+    let mut h = x.wrapping_mul(0x9E37_79B9);
+    h ^= h >> 16;
+    h = h.wrapping_mul(0x85EB_CA6B);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0xC2B2_AE35);
+    h ^ (h >> 16)
 }
 
 impl CustomOp1 for Mask {

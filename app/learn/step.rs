@@ -11,7 +11,7 @@
 //! back, the buffers are kept from step to step, and the dense layers are one `gemm` each over
 //! the batch. AlexNet and VGG16, whose time is all in large convolutions, keep candle's autograd.
 
-use super::conv::{Geometry, Mat, matmul, matmul_parallel};
+use super::conv::{Geometry, Mat, Scratch, matmul, matmul_parallel};
 use super::dropout::Mask;
 use super::nets::{CLASSES, MyNet};
 use super::f32_elements;
@@ -56,15 +56,13 @@ pub struct StepOutput {
     pub gradients: Gradients,
 }
 
-/// One image's activations, kept from the forward pass for the backward pass.
+/// One image's activations, kept from the forward pass for the backward pass. The column
+/// matrices are not kept: the backward pass builds them again. Kept, a batch's would not fit
+/// in the cache and cost more to write out and read back than to rebuild.
 #[derive(Default)]
 struct ImageState {
-    /// conv1's patch matrix.
-    cols1: Vec<f32>,
     /// conv1's output after ReLU and dropout.
     out1: Vec<f32>,
-    /// conv2's patch matrix.
-    cols2: Vec<f32>,
 }
 
 /// A convolution's weights as slices, and its geometry for one image.
@@ -163,12 +161,17 @@ impl MyNetStep {
         self.joined.resize(n * joined, 0.0);
         let image_size = g1.image();
         let (l1, l2) = (g1.cout * g1.positions(), flat);
-        self.images.par_iter_mut().zip(self.joined.par_chunks_mut(joined)).enumerate().for_each(|(i, (state, row))| {
+        self.images.par_iter_mut().zip(self.joined.par_chunks_mut(joined)).enumerate().for_each_init(Scratch::default, |scratch, (i, (state, row))| {
             let image = &images[i * image_size..(i + 1) * image_size];
-            conv_forward(&conv1, image, &mut state.cols1, &mut state.out1, masks.0.as_ref(), i * l1);
-            conv2.geometry.patches_into(&state.out1, &mut state.cols2);
-            let (features, _) = row.split_at_mut(flat);
-            conv_relu(&conv2, &state.cols2, features);
+            g1.columns_into(image, &mut scratch.phases, &mut scratch.columns);
+            state.out1.resize(l1, 0.0);
+            g1.conv_relu(conv1.kernel, conv1.bias, &scratch.columns, &mut scratch.product, &mut state.out1);
+            if let Some(m) = &masks.0 {
+                m.apply_in_place(i * l1, &mut state.out1);
+            }
+            conv2.geometry.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
+            let features = &mut row[..flat];
+            conv2.geometry.conv_relu(conv2.kernel, conv2.bias, &scratch.columns, &mut scratch.product, features);
             if let Some(m) = &masks.1 {
                 m.apply_in_place(i * l2, features);
             }
@@ -206,27 +209,37 @@ impl MyNetStep {
         // Backward through the convolutions, image by image, summing the kernel gradients.
         let scales = (masks.0.as_ref().map_or(1.0, Mask::scale), masks.1.as_ref().map_or(1.0, Mask::scale));
         let (kk1, kk2) = (g1.patch(), conv2.geometry.patch());
-        let zero = || ConvGrads::new(g1.cout, kk1, conv2.geometry.cout, kk2);
-        let grads = self
+        let (l2, o2) = (conv2.geometry.positions(), conv2.geometry.cout);
+        let zero = || (ConvGrads::new(g1.cout, kk1, o2, kk2), Scratch::default());
+        let (grads, _) = self
             .images
             .par_iter()
             .zip(self.joined.par_chunks(joined))
             .zip(d_joined.par_chunks_mut(joined))
-            .fold(zero, |mut acc, ((state, row), d_row)| {
+            .enumerate()
+            .fold(zero, |(mut acc, mut scratch), (i, ((state, row), d_row))| {
                 let d2 = &mut d_row[..flat];
                 through_relu_and_dropout(d2, &row[..flat], scales.1);
-                kernel_grad(&conv2.geometry, d2, &state.cols2, &mut acc.kernel2, &mut acc.bias2);
-                let mut d_cols = vec![0f32; kk2 * conv2.geometry.positions()];
-                matmul(kk2, conv2.geometry.positions(), conv2.geometry.cout, &mut d_cols, false, Mat::transposed(conv2.kernel, kk2), Mat::rows(d2, conv2.geometry.positions()));
-                let mut d1 = vec![0f32; l1];
-                conv2.geometry.col2im(&d_cols, &mut d1);
-                through_relu_and_dropout(&mut d1, &state.out1, scales.0);
-                kernel_grad(&g1, &d1, &state.cols1, &mut acc.kernel1, &mut acc.bias1);
-                acc
+                conv2.geometry.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
+                conv2.geometry.kernel_grad(d2, &scratch.columns, &mut acc.kernel2, &mut acc.bias2);
+                // conv2's input gradient: col2im of kernelᵀ (CKK×O) · grad (O×L).
+                scratch.product.resize(kk2 * l2, 0.0);
+                matmul(kk2, l2, o2, &mut scratch.product, false, Mat::transposed(conv2.kernel, kk2), Mat::rows(d2, l2));
+                acc.d1.resize(l1, 0.0);
+                conv2.geometry.col2im(&scratch.product, &mut acc.d1);
+                through_relu_and_dropout(&mut acc.d1, &state.out1, scales.0);
+                g1.columns_into(&images[i * image_size..(i + 1) * image_size], &mut scratch.phases, &mut scratch.columns);
+                g1.kernel_grad(&acc.d1, &scratch.columns, &mut acc.kernel1, &mut acc.bias1);
+                (acc, scratch)
             })
-            .reduce(zero, ConvGrads::sum);
+            .reduce(zero, |(a, s), (b, _)| (a.sum(b), s));
 
-        let mut gradients = vec![(net.conv1.weight().id(), grads.kernel1), (net.conv1.bias().id(), grads.bias1), (net.conv2.weight().id(), grads.kernel2), (net.conv2.bias().id(), grads.bias2)];
+        let mut gradients = vec![
+            (net.conv1.weight().id(), transpose(&grads.kernel1, kk1, g1.cout)),
+            (net.conv1.bias().id(), grads.bias1),
+            (net.conv2.weight().id(), transpose(&grads.kernel2, kk2, conv2.geometry.cout)),
+            (net.conv2.bias().id(), grads.bias2),
+        ];
         let (dense_layer, out_layer) = (net.dense.weight().id(), net.out.weight().id());
         gradients.extend([(dense_layer, d_dense_w), (bias_id(&net.dense)?, d_dense_b), (out_layer, d_out_w), (bias_id(&net.out)?, d_out_b)]);
         if let (Some(branch), Some((w, b))) = (&net.sensors, sensor_grads) {
@@ -244,17 +257,19 @@ fn bias_id(layer: &candle_nn::Linear) -> Result<TensorId> {
     }
 }
 
-/// The kernel and bias gradients of both convolutions, summed over images.
+/// The kernel (transposed, `CKK×O`) and bias gradients of both convolutions, summed over images.
 struct ConvGrads {
     kernel1: Vec<f32>,
     bias1: Vec<f32>,
     kernel2: Vec<f32>,
     bias2: Vec<f32>,
+    /// The gradient with respect to conv1's output, one image at a time.
+    d1: Vec<f32>,
 }
 
 impl ConvGrads {
     fn new(o1: usize, kk1: usize, o2: usize, kk2: usize) -> ConvGrads {
-        ConvGrads { kernel1: vec![0.0; o1 * kk1], bias1: vec![0.0; o1], kernel2: vec![0.0; o2 * kk2], bias2: vec![0.0; o2] }
+        ConvGrads { kernel1: vec![0.0; o1 * kk1], bias1: vec![0.0; o1], kernel2: vec![0.0; o2 * kk2], bias2: vec![0.0; o2], d1: Vec::new() }
     }
 
     fn sum(mut self, other: ConvGrads) -> ConvGrads {
@@ -262,27 +277,6 @@ impl ConvGrads {
             a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
         }
         self
-    }
-}
-
-/// `out (O×L) = relu(kernel (O×CKK) · colsᵀ (CKK×L) + bias)` for one image.
-fn conv_relu(conv: &ConvWeights<'_>, cols: &[f32], out: &mut [f32]) {
-    let (kk, l) = (conv.geometry.patch(), conv.geometry.positions());
-    for (row, b) in out.chunks_mut(l).zip(conv.bias) {
-        row.fill(*b);
-    }
-    matmul(conv.geometry.cout, l, kk, out, true, Mat::rows(conv.kernel, kk), Mat::transposed(cols, kk));
-    out.iter_mut().for_each(|v| *v = v.max(0.0));
-}
-
-/// One image through a convolution, its ReLU and its dropout (whose elements start at `offset`
-/// of the batch's tensor), keeping the patch matrix.
-fn conv_forward(conv: &ConvWeights<'_>, image: &[f32], cols: &mut Vec<f32>, out: &mut Vec<f32>, mask: Option<&Mask>, offset: usize) {
-    conv.geometry.patches_into(image, cols);
-    out.resize(conv.geometry.cout * conv.geometry.positions(), 0.0);
-    conv_relu(conv, cols, out);
-    if let Some(m) = mask {
-        m.apply_in_place(offset, out);
     }
 }
 
@@ -294,13 +288,9 @@ fn through_relu_and_dropout(grad: &mut [f32], out: &[f32], scale: f32) {
     }
 }
 
-/// `kernel += grad (O×L) · cols (L×CKK)`, `bias += Σ_L grad`.
-fn kernel_grad(g: &Geometry, grad: &[f32], cols: &[f32], kernel: &mut [f32], bias: &mut [f32]) {
-    let (kk, l) = (g.patch(), g.positions());
-    matmul(g.cout, kk, l, kernel, true, Mat::rows(grad, l), Mat::rows(cols, kk));
-    for (b, row) in bias.iter_mut().zip(grad.chunks(l)) {
-        *b += row.iter().sum::<f32>();
-    }
+/// The `cols × rows` transpose of a row-major `rows × cols` matrix.
+fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    (0..cols).flat_map(|c| (0..rows).map(move |r| m[r * cols + c])).collect()
 }
 
 /// `out (N×O) = input (N×I) · weightᵀ + bias`.
