@@ -91,45 +91,54 @@ impl Geometry {
 
     /// The column matrix of one image, `(C·k·k) × Lp` row-major (Lp the padded positions): row
     /// `(c, ky, kx)`, column `(oy, ox)` holds `image[c, oy*s + ky - p, ox*s + kx - p]`, 0 in the
-    /// padding and in the columns past the last position. Every element is written, so `out`
-    /// is reused from call to call without being cleared.
+    /// padding and in the columns past the last position: the first `C·k·k·Lp` elements of
+    /// `out`. Every one is written, so `out` is reused from call to call without being cleared.
     ///
     /// A strided convolution reads every `s`-th pixel of a row. So that each piece of the
     /// matrix is one contiguous copy rather than a gather, the image's rows are first split into
     /// their `s` phases (`phases`: pixels `r, r+s, r+2s, …` of each row together, for each `r`).
     pub(crate) fn columns_into(&self, image: &[f32], phases: &mut Vec<f32>, out: &mut Vec<f32>) {
-        let (l, lp, s) = (self.positions(), self.padded_positions(), self.stride);
+        let (l, lp, s, w) = (self.positions(), self.padded_positions(), self.stride, self.w);
         // Where phase r starts within a row: after the (w - q) / s pixels (rounded up) of each phase q < r.
-        let starts: Vec<usize> = (0..s).scan(0, |at, r| Some(std::mem::replace(at, *at + self.w.saturating_sub(r).div_ceil(s)))).collect();
+        let starts: Vec<usize> = (0..s).scan(0, |at, r| Some(std::mem::replace(at, *at + w.saturating_sub(r).div_ceil(s)))).collect();
         let rows: &[f32] = if s == 1 {
             image
         } else {
-            phases.resize(image.len(), 0.0);
-            for (line, phased) in image.chunks(self.w).zip(phases.chunks_mut(self.w)) {
-                for (j, pixels) in line.chunks(s).enumerate() {
-                    for (r, v) in pixels.iter().enumerate() {
-                        phased[starts[r] + j] = *v;
+            let phases = at_least(phases, image.len());
+            match s {
+                2 => split_phases::<2>(image, w, &starts, phases),
+                4 => split_phases::<4>(image, w, &starts, phases),
+                _ => {
+                    for (line, phased) in image.chunks_exact(w).zip(phases.chunks_exact_mut(w)) {
+                        for (x, v) in line.iter().enumerate() {
+                            phased[starts[x % s] + x / s] = *v;
+                        }
                     }
                 }
             }
             phases
         };
-        out.resize(self.patch() * lp, 0.0);
-        for (tap, row) in out.chunks_mut(lp).enumerate() {
+        for (tap, row) in at_least(out, self.patch() * lp).chunks_exact_mut(lp).enumerate() {
             let (c, ky, kx) = (tap / (self.k * self.k), tap / self.k % self.k, tap % self.k);
+            let plane = &rows[c * self.h * w..(c + 1) * self.h * w];
             let (lo, hi, x0) = self.inside(kx);
             let from = starts[x0 % s] + x0 / s;
-            for (oy, dst) in row[..l].chunks_mut(self.wo).enumerate() {
+            let (row, past) = row.split_at_mut(l);
+            for (oy, dst) in row.chunks_exact_mut(self.wo).enumerate() {
                 let Some(y) = self.source(oy, ky, self.h) else {
                     dst.fill(0.0);
                     continue;
                 };
-                let line = &rows[(c * self.h + y) * self.w..][..self.w];
-                dst[..lo].fill(0.0);
-                dst[hi..].fill(0.0);
-                dst[lo..hi].copy_from_slice(&line[from..from + hi - lo]);
+                // (`fill` on an empty slice is still a call to memset: only where there is padding.)
+                if lo > 0 {
+                    dst[..lo].fill(0.0);
+                }
+                if hi < dst.len() {
+                    dst[hi..].fill(0.0);
+                }
+                copy_short(&mut dst[lo..hi], &plane[y * w + from..][..hi - lo]);
             }
-            row[l..].fill(0.0);
+            past.fill(0.0);
         }
     }
 
@@ -137,7 +146,7 @@ impl Geometry {
     /// `scratch` (the `O×Lp` product).
     pub(crate) fn conv_relu(&self, kernel: &[f32], bias: &[f32], columns: &[f32], scratch: &mut Vec<f32>, out: &mut [f32]) {
         let (kk, l, lp) = (self.patch(), self.positions(), self.padded_positions());
-        scratch.resize(self.cout * lp, 0.0);
+        let scratch = at_least(scratch, self.cout * lp);
         for (row, b) in scratch.chunks_mut(lp).zip(bias) {
             row.fill(*b);
         }
@@ -182,6 +191,49 @@ impl Geometry {
     }
 }
 
+/// The first `n` elements of `v`, grown to that length if shorter. Buffers that several layers
+/// share are only ever grown, so they are not zero-filled again each time a larger layer
+/// follows a smaller one; their users overwrite what they read.
+pub(crate) fn at_least(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
+    &mut v[..n]
+}
+
+/// Splits each `w`-pixel row of `image` into its `S` phases (pixels `r, r+S, …` from
+/// `starts[r]` on), for [`Geometry::columns_into`].
+fn split_phases<const S: usize>(image: &[f32], w: usize, starts: &[usize], phases: &mut [f32]) {
+    let full = w / S;
+    for (line, phased) in image.chunks_exact(w).zip(phases.chunks_exact_mut(w)) {
+        let (body, tail) = line.split_at(full * S);
+        for (r, &start) in starts.iter().enumerate().take(S) {
+            for (d, pixels) in phased[start..start + full].iter_mut().zip(body.chunks_exact(S)) {
+                *d = pixels[r];
+            }
+        }
+        for (&start, v) in starts.iter().zip(tail) {
+            phased[start + full] = *v;
+        }
+    }
+}
+
+/// Copies a short run (a row of a convolution's output, 2 to 55 pixels in the nets) with a few
+/// fixed-size moves instead of a call to `memcpy`, which costs more than the copy at this size.
+fn copy_short(dst: &mut [f32], src: &[f32]) {
+    let n = dst.len();
+    if !(8..=24).contains(&n) {
+        dst.copy_from_slice(src);
+        return;
+    }
+    // Up to three 8-float moves; the last may overlap the one before (it writes the same values).
+    dst[..8].copy_from_slice(&src[..8]);
+    if n > 16 {
+        dst[8..16].copy_from_slice(&src[8..16]);
+    }
+    dst[n - 8..].copy_from_slice(&src[n - 8..n]);
+}
+
 /// A thread's buffers for convolving one image after another.
 #[derive(Default)]
 pub(crate) struct Scratch {
@@ -191,6 +243,22 @@ pub(crate) struct Scratch {
     pub product: Vec<f32>,
     /// A column matrix.
     pub columns: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
+}
+
+impl Scratch {
+    /// Runs `f` with this thread's scratch buffers, which live as long as the thread (rayon's
+    /// workers live as long as the process), so a step does not allocate and zero them again.
+    pub(crate) fn with<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
+        SCRATCH.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut scratch) => f(&mut scratch),
+            // Re-entered on this thread (a task stolen while `f` waited): fresh buffers.
+            Err(_) => f(&mut Scratch::default()),
+        })
+    }
 }
 
 /// A row-major or transposed view of a matrix in a slice: element (i, j) at `i*rs + j*cs`.
@@ -289,9 +357,9 @@ impl CustomOp3 for ConvReluOp {
         };
         let cols: Vec<Vec<f32>> = if g.batch == 1 {
             // A single image (the autopilot's step): no thread hand-off.
-            vec![each(&mut Scratch::default(), (input, &mut out))]
+            vec![Scratch::with(|scratch| each(scratch, (input, &mut out)))]
         } else {
-            input.par_chunks(g.image()).zip(out.par_chunks_mut(g.cout * l)).map_init(Scratch::default, each).collect()
+            input.par_chunks(g.image()).zip(out.par_chunks_mut(g.cout * l)).map(|job| Scratch::with(|scratch| each(scratch, job))).collect()
         };
         *self.cols.lock().map_err(poisoned)? = Some(Arc::new(cols));
         Ok((CpuStorage::F32(out), Shape::from((g.batch, g.cout, g.ho, g.wo))))

@@ -11,7 +11,7 @@
 //! back, the buffers are kept from step to step, and the dense layers are one `gemm` each over
 //! the batch. AlexNet and VGG16, whose time is all in large convolutions, keep candle's autograd.
 
-use super::conv::{Geometry, Mat, Scratch, matmul, matmul_parallel};
+use super::conv::{Geometry, Mat, Scratch, at_least, matmul, matmul_parallel};
 use super::dropout::Mask;
 use super::nets::{CLASSES, MyNet};
 use super::f32_elements;
@@ -161,7 +161,7 @@ impl MyNetStep {
         self.joined.resize(n * joined, 0.0);
         let image_size = g1.image();
         let (l1, l2) = (g1.cout * g1.positions(), flat);
-        self.images.par_iter_mut().zip(self.joined.par_chunks_mut(joined)).enumerate().for_each_init(Scratch::default, |scratch, (i, (state, row))| {
+        self.images.par_iter_mut().zip(self.joined.par_chunks_mut(joined)).enumerate().for_each(|(i, (state, row))| Scratch::with(|scratch| {
             let image = &images[i * image_size..(i + 1) * image_size];
             g1.columns_into(image, &mut scratch.phases, &mut scratch.columns);
             state.out1.resize(l1, 0.0);
@@ -175,7 +175,7 @@ impl MyNetStep {
             if let Some(m) = &masks.1 {
                 m.apply_in_place(i * l2, features);
             }
-        });
+        }));
         if let Some((layer, s)) = &sensor_layer {
             self.sensor_features.resize(n * layer.outputs, 0.0);
             linear_forward(layer, n, Mat::rows(s, 7), &mut self.sensor_features);
@@ -210,29 +210,29 @@ impl MyNetStep {
         let scales = (masks.0.as_ref().map_or(1.0, Mask::scale), masks.1.as_ref().map_or(1.0, Mask::scale));
         let (kk1, kk2) = (g1.patch(), conv2.geometry.patch());
         let (l2, o2) = (conv2.geometry.positions(), conv2.geometry.cout);
-        let zero = || (ConvGrads::new(g1.cout, kk1, o2, kk2), Scratch::default());
-        let (grads, _) = self
+        let zero = || ConvGrads::new(g1.cout, kk1, o2, kk2);
+        let grads = self
             .images
             .par_iter()
             .zip(self.joined.par_chunks(joined))
             .zip(d_joined.par_chunks_mut(joined))
             .enumerate()
-            .fold(zero, |(mut acc, mut scratch), (i, ((state, row), d_row))| {
+            .fold(zero, |mut acc, (i, ((state, row), d_row))| Scratch::with(|scratch| {
                 let d2 = &mut d_row[..flat];
                 through_relu_and_dropout(d2, &row[..flat], scales.1);
                 conv2.geometry.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
                 conv2.geometry.kernel_grad(d2, &scratch.columns, &mut acc.kernel2, &mut acc.bias2);
                 // conv2's input gradient: col2im of kernelᵀ (CKK×O) · grad (O×L).
-                scratch.product.resize(kk2 * l2, 0.0);
-                matmul(kk2, l2, o2, &mut scratch.product, false, Mat::transposed(conv2.kernel, kk2), Mat::rows(d2, l2));
+                let product = at_least(&mut scratch.product, kk2 * l2);
+                matmul(kk2, l2, o2, product, false, Mat::transposed(conv2.kernel, kk2), Mat::rows(d2, l2));
                 acc.d1.resize(l1, 0.0);
-                conv2.geometry.col2im(&scratch.product, &mut acc.d1);
+                conv2.geometry.col2im(product, &mut acc.d1);
                 through_relu_and_dropout(&mut acc.d1, &state.out1, scales.0);
                 g1.columns_into(&images[i * image_size..(i + 1) * image_size], &mut scratch.phases, &mut scratch.columns);
                 g1.kernel_grad(&acc.d1, &scratch.columns, &mut acc.kernel1, &mut acc.bias1);
-                (acc, scratch)
-            })
-            .reduce(zero, |(a, s), (b, _)| (a.sum(b), s));
+                acc
+            }))
+            .reduce(zero, ConvGrads::sum);
 
         let mut gradients = vec![
             (net.conv1.weight().id(), transpose(&grads.kernel1, kk1, g1.cout)),
