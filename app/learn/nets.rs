@@ -237,7 +237,22 @@ impl Net {
         })
     }
 
-    /// Class logits `(N, 7)`; `train` switches dropout on.
+    /// Class logits `(N, 7)` for evaluation and driving (no dropout, nothing recorded for a
+    /// backward pass): MyNet's through [`super::step::MyNetStep::infer`], the others through
+    /// [`Net::forward`].
+    pub fn infer(&self, images: &Tensor, sensors: Option<&Tensor>) -> Result<Tensor> {
+        match self {
+            Net::MyNet(n) => {
+                let (images, sensors) = (images.contiguous()?, sensors.map(Tensor::contiguous).transpose()?);
+                let batch = images.dim(0)?;
+                let logits = super::step::infer(n, &images, sensors.as_ref())?;
+                Tensor::from_vec(logits, (batch, CLASSES), images.device())
+            }
+            _ => self.forward(images, sensors, false),
+        }
+    }
+
+    /// Class logits `(N, 7)`, differentiable; `train` switches dropout on.
     pub fn forward(&self, images: &Tensor, sensors: Option<&Tensor>, train: bool) -> Result<Tensor> {
         match self {
             Net::MyNet(n) => {

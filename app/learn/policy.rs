@@ -63,7 +63,7 @@ impl Policy {
         let states: Vec<f32> = sensors.iter().flat_map(|s| self.meta.normalisation.apply(&s.map(|v| v as f32))).collect();
         let images = Tensor::from_vec(images, (n, c, SIDE, SIDE), &Device::Cpu)?;
         let states = Tensor::from_vec(states, (n, 7), &Device::Cpu)?;
-        let logits = self.net.forward(&images, self.meta.spec.sensors.then_some(&states), false)?;
+        let logits = self.net.infer(&images, self.meta.spec.sensors.then_some(&states))?;
         let probs = candle_nn::ops::softmax_last_dim(&logits)?.to_vec2::<f32>()?;
         Ok(probs
             .into_iter()

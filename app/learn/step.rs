@@ -93,7 +93,7 @@ pub struct MyNetStep {
     logits: Vec<f32>,
 }
 
-/// A read lock on a weight's storage (the weights cannot change during a step).
+/// A read lock on a tensor's storage (the weights cannot change during a step).
 struct Held<'a> {
     storage: candle_core::StorageRef<'a>,
     layout: &'a candle_core::Layout,
@@ -107,7 +107,7 @@ impl<'a> Held<'a> {
 
     fn slice(&self) -> Result<&[f32]> {
         match &*self.storage {
-            Storage::Cpu(s) => f32_elements(s, self.layout, "weight"),
+            Storage::Cpu(s) => f32_elements(s, self.layout, "MyNet input or weight"),
             _ => bail!("MyNet's training step runs on the CPU"),
         }
     }
@@ -123,71 +123,19 @@ impl MyNetStep {
     /// net) and `labels` (class indices).
     pub fn run(&mut self, net: &MyNet, images: &[f32], sensors: Option<&[f32]>, labels: &[u32]) -> Result<StepOutput> {
         let n = labels.len();
-        let c = net.channels;
-        if n == 0 || images.len() != n * c * 96 * 96 {
-            bail!("MyNet step: {} image values for {n} samples of {c}x96x96", images.len());
-        }
         if let Some(&bad) = labels.iter().find(|&&l| l as usize >= CLASSES) {
             bail!("MyNet step: label {bad} is not one of the {CLASSES} classes");
         }
         let weights = net.weights();
         let held: Vec<Held> = weights.iter().map(Held::new).collect();
         let w: Vec<&[f32]> = held.iter().map(Held::slice).collect::<Result<_>>()?;
-        let [k1, b1, k2, b2, dw, db, ow, ob] = w[..8] else { bail!("MyNet step: the net has too few weights") };
-        let conv1 = ConvWeights { geometry: Geometry::new(&[1, c, 96, 96], net.conv1.weight().dims(), net.conv1.shape())?, kernel: k1, bias: b1 };
-        let g1 = conv1.geometry;
-        let conv2 = ConvWeights { geometry: Geometry::new(&[1, 16, g1.ho, g1.wo], net.conv2.weight().dims(), net.conv2.shape())?, kernel: k2, bias: b2 };
-        let flat = conv2.geometry.cout * conv2.geometry.positions();
-        let dense = LinearWeights { inputs: dw.len() / db.len(), outputs: db.len(), weight: dw, bias: db };
-        let out = LinearWeights { inputs: ow.len() / ob.len(), outputs: ob.len(), weight: ow, bias: ob };
-        let sensor_layer = match (&net.sensors, sensors) {
-            (Some(_), Some(s)) if s.len() == n * 7 => {
-                let (sw, sb) = (w.get(8).copied(), w.get(9).copied());
-                let (Some(sw), Some(sb)) = (sw, sb) else { bail!("MyNet step: the sensor branch has no weights") };
-                Some((LinearWeights { inputs: 7, outputs: sb.len(), weight: sw, bias: sb }, s))
-            }
-            (Some(_), Some(s)) => bail!("MyNet step: {} sensor values for {n} samples of 7", s.len()),
-            (Some(_), None) => bail!("this net was built with sensors: pass the 7 sensors"),
-            (None, _) => None,
-        };
-        let joined = flat + sensor_layer.as_ref().map_or(0, |(l, _)| l.outputs);
-        if dense.inputs != joined || out.inputs != dense.outputs || out.outputs != CLASSES {
-            bail!("MyNet step: dense layers {}→{} and {}→{} do not fit {joined} features", dense.inputs, dense.outputs, out.inputs, out.outputs);
-        }
+        let bound = Bound::new(net, &w, images, sensors, n)?;
         let masks = (net.dropout1.next_training_mask(), net.dropout2.next_training_mask());
-
-        // Forward: each image through both convolutions, into its row of `joined`.
-        self.images.resize_with(n, ImageState::default);
-        self.joined.resize(n * joined, 0.0);
-        let image_size = g1.image();
-        let (l1, l2) = (g1.cout * g1.positions(), flat);
-        self.images.par_iter_mut().zip(self.joined.par_chunks_mut(joined)).enumerate().for_each(|(i, (state, row))| Scratch::with(|scratch| {
-            let image = &images[i * image_size..(i + 1) * image_size];
-            g1.columns_into(image, &mut scratch.phases, &mut scratch.columns);
-            state.out1.resize(l1, 0.0);
-            g1.conv_relu(conv1.kernel, conv1.bias, &scratch.columns, &mut scratch.product, &mut state.out1);
-            if let Some(m) = &masks.0 {
-                m.apply_in_place(i * l1, &mut state.out1);
-            }
-            conv2.geometry.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
-            let features = &mut row[..flat];
-            conv2.geometry.conv_relu(conv2.kernel, conv2.bias, &scratch.columns, &mut scratch.product, features);
-            if let Some(m) = &masks.1 {
-                m.apply_in_place(i * l2, features);
-            }
-        }));
-        if let Some((layer, s)) = &sensor_layer {
-            self.sensor_features.resize(n * layer.outputs, 0.0);
-            linear_forward(layer, n, Mat::rows(s, 7), &mut self.sensor_features);
-            self.sensor_features.iter_mut().for_each(|v| *v = v.max(0.0));
-            for (row, s) in self.joined.chunks_mut(joined).zip(self.sensor_features.chunks(layer.outputs)) {
-                row[flat..].copy_from_slice(s);
-            }
-        }
-        self.hidden.resize(n * dense.outputs, 0.0);
-        linear_forward(&dense, n, Mat::rows(&self.joined, joined), &mut self.hidden);
-        self.logits.resize(n * CLASSES, 0.0);
-        linear_forward(&out, n, Mat::rows(&self.hidden, dense.outputs), &mut self.logits);
+        self.forward(&bound, images, sensors, n, &masks);
+        let Bound { conv1, conv2, dense, out, sensors: sensor_layer, flat, joined } = bound;
+        let sensor_layer = sensor_layer.zip(sensors);
+        let g1 = conv1.geometry;
+        let (image_size, l1) = (g1.image(), g1.cout * g1.positions());
 
         // The loss, and its gradient with respect to the logits (turned into it in place).
         let (loss, predicted) = softmax_cross_entropy(&mut self.logits, labels);
@@ -247,6 +195,113 @@ impl MyNetStep {
         }
         drop(held);
         Ok(StepOutput { loss, predicted, gradients: Gradients(gradients) })
+    }
+
+    /// Logits `(N, 7)` of `net` without dropout (evaluation, the autopilot): the forward half
+    /// of [`MyNetStep::run`], with no candle op per layer.
+    pub fn infer(&mut self, net: &MyNet, images: &[f32], sensors: Option<&[f32]>) -> Result<Vec<f32>> {
+        let n = images.len() / (net.channels * 96 * 96).max(1);
+        let weights = net.weights();
+        let held: Vec<Held> = weights.iter().map(Held::new).collect();
+        let w: Vec<&[f32]> = held.iter().map(Held::slice).collect::<Result<_>>()?;
+        let bound = Bound::new(net, &w, images, sensors, n)?;
+        self.forward(&bound, images, sensors, n, &(None, None));
+        Ok(self.logits.clone())
+    }
+
+    /// Each image through both convolutions into its row of `joined`, the sensor branch beside
+    /// it, then the dense layers into `logits`; dropout where `masks` are given.
+    fn forward(&mut self, b: &Bound<'_>, images: &[f32], sensors: Option<&[f32]>, n: usize, masks: &(Option<Mask>, Option<Mask>)) {
+        let (g1, g2, flat, joined) = (b.conv1.geometry, b.conv2.geometry, b.flat, b.joined);
+        self.images.resize_with(n, ImageState::default);
+        self.joined.resize(n * joined, 0.0);
+        let (image_size, l1) = (g1.image(), g1.cout * g1.positions());
+        let each = |i: usize, state: &mut ImageState, row: &mut [f32]| {
+            Scratch::with(|scratch| {
+                let image = &images[i * image_size..(i + 1) * image_size];
+                g1.columns_into(image, &mut scratch.phases, &mut scratch.columns);
+                state.out1.resize(l1, 0.0);
+                g1.conv_relu(b.conv1.kernel, b.conv1.bias, &scratch.columns, &mut scratch.product, &mut state.out1);
+                if let Some(m) = &masks.0 {
+                    m.apply_in_place(i * l1, &mut state.out1);
+                }
+                g2.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
+                let features = &mut row[..flat];
+                g2.conv_relu(b.conv2.kernel, b.conv2.bias, &scratch.columns, &mut scratch.product, features);
+                if let Some(m) = &masks.1 {
+                    m.apply_in_place(i * flat, features);
+                }
+            })
+        };
+        if n == 1 {
+            // One image (the autopilot's step): no thread hand-off.
+            each(0, &mut self.images[0], &mut self.joined);
+        } else {
+            self.images.par_iter_mut().zip(self.joined.par_chunks_mut(joined)).enumerate().for_each(|(i, (state, row))| each(i, state, row));
+        }
+        if let (Some(layer), Some(s)) = (&b.sensors, sensors) {
+            self.sensor_features.resize(n * layer.outputs, 0.0);
+            linear_forward(layer, n, Mat::rows(s, 7), &mut self.sensor_features);
+            self.sensor_features.iter_mut().for_each(|v| *v = v.max(0.0));
+            for (row, s) in self.joined.chunks_mut(joined).zip(self.sensor_features.chunks(layer.outputs)) {
+                row[flat..].copy_from_slice(s);
+            }
+        }
+        self.hidden.resize(n * b.dense.outputs, 0.0);
+        linear_forward(&b.dense, n, Mat::rows(&self.joined, joined), &mut self.hidden);
+        self.logits.resize(n * CLASSES, 0.0);
+        linear_forward(&b.out, n, Mat::rows(&self.hidden, b.dense.outputs), &mut self.logits);
+    }
+}
+
+/// [`MyNetStep::infer`] on tensors, with buffers of its own.
+pub(crate) fn infer(net: &MyNet, images: &Tensor, sensors: Option<&Tensor>) -> Result<Vec<f32>> {
+    let held = (Held::new(images), sensors.map(Held::new));
+    let sensors = held.1.as_ref().map(Held::slice).transpose()?;
+    MyNetStep::new().infer(net, held.0.slice()?, sensors)
+}
+
+/// A MyNet's weights as slices, checked against each other and against a batch.
+struct Bound<'a> {
+    conv1: ConvWeights<'a>,
+    conv2: ConvWeights<'a>,
+    dense: LinearWeights<'a>,
+    out: LinearWeights<'a>,
+    sensors: Option<LinearWeights<'a>>,
+    /// conv2's output per image (the flattened features).
+    flat: usize,
+    /// The dense layer's input per image: the features and the sensor branch's output.
+    joined: usize,
+}
+
+impl<'a> Bound<'a> {
+    /// `w`: the slices of [`MyNet::weights`].
+    fn new(net: &MyNet, w: &[&'a [f32]], images: &[f32], sensors: Option<&[f32]>, n: usize) -> Result<Bound<'a>> {
+        let c = net.channels;
+        if n == 0 || images.len() != n * c * 96 * 96 {
+            bail!("MyNet step: {} image values for {n} samples of {c}x96x96", images.len());
+        }
+        let [k1, b1, k2, b2, dw, db, ow, ob] = w[..8] else { bail!("MyNet step: the net has too few weights") };
+        let conv1 = ConvWeights { geometry: Geometry::new(&[1, c, 96, 96], net.conv1.weight().dims(), net.conv1.shape())?, kernel: k1, bias: b1 };
+        let g1 = conv1.geometry;
+        let conv2 = ConvWeights { geometry: Geometry::new(&[1, g1.cout, g1.ho, g1.wo], net.conv2.weight().dims(), net.conv2.shape())?, kernel: k2, bias: b2 };
+        let flat = conv2.geometry.cout * conv2.geometry.positions();
+        let dense = LinearWeights { inputs: dw.len() / db.len(), outputs: db.len(), weight: dw, bias: db };
+        let out = LinearWeights { inputs: ow.len() / ob.len(), outputs: ob.len(), weight: ow, bias: ob };
+        let sensor_layer = match (&net.sensors, sensors) {
+            (Some(_), Some(s)) if s.len() == n * 7 => {
+                let (Some(sw), Some(sb)) = (w.get(8).copied(), w.get(9).copied()) else { bail!("MyNet step: the sensor branch has no weights") };
+                Some(LinearWeights { inputs: 7, outputs: sb.len(), weight: sw, bias: sb })
+            }
+            (Some(_), Some(s)) => bail!("MyNet step: {} sensor values for {n} samples of 7", s.len()),
+            (Some(_), None) => bail!("this net was built with sensors: pass the 7 sensors"),
+            (None, _) => None,
+        };
+        let joined = flat + sensor_layer.as_ref().map_or(0, |l| l.outputs);
+        if dense.inputs != joined || out.inputs != dense.outputs || out.outputs != CLASSES {
+            bail!("MyNet step: dense layers {}→{} and {}→{} do not fit {joined} features", dense.inputs, dense.outputs, out.inputs, out.outputs);
+        }
+        Ok(Bound { conv1, conv2, dense, out, sensors: sensor_layer, flat, joined })
     }
 }
 

@@ -148,7 +148,7 @@ pub fn evaluate(net: &Net, spec: NetSpec, loaded: &Loaded, samples: &[Sample], s
     let (mut loss_sum, mut correct) = (0.0, 0usize);
     for chunk in samples.chunks(batch_size.max(1)) {
         let (images, sensors, labels) = batch(loaded, chunk, s, &Device::Cpu)?;
-        let logits = net.forward(&images, spec.sensors.then_some(&sensors), false)?;
+        let logits = net.infer(&images, spec.sensors.then_some(&sensors))?;
         loss_sum += f64::from(candle_nn::loss::cross_entropy(&logits, &labels)?.to_scalar::<f32>()?) * chunk.len() as f64;
         let predicted = logits.argmax(1)?.to_vec1::<u32>()?;
         for (p, t) in predicted.iter().zip(labels.to_vec1::<u32>()?) {
@@ -309,7 +309,7 @@ pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usiz
     let mut times = Vec::with_capacity(latency_calls);
     for _ in 0..latency_calls.max(1) {
         let t = Instant::now();
-        net.forward(&one, spec.sensors.then_some(&one_s), false)?.to_vec2::<f32>()?;
+        net.infer(&one, spec.sensors.then_some(&one_s))?.to_vec2::<f32>()?;
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     times.sort_by(f64::total_cmp);
@@ -317,7 +317,7 @@ pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usiz
     let started = Instant::now();
     let mut batches = 0;
     while started.elapsed().as_secs_f64() < seconds / 2.0 || batches < 3 {
-        net.forward(&images, s, false)?.to_vec2::<f32>()?;
+        net.infer(&images, s)?.to_vec2::<f32>()?;
         batches += 1;
     }
     let inference_samples_per_second = (batches * batch_size) as f64 / started.elapsed().as_secs_f64();

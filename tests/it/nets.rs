@@ -311,3 +311,25 @@ fn mynets_written_out_step_refuses_a_malformed_batch() {
     assert!(err(step.run(n, &image, Some(&[0.0; 6]), &[0]).map(drop)).contains("sensor values"));
     assert!(step.run(n, &image, Some(&[0.0; 7]), &[0]).unwrap().loss.is_finite());
 }
+
+#[test]
+fn every_nets_inference_gives_the_logits_of_its_forward_pass() {
+    let dev = Device::Cpu;
+    for (arch, input, sensors) in [(Arch::Mynet, InputMode::Rgb, true), (Arch::Mynet, InputMode::Gray, false), (Arch::Alexnet, InputMode::Gray, true)] {
+        let (n, _) = net(NetSpec { arch, input, sensors });
+        for batch in [1, 3] {
+            let images = Tensor::rand(0f32, 1f32, (batch, input.channels(), 96, 96), &dev).unwrap();
+            let s = Tensor::rand(-1f32, 1f32, (batch, 7), &dev).unwrap();
+            let s = sensors.then_some(&s);
+            let (fast, reference) = (n.infer(&images, s).unwrap(), n.forward(&images, s, false).unwrap());
+            assert_eq!(fast.dims(), &[batch, 7]);
+            assert!(max_diff(&fast, &reference) < 1e-4, "{arch:?} {input:?} batch {batch}: {}", max_diff(&fast, &reference));
+        }
+        // One image cut from a batch (a view with an offset) reads the right pixels.
+        let images = Tensor::rand(0f32, 1f32, (2, input.channels(), 96, 96), &dev).unwrap();
+        let s = Tensor::rand(-1f32, 1f32, (2, 7), &dev).unwrap();
+        let (second, second_s) = (images.narrow(0, 1, 1).unwrap(), s.narrow(0, 1, 1).unwrap());
+        let s1 = sensors.then_some(&second_s);
+        assert!(max_diff(&n.infer(&second, s1).unwrap(), &n.forward(&second.contiguous().unwrap(), s1, false).unwrap()) < 1e-4);
+    }
+}
