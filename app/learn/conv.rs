@@ -330,7 +330,8 @@ fn product(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs:
 
 /// The convolution with its bias and the ReLU that follows it in every net:
 /// `relu((N, C, H, W) ⊛ (O, C, k, k) + (O)) → (N, O, Ho, Wo)`. The column matrices of the forward
-/// pass (patches) are kept for the kernel gradient of the backward pass.
+/// pass are kept for the kernel gradient of the backward pass (for AlexNet and VGG16; MyNet's
+/// written-out step in `learn::step` rebuilds them instead).
 struct ConvReluOp {
     shape: ConvShape,
     cols: Mutex<Option<Arc<Vec<Vec<f32>>>>>,
@@ -401,7 +402,7 @@ impl CustomOp2 for ReluGrad {
 }
 
 /// `∂L/∂kernel` and `∂L/∂bias` from `∂L/∂(pre-activation)` and the forward pass's columns:
-/// `(O, CKK + 1)`, the kernel gradient Σ over images of `grad (O×L) · patches (L×CKK)`, then the
+/// `(O, CKK + 1)`, the kernel gradient Σ over images of `grad (O×L) · columnsᵀ (L×CKK)`, then the
 /// bias gradient (the sum of each output channel's gradient) as the last column.
 struct KernelGrad {
     geometry: Geometry,
