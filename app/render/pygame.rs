@@ -427,21 +427,72 @@ pub fn blit_text(surf: &mut Surface, font: &Font, text: &str) {
 /// fixed-point arithmetic runs over all outputs and channels at once, as flat `u16` lanes
 /// (`mulhi` is SSE2's `pmulhuw`, which is what pygame uses), and vectorises.
 pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("bmi2") {
+        // SAFETY: the CPU has BMI2, checked just above.
+        return unsafe { smoothscale_bmi2(src, dst_w, dst_h, out, tmp) };
+    }
+    smoothscale_with(src, dst_w, dst_h, out, tmp, spread_channels)
+}
+
+/// [`smoothscale`] with BMI2's `pdep` spreading each pixel's channels in one instruction.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "bmi2")]
+fn smoothscale_bmi2(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>) {
+    smoothscale_with(src, dst_w, dst_h, out, tmp, spread_channels_bmi2)
+}
+
+/// The bits of [`spread_channels`]'s three fields that hold a pixel's 8-bit channels.
+const SPREAD: u64 = 0xFF | (0xFF << 21) | (0xFF << 42);
+
+/// An XRGB pixel's channels spread over a u64 — blue in bits 0–20, green in 21–41, red in
+/// 42–62 — so that one add sums all three of many pixels (up to 8,224 before a field carries).
+#[doc(hidden)]
+#[inline(always)]
+pub fn spread_channels(p: u32) -> u64 {
+    let p = u64::from(p);
+    (p & 0xFF) | ((p & 0xFF00) << 13) | ((p & 0xFF_0000) << 26)
+}
+
+/// [`spread_channels`] as BMI2's `pdep` (the caller checks that the CPU has BMI2).
+#[doc(hidden)]
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub fn spread_channels_bmi2(p: u32) -> u64 {
+    // SAFETY: only reached through `smoothscale_bmi2` (or a test) after BMI2 was detected.
+    unsafe { std::arch::x86_64::_pdep_u64(u64::from(p), SPREAD) }
+}
+
+/// The [`spread_channels`] sum of a few pixels. The lengths a 1000 → 96 shrink has are
+/// unrolled (a loop over 9–10 pixels costs more in its own bookkeeping than in the sums).
+#[inline(always)]
+fn sum_spread(pixels: &[u32], spread: fn(u32) -> u64) -> u64 {
+    #[inline(always)]
+    fn fixed<const N: usize>(pixels: &[u32; N], spread: fn(u32) -> u64) -> u64 {
+        pixels.iter().fold(0, |s, &p| s.wrapping_add(spread(p)))
+    }
+    match pixels.len() {
+        9 => <&[u32; 9]>::try_from(pixels).map_or(0, |p| fixed(p, spread)),
+        10 => <&[u32; 10]>::try_from(pixels).map_or(0, |p| fixed(p, spread)),
+        _ => pixels.iter().fold(0, |s, &p| s.wrapping_add(spread(p))),
+    }
+}
+
+#[inline(always)]
+fn smoothscale_with(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>, spread: fn(u32) -> u64) {
     let (sw, sh) = (src.width, src.height);
     let lanes = dst_w * 3;
     tmp.clear();
     tmp.resize(lanes * sh, 0);
     let xs = Plan::new(sw, dst_w);
     let mut scratch = Lanes::new(&xs);
+    let field = |sum: u64, shift: u32| ((sum >> shift) & 0x1F_FFFF) as u16;
     for (row, line) in src.pixels.chunks_exact(sw).zip(tmp.chunks_exact_mut(lanes)) {
         for (j, seg) in xs.segments.iter().enumerate() {
-            let (mut rb, mut g) = (0u32, 0u32);
-            // Below 2¹⁶ per channel (at most 11 · 255), so red and blue share a u32.
-            for &p in &row[seg.first..seg.first + seg.whole] {
-                rb += p & 0x00FF_00FF;
-                g += (p >> 8) & 0xFF;
-            }
-            scratch.whole[j * 3..j * 3 + 3].copy_from_slice(&[(rb >> 16) as u16, g as u16, (rb & 0xFFFF) as u16]);
+            // At most 11 pixels a segment here: every channel's sum stays in its field (and
+            // below 2¹⁶, as pygame's 16-bit lanes hold it).
+            let sum = sum_spread(&row[seg.first..seg.first + seg.whole], spread);
+            scratch.whole[j * 3..j * 3 + 3].copy_from_slice(&[field(sum, 42), field(sum, 21), field(sum, 0)]);
             let v = unpack(row[seg.boundary]);
             scratch.boundary[j * 3..j * 3 + 3].copy_from_slice(&v.map(|c| u16::from(c) * 4));
         }

@@ -103,3 +103,19 @@ fn the_fast_renderer_draws_the_same_scene_at_window_size() {
     // The indicator panel along the bottom is black outside the bars and text.
     assert_eq!(px(990, 795), &[0, 0, 0]);
 }
+
+#[test]
+fn smoothscale_spreads_every_colour_alike_with_and_without_bmi2() {
+    use pitlane::render::pygame::spread_channels;
+    // Each channel lands in its own 21-bit field, and eleven white pixels (a segment's most)
+    // sum without a carry between fields.
+    assert_eq!(spread_channels(0x00FF_FFFF), 0xFF | (0xFF << 21) | (0xFF << 42));
+    let eleven = (0..11).fold(0u64, |s, _| s + spread_channels(0x00FF_FFFF));
+    assert_eq!([eleven >> 42, (eleven >> 21) & 0x1F_FFFF, eleven & 0x1F_FFFF], [11 * 255; 3]);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("bmi2") {
+        for p in 0..1u32 << 24 {
+            assert_eq!(pitlane::render::pygame::spread_channels_bmi2(p), spread_channels(p), "{p:06x}");
+        }
+    }
+}
