@@ -2,12 +2,17 @@
 //! (`shared/spec/pygame-raster.md`): gfxdraw's filled polygon and anti-aliased outline,
 //! `pygame.draw.polygon`, the reward text, and the SSE2 `smoothscale`.
 
-/// An XRGB8888 surface like pygame's (`0x00RRGGBB` per pixel).
+/// An XRGB8888 surface like pygame's (`0x00RRGGBB` per pixel), or a band of its rows.
 #[derive(Clone)]
 pub struct Surface {
     pub width: usize,
     pub height: usize,
+    /// The stored rows `band_start..` that are held (all of them unless
+    /// [`Surface::set_band`] says otherwise); drawing elsewhere is dropped. Drawing every shape
+    /// band by band leaves each band exactly as drawing the whole surface would: every
+    /// primitive decides each pixel from its own coordinates and that pixel's previous value.
     pub pixels: Vec<u32>,
+    band_start: usize,
     /// Row `y` is stored at row `height − 1 − y` while set. Drawing mirrored and then clearing
     /// the flag leaves exactly what drawing plainly and then flipping
     /// (`pygame.transform.flip(surf, False, True)`) would, without moving any pixel.
@@ -24,7 +29,34 @@ pub fn unpack(p: u32) -> [u8; 3] {
 
 impl Surface {
     pub fn new(width: usize, height: usize) -> Surface {
-        Surface { width, height, pixels: vec![0; width * height], mirrored: false }
+        Surface { width, height, pixels: vec![0; width * height], band_start: 0, mirrored: false }
+    }
+
+    /// Holds only the stored rows `rows` (rows after the flip) from now on; their pixels are
+    /// left as they were, to be cleared or covered.
+    pub fn set_band(&mut self, rows: std::ops::Range<usize>) {
+        let rows = rows.start.min(self.height)..rows.end.min(self.height);
+        self.band_start = rows.start;
+        self.pixels.resize(self.width * rows.len(), 0);
+    }
+
+    /// The stored rows held.
+    pub fn band(&self) -> std::ops::Range<usize> {
+        self.band_start..self.band_start + self.pixels.len() / self.width.max(1)
+    }
+
+    /// The drawing rows (before the mirror) that land in the band, inclusive (none when the
+    /// first is above the second).
+    pub fn drawing_rows(&self) -> (i32, i32) {
+        let band = self.band();
+        let (lo, hi) = (band.start as i32, band.end as i32 - 1);
+        if self.mirrored { (self.height as i32 - 1 - hi, self.height as i32 - 1 - lo) } else { (lo, hi) }
+    }
+
+    /// Whether drawing rows `lo..=hi` touch the band.
+    pub fn touches(&self, lo: i32, hi: i32) -> bool {
+        let (a, b) = self.drawing_rows();
+        lo <= b && hi >= a
     }
 
     pub fn clear(&mut self) {
@@ -36,10 +68,11 @@ impl Surface {
         self.pixels.iter().flat_map(|&p| unpack(p)).collect()
     }
 
-    /// Where row `y` (in range) is stored.
-    fn row_start(&self, y: usize) -> usize {
+    /// Where row `y` (in range) is stored, if it is in the band.
+    fn row_start(&self, y: usize) -> Option<usize> {
         let row = if self.mirrored { self.height - 1 - y } else { y };
-        row * self.width
+        let row = row.checked_sub(self.band_start)?;
+        (row * self.width < self.pixels.len()).then_some(row * self.width)
     }
 
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
@@ -50,14 +83,15 @@ impl Surface {
         if lo > hi {
             return;
         }
-        let row = self.row_start(y as usize);
+        let Some(row) = self.row_start(y as usize) else { return };
         self.pixels[row + lo as usize..=row + hi as usize].fill(pack(color));
     }
 
     fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            let i = self.row_start(y as usize) + x as usize;
-            self.pixels[i] = pack(color);
+            if let Some(row) = self.row_start(y as usize) {
+                self.pixels[row + x as usize] = pack(color);
+            }
         }
     }
 
@@ -70,8 +104,8 @@ impl Surface {
         if alpha == 0 {
             return;
         }
-        let i = self.row_start(y as usize) + x as usize;
-        let px = &mut self.pixels[i];
+        let Some(row) = self.row_start(y as usize) else { return };
+        let px = &mut self.pixels[row + x as usize];
         let mut rgb = unpack(*px);
         for c in 0..3 {
             let old = i32::from(rgb[c]);
@@ -94,7 +128,9 @@ pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]
     }
     let miny = i32::from(*vy.iter().min().unwrap_or(&0));
     let maxy = i32::from(*vy.iter().max().unwrap_or(&0));
-    for y in miny.max(0)..=maxy.min(surf.height as i32 - 1) {
+    // Scanlines are independent: only the band's are computed.
+    let (band_lo, band_hi) = surf.drawing_rows();
+    for y in miny.max(0).max(band_lo)..=maxy.min(surf.height as i32 - 1).min(band_hi) {
         ints.clear();
         for i in 0..n {
             let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
@@ -196,7 +232,8 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
     let dy = yb - ya;
     if dx == 0 {
         if dy > 0 {
-            for y in ya..=yb {
+            let (lo, hi) = surf.drawing_rows();
+            for y in ya.max(lo)..=yb.min(hi) {
                 surf.put(x1, y, color);
             }
         } else {
@@ -211,11 +248,25 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
     let xdir = dx.signum();
     let dx = dx.abs();
     surf.put(x1, y1, color);
-    let mut acc: u32 = 0;
+    // Wu's walk: after k steps the accumulator is k·e mod 2³² and has wrapped ⌊k·e / 2³²⌋
+    // times (e = 0 stands for 2³², which wraps every step: the 45° line). So the walk can
+    // start at the first step whose pixels reach the band's rows and stop after the last.
+    let (band_lo, band_hi) = surf.drawing_rows();
+    let walked = |e: u32, k: i32| -> (u32, i32) {
+        let step = if e == 0 { 1u64 << 32 } else { u64::from(e) };
+        let total = step * k as u64;
+        (total as u32, (total >> 32) as i32)
+    };
     if dy > dx {
         let e = (((dx as u32) << 16) / dy as u32) << 16;
-        let mut c = xa;
-        for k in 1..dy {
+        // Step k draws row ya + k.
+        let (k0, k1) = ((band_lo - ya).max(1), (band_hi - ya).min(dy - 1));
+        if k0 > k1 {
+            return;
+        }
+        let (mut acc, wraps) = walked(e, k0 - 1);
+        let mut c = xa + xdir * wraps;
+        for k in k0..=k1 {
             let new = acc.wrapping_add(e);
             if new <= acc {
                 c += xdir;
@@ -228,8 +279,18 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
         }
     } else {
         let e = (((dy as u32) << 16) / dx as u32) << 16;
-        let mut r = ya;
-        for k in 1..dx {
+        // Step k draws rows r and r + 1, r = ya + ⌊k·e / 2³²⌋: the first step with r + 1 in the
+        // band and the last with r in it.
+        let step = if e == 0 { 1u64 << 32 } else { u64::from(e) };
+        let first_reaching = |rows: i64| if rows <= 0 { 1 } else { (((rows as u64) << 32).div_ceil(step)) as i64 };
+        let k0 = first_reaching(i64::from(band_lo - 1 - ya)).max(1);
+        let k1 = if band_hi < ya { 0 } else { first_reaching(i64::from(band_hi - ya + 1)) - 1 }.min(i64::from(dx - 1));
+        if k0 > k1 {
+            return;
+        }
+        let (mut acc, wraps) = walked(e, k0 as i32 - 1);
+        let mut r = ya + wraps;
+        for k in k0 as i32..=k1 as i32 {
             let new = acc.wrapping_add(e);
             if new <= acc {
                 r += 1;
@@ -266,7 +327,8 @@ pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], 
         surf.hline(lo, hi, miny, color);
         return;
     }
-    for y in miny.max(0)..=maxy.min(surf.height as i32 - 1) {
+    let (band_lo, band_hi) = surf.drawing_rows();
+    for y in miny.max(0).max(band_lo)..=maxy.min(surf.height as i32 - 1).min(band_hi) {
         ints.clear();
         for i in 0..n {
             let ip = if i == 0 { n - 1 } else { i - 1 };
@@ -409,9 +471,17 @@ impl Font {
 
 /// Blits the reward text centred at (60, 750) as an opaque grey-on-black box.
 pub fn blit_text(surf: &mut Surface, font: &Font, text: &str) {
-    let (w, h, grey) = font.render(text);
+    blit_rendered(surf, &font.render(text));
+}
+
+/// [`blit_text`] of text already rendered by [`Font::render`] (`(width, height, grey)`).
+pub fn blit_rendered(surf: &mut Surface, (w, h, grey): &(usize, usize, Vec<u8>)) {
+    let (w, h) = (*w, *h);
     let x0 = 60 - (w as i32).div_euclid(2);
     let y0 = 750 - (h as i32).div_euclid(2);
+    if !surf.touches(y0, y0 + h as i32) {
+        return;
+    }
     for r in 0..h {
         for c in 0..w {
             let v = grey[r * w + c];
@@ -427,19 +497,88 @@ pub fn blit_text(surf: &mut Surface, font: &Font, text: &str) {
 /// fixed-point arithmetic runs over all outputs and channels at once, as flat `u16` lanes
 /// (`mulhi` is SSE2's `pmulhuw`, which is what pygame uses), and vectorises.
 pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("bmi2") {
-        // SAFETY: the CPU has BMI2, checked just above.
-        return unsafe { smoothscale_bmi2(src, dst_w, dst_h, out, tmp) };
-    }
-    smoothscale_with(src, dst_w, dst_h, out, tmp, spread_channels)
+    let mut shrink = Shrink::new(src.width, src.height, dst_w, dst_h);
+    shrink.x_pass(src, tmp);
+    shrink.y_pass(tmp, out);
 }
 
-/// [`smoothscale`] with BMI2's `pdep` spreading each pixel's channels in one instruction.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "bmi2")]
-fn smoothscale_bmi2(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>) {
-    smoothscale_with(src, dst_w, dst_h, out, tmp, spread_channels_bmi2)
+/// [`smoothscale`] in its two passes, planned once for a size, so that the x pass can run band
+/// by band as the surface is drawn (`render::raster`), while each band is still in the cache.
+pub struct Shrink {
+    src: (usize, usize),
+    lanes: usize,
+    xs: Plan,
+    ys: Plan,
+    scratch: Lanes,
+}
+
+impl Shrink {
+    pub fn new(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize) -> Shrink {
+        let xs = Plan::new(src_w, dst_w);
+        let scratch = Lanes::new(&xs);
+        Shrink { src: (src_w, src_h), lanes: dst_w * 3, xs, ys: Plan::new(src_h, dst_h), scratch }
+    }
+
+    /// The x pass of the rows `src` holds, into the same rows of `tmp` (`src_h` lines of
+    /// `dst_w · 3` bytes, sized here).
+    pub fn x_pass(&mut self, src: &Surface, tmp: &mut Vec<u8>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("bmi2") {
+            // SAFETY: the CPU has BMI2, checked just above.
+            return unsafe { self.x_pass_bmi2(src, tmp) };
+        }
+        self.x_pass_with(src, tmp, spread_channels)
+    }
+
+    /// [`Shrink::x_pass`] with BMI2's `pdep` spreading each pixel's channels in one instruction.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "bmi2")]
+    fn x_pass_bmi2(&mut self, src: &Surface, tmp: &mut Vec<u8>) {
+        self.x_pass_with(src, tmp, spread_channels_bmi2)
+    }
+
+    #[inline(always)]
+    fn x_pass_with(&mut self, src: &Surface, tmp: &mut Vec<u8>, spread: fn(u32) -> u64) {
+        let (sw, sh) = self.src;
+        let lanes = self.lanes;
+        tmp.resize(lanes * sh, 0);
+        let band = src.band();
+        let (xs, scratch) = (&self.xs, &mut self.scratch);
+        let field = |sum: u64, shift: u32| ((sum >> shift) & 0x1F_FFFF) as u16;
+        for (row, line) in src.pixels.chunks_exact(sw).zip(tmp[band.start * lanes..].chunks_exact_mut(lanes)) {
+            for (j, seg) in xs.segments.iter().enumerate() {
+                // At most 11 pixels a segment here: every channel's sum stays in its field (and
+                // below 2¹⁶, as pygame's 16-bit lanes hold it).
+                let sum = sum_spread(&row[seg.first..seg.first + seg.whole], spread);
+                scratch.whole[j * 3..j * 3 + 3].copy_from_slice(&[field(sum, 42), field(sum, 21), field(sum, 0)]);
+                let v = unpack(row[seg.boundary]);
+                scratch.boundary[j * 3..j * 3 + 3].copy_from_slice(&v.map(|c| u16::from(c) * 4));
+            }
+            xs.close(scratch, line);
+        }
+    }
+
+    /// The y pass over all of `tmp` into `out` (`dst_h` rows of `dst_w · 3` bytes).
+    pub fn y_pass(&self, tmp: &[u8], out: &mut [u8]) {
+        let (lanes, ys) = (self.lanes, &self.ys);
+        let (mut whole, mut carry) = (vec![0u16; lanes], vec![0u16; lanes]);
+        for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(lanes)) {
+            whole.fill(0);
+            for line in tmp[seg.first * lanes..(seg.first + seg.whole) * lanes].chunks_exact(lanes) {
+                for (w, &v) in whole.iter_mut().zip(line) {
+                    *w += u16::from(v);
+                }
+            }
+            let boundary = &tmp[seg.boundary * lanes..(seg.boundary + 1) * lanes];
+            let (counter, frac, recip) = (seg.counter as u16, seg.frac as u16, ys.recip as u16);
+            for (((o, &w), &v), c) in out_row.iter_mut().zip(whole.iter()).zip(boundary).zip(carry.iter_mut()) {
+                let v4 = u16::from(v) * 4;
+                let sum = mulhi(v4, counter).wrapping_add(w).wrapping_add(*c);
+                *c = mulhi(v4, frac);
+                *o = saturate(mulhi(sum, recip));
+            }
+        }
+    }
 }
 
 /// The bits of [`spread_channels`]'s three fields that hold a pixel's 8-bit channels.
@@ -459,7 +598,7 @@ pub fn spread_channels(p: u32) -> u64 {
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub fn spread_channels_bmi2(p: u32) -> u64 {
-    // SAFETY: only reached through `smoothscale_bmi2` (or a test) after BMI2 was detected.
+    // SAFETY: only reached through `Shrink::x_pass_bmi2` (or a test) after BMI2 was detected.
     unsafe { std::arch::x86_64::_pdep_u64(u64::from(p), SPREAD) }
 }
 
@@ -475,46 +614,6 @@ fn sum_spread(pixels: &[u32], spread: fn(u32) -> u64) -> u64 {
         9 => <&[u32; 9]>::try_from(pixels).map_or(0, |p| fixed(p, spread)),
         10 => <&[u32; 10]>::try_from(pixels).map_or(0, |p| fixed(p, spread)),
         _ => pixels.iter().fold(0, |s, &p| s.wrapping_add(spread(p))),
-    }
-}
-
-#[inline(always)]
-fn smoothscale_with(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>, spread: fn(u32) -> u64) {
-    let (sw, sh) = (src.width, src.height);
-    let lanes = dst_w * 3;
-    tmp.clear();
-    tmp.resize(lanes * sh, 0);
-    let xs = Plan::new(sw, dst_w);
-    let mut scratch = Lanes::new(&xs);
-    let field = |sum: u64, shift: u32| ((sum >> shift) & 0x1F_FFFF) as u16;
-    for (row, line) in src.pixels.chunks_exact(sw).zip(tmp.chunks_exact_mut(lanes)) {
-        for (j, seg) in xs.segments.iter().enumerate() {
-            // At most 11 pixels a segment here: every channel's sum stays in its field (and
-            // below 2¹⁶, as pygame's 16-bit lanes hold it).
-            let sum = sum_spread(&row[seg.first..seg.first + seg.whole], spread);
-            scratch.whole[j * 3..j * 3 + 3].copy_from_slice(&[field(sum, 42), field(sum, 21), field(sum, 0)]);
-            let v = unpack(row[seg.boundary]);
-            scratch.boundary[j * 3..j * 3 + 3].copy_from_slice(&v.map(|c| u16::from(c) * 4));
-        }
-        xs.close(&scratch, line);
-    }
-    let ys = Plan::new(sh, dst_h);
-    let (mut whole, mut carry) = (vec![0u16; lanes], vec![0u16; lanes]);
-    for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(lanes)) {
-        whole.fill(0);
-        for line in tmp[seg.first * lanes..(seg.first + seg.whole) * lanes].chunks_exact(lanes) {
-            for (w, &v) in whole.iter_mut().zip(line) {
-                *w += u16::from(v);
-            }
-        }
-        let boundary = &tmp[seg.boundary * lanes..(seg.boundary + 1) * lanes];
-        let (counter, frac, recip) = (seg.counter as u16, seg.frac as u16, ys.recip as u16);
-        for (((o, &w), &v), c) in out_row.iter_mut().zip(whole.iter()).zip(boundary).zip(carry.iter_mut()) {
-            let v4 = u16::from(v) * 4;
-            let sum = mulhi(v4, counter).wrapping_add(w).wrapping_add(*c);
-            *c = mulhi(v4, frac);
-            *o = saturate(mulhi(sum, recip));
-        }
     }
 }
 

@@ -3,7 +3,7 @@
 //! Gymnasium's bytes. `Fast` draws the same draw list straight into the target size with
 //! exact-area anti-aliasing, about the picture the reference's downscale gives.
 
-use super::pygame::{self, Font, Surface};
+use super::pygame::{self, Font, Shrink, Surface};
 use super::scene::{self, CarShapes, Fill, Scene};
 use crate::sim::World;
 use crate::sim::consts::{STATE_H, STATE_W, WINDOW_H, WINDOW_W};
@@ -15,12 +15,38 @@ pub struct ExactRenderer {
     shapes: CarShapes,
     font: Font,
     surface: Surface,
+    shrink: Shrink,
     tmp: Vec<u8>,
     ints: Vec<i32>,
+    /// The frame's shapes, ready to draw band after band.
+    prepared: Prepared,
+}
+
+/// A frame's shapes in the integer coordinates their primitives draw with (computed once, used
+/// by every band), each with the drawing rows it can touch.
+#[derive(Default)]
+struct Prepared {
+    shapes: Vec<PreparedShape>,
+    /// gfxdraw's 16-bit vertices of the anti-aliased shapes.
     vx: Vec<i16>,
     vy: Vec<i16>,
+    /// `pygame.draw.polygon`'s vertices of the solid shapes.
     ix: Vec<i32>,
     iy: Vec<i32>,
+    /// The background covers the surface (it is not cleared first).
+    covered: bool,
+    text: (usize, usize, Vec<u8>),
+}
+
+struct PreparedShape {
+    /// Drawn anti-aliased (gfxdraw) rather than solid; world shapes are drawn mirrored.
+    anti_aliased: bool,
+    mirrored: bool,
+    color: [u8; 3],
+    vertices: std::ops::Range<usize>,
+    /// The drawing rows its pixels can fall on: its vertices' (the outline blends one row
+    /// below its lowest vertex,
+    rows: (i32, i32),
 }
 
 impl Default for ExactRenderer {
@@ -30,73 +56,107 @@ impl Default for ExactRenderer {
             shapes: CarShapes::default(),
             font: Font::reference(),
             surface: Surface::new(WINDOW_W, WINDOW_H),
+            shrink: Shrink::new(WINDOW_W, WINDOW_H, STATE_W, STATE_H),
             tmp: Vec::new(),
             ints: Vec::new(),
-            vx: Vec::new(),
-            vy: Vec::new(),
-            ix: Vec::new(),
-            iy: Vec::new(),
+            prepared: Prepared::default(),
         }
     }
 }
+
+/// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 40 rows of
+/// 1000 pixels (160 kB) stay in the cache from the first shape drawn over them to the x pass of
+/// `smoothscale`, where the whole 3.2 MB surface would go out to memory and back several times.
+const BAND_ROWS: usize = 40;
 
 impl ExactRenderer {
     /// Draws `scene` onto the 1000x800 surface exactly as Gymnasium does (flip included).
     pub fn draw_surface(&mut self, scene: &Scene) {
-        let surf = &mut self.surface;
-        // The background covers the whole surface but while the camera zooms in: then the
-        // surface needs clearing first. (A pixel off by one either way is still covered.)
-        let (w, h) = (surf.width as f64, surf.height as f64);
-        let covered = scene.world.first().is_some_and(|bg| covers_rect(scene.shape_points(bg).iter().copied(), [-2.0, -2.0], [w + 2.0, h + 2.0]));
-        if !covered {
-            surf.clear();
-        }
-        // The world is drawn mirrored, so that the reference's flip costs nothing.
-        surf.mirrored = true;
-        for shape in &scene.world {
-            let pts = scene.shape_points(shape);
-            match shape.fill {
-                Fill::AntiAliased => {
-                    self.vx.clear();
-                    self.vy.clear();
-                    self.vx.extend(pts.iter().map(|p| pygame::gfx_coord(p[0])));
-                    self.vy.extend(pts.iter().map(|p| pygame::gfx_coord(p[1])));
-                    pygame::aapolygon(surf, &self.vx, &self.vy, shape.color);
-                    pygame::filled_polygon(surf, &self.vx, &self.vy, shape.color, &mut self.ints);
-                }
-                Fill::Solid => draw_solid(surf, pts, shape.color, &mut self.ix, &mut self.iy, &mut self.ints),
-            }
-        }
-        surf.mirrored = false;
-        for shape in &scene.hud {
-            draw_solid(surf, scene.shape_points(shape), shape.color, &mut self.ix, &mut self.iy, &mut self.ints);
-        }
-        pygame::blit_text(surf, &self.font, &scene.reward_text);
+        self.prepare(scene);
+        self.surface.set_band(0..WINDOW_H);
+        self.draw_band();
     }
 
-    /// The full-size surface of the last frame (after the flip), as pygame holds it.
+    /// The full-size surface of the last [`ExactRenderer::draw_surface`] (after the flip), as
+    /// pygame holds it.
     pub fn surface(&self) -> &Surface {
         &self.surface
     }
-}
 
-fn draw_solid(surf: &mut Surface, pts: &[[f64; 2]], color: [u8; 3], ix: &mut Vec<i32>, iy: &mut Vec<i32>, ints: &mut Vec<i32>) {
-    ix.clear();
-    iy.clear();
-    ix.extend(pts.iter().map(|p| p[0] as i32));
-    iy.extend(pts.iter().map(|p| p[1] as i32));
-    pygame::draw_polygon(surf, ix, iy, color, ints);
+    fn prepare(&mut self, scene: &Scene) {
+        let p = &mut self.prepared;
+        let (w, h) = (WINDOW_W as f64, WINDOW_H as f64);
+        // The background covers the whole surface but while the camera zooms in: then the
+        // surface needs clearing first. (A pixel off by one either way is still covered.)
+        p.covered = scene.world.first().is_some_and(|bg| covers_rect(scene.shape_points(bg).iter().copied(), [-2.0, -2.0], [w + 2.0, h + 2.0]));
+        p.shapes.clear();
+        p.vx.clear();
+        p.vy.clear();
+        p.ix.clear();
+        p.iy.clear();
+        let rows = |ys: &mut dyn Iterator<Item = i32>| ys.fold((i32::MAX, i32::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
+        // The world is drawn mirrored, so that the reference's flip costs nothing.
+        for (shape, mirrored) in scene.world.iter().map(|s| (s, true)).chain(scene.hud.iter().map(|s| (s, false))) {
+            let pts = scene.shape_points(shape);
+            let anti_aliased = mirrored && shape.fill == Fill::AntiAliased;
+            let (vertices, rows) = if anti_aliased {
+                let start = p.vx.len();
+                p.vx.extend(pts.iter().map(|q| pygame::gfx_coord(q[0])));
+                p.vy.extend(pts.iter().map(|q| pygame::gfx_coord(q[1])));
+                let (lo, hi) = rows(&mut p.vy[start..].iter().map(|&y| i32::from(y)));
+                // (and the clipped outline's float32 slope may land a row past a vertex).
+                (start..p.vx.len(), (lo.saturating_sub(2), hi.saturating_add(2)))
+            } else {
+                let start = p.ix.len();
+                p.ix.extend(pts.iter().map(|q| q[0] as i32));
+                p.iy.extend(pts.iter().map(|q| q[1] as i32));
+                (start..p.ix.len(), rows(&mut p.iy[start..].iter().copied()))
+            };
+            p.shapes.push(PreparedShape { anti_aliased, mirrored, color: shape.color, vertices, rows });
+        }
+        p.text = self.font.render(&scene.reward_text);
+    }
+
+    /// Draws the prepared frame onto the rows the surface holds; shapes that miss them are
+    /// skipped, the rest clipped to them by the primitives.
+    fn draw_band(&mut self) {
+        let (surf, p) = (&mut self.surface, &self.prepared);
+        if !p.covered {
+            surf.clear();
+        }
+        for shape in &p.shapes {
+            surf.mirrored = shape.mirrored;
+            if !surf.touches(shape.rows.0, shape.rows.1) {
+                continue;
+            }
+            let v = shape.vertices.clone();
+            if shape.anti_aliased {
+                pygame::aapolygon(surf, &p.vx[v.clone()], &p.vy[v.clone()], shape.color);
+                pygame::filled_polygon(surf, &p.vx[v.clone()], &p.vy[v], shape.color, &mut self.ints);
+            } else {
+                pygame::draw_polygon(surf, &p.ix[v.clone()], &p.iy[v], shape.color, &mut self.ints);
+            }
+        }
+        surf.mirrored = false;
+        pygame::blit_rendered(surf, &p.text);
+    }
 }
 
 impl Observer for ExactRenderer {
     fn observe(&mut self, world: &World, obs: &mut Vec<u8>) {
         let mut scene = std::mem::take(&mut self.scene);
         scene::build(world, &self.shapes, &mut scene);
-        self.draw_surface(&scene);
+        self.prepare(&scene);
         self.scene = scene;
+        // Band by band: drawn, then shrunk across while still in the cache.
+        for start in (0..WINDOW_H).step_by(BAND_ROWS) {
+            self.surface.set_band(start..start + BAND_ROWS);
+            self.draw_band();
+            self.shrink.x_pass(&self.surface, &mut self.tmp);
+        }
         obs.clear();
         obs.resize(STATE_W * STATE_H * 3, 0);
-        pygame::smoothscale(&self.surface, STATE_W, STATE_H, obs, &mut self.tmp);
+        self.shrink.y_pass(&self.tmp, obs);
     }
 }
 

@@ -119,3 +119,36 @@ fn smoothscale_spreads_every_colour_alike_with_and_without_bmi2() {
         }
     }
 }
+
+#[test]
+fn the_exact_observation_drawn_band_by_band_is_the_whole_surface_shrunk() {
+    use pitlane::render::pygame;
+    use pitlane::render::scene::{self, CarShapes, Scene};
+    let mut env = new_env(EnvConfig::default(), ObsMode::Off);
+    let (mut banded, mut whole) = (ExactRenderer::default(), ExactRenderer::default());
+    let (mut obs, mut tmp, mut reference) = (Vec::new(), Vec::new(), vec![0u8; 96 * 96 * 3]);
+    let mut scene = Scene::default();
+    let mut rng = pitlane::sim::rng::Pcg64::from_seed(5);
+    let mut frames = 0;
+    for seed in [0, 3, 21] {
+        env.reset(Some(seed));
+        // The zoom-in (surface cleared), then swerving off the road and spinning: shapes cut by
+        // band edges at every angle.
+        for k in 0..400 {
+            let action = if k < 60 { [0.0, 0.3, 0.0] } else { [rng.uniform(-1.0, 1.0), rng.uniform(0.0, 1.0), 0.0] };
+            if env.step(Action::Continuous(action)).unwrap().terminated {
+                break;
+            }
+            if k % 7 == 0 {
+                let world = env.world().unwrap();
+                banded.observe(world, &mut obs);
+                scene::build(world, &CarShapes::default(), &mut scene);
+                whole.draw_surface(&scene);
+                pygame::smoothscale(whole.surface(), 96, 96, &mut reference, &mut tmp);
+                assert!(obs == reference, "seed {seed} step {k}: the banded observation differs");
+                frames += 1;
+            }
+        }
+    }
+    assert!(frames > 100);
+}
