@@ -69,6 +69,7 @@ impl Surface {
     }
 
     /// Where row `y` (in range) is stored, if it is in the band.
+    #[inline(always)]
     fn row_start(&self, y: usize) -> Option<usize> {
         let row = if self.mirrored { self.height - 1 - y } else { y };
         let row = row.checked_sub(self.band_start)?;
@@ -88,14 +89,18 @@ impl Surface {
     }
 
     fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            if let Some(row) = self.row_start(y as usize) {
-                self.pixels[row + x as usize] = pack(color);
-            }
+        if x >= 0
+            && y >= 0
+            && (x as usize) < self.width
+            && (y as usize) < self.height
+            && let Some(row) = self.row_start(y as usize)
+        {
+            self.pixels[row + x as usize] = pack(color);
         }
     }
 
     /// SDL_gfx's weighted pixel blend: alpha = (255·w) >> 8, new = old + ⌊(src − old)·α/256⌋.
+    #[inline(always)]
     fn blend(&mut self, x: i32, y: i32, color: [u8; 3], weight: u32) {
         if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
             return;
@@ -152,13 +157,27 @@ pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]
                 ints.push(t.wrapping_mul(x2 - x1).wrapping_add(65536i32.wrapping_mul(x1)));
             }
         }
-        ints.sort_unstable();
+        sort_crossings(ints);
         let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
         for pair in ints.chunks_exact(2) {
             let xa = round(pair[0].wrapping_add(1));
             let xb = round(pair[1].wrapping_sub(1));
             surf.hline(xa, xb, y, color);
         }
+    }
+}
+
+/// Sorts a scanline's edge crossings; most scanlines of the quads drawn here cross two edges,
+/// which a swap orders without a call into the sort.
+#[inline(always)]
+fn sort_crossings(ints: &mut [i32]) {
+    match ints {
+        [a, b] => {
+            if *a > *b {
+                std::mem::swap(a, b);
+            }
+        }
+        _ => ints.sort_unstable(),
     }
 }
 
@@ -351,7 +370,7 @@ pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], 
                 ints.push(q as i32 + x1);
             }
         }
-        ints.sort_unstable();
+        sort_crossings(ints);
         for pair in ints.chunks_exact(2) {
             surf.hline(pair[0], pair[1], y, color);
         }
@@ -546,13 +565,15 @@ impl Shrink {
         let (xs, scratch) = (&self.xs, &mut self.scratch);
         let field = |sum: u64, shift: u32| ((sum >> shift) & 0x1F_FFFF) as u16;
         for (row, line) in src.pixels.chunks_exact(sw).zip(tmp[band.start * lanes..].chunks_exact_mut(lanes)) {
-            for (j, seg) in xs.segments.iter().enumerate() {
+            let outputs = scratch.whole.chunks_exact_mut(3).zip(scratch.boundary.chunks_exact_mut(3));
+            for (seg, (whole, boundary)) in xs.segments.iter().zip(outputs) {
                 // At most 11 pixels a segment here: every channel's sum stays in its field (and
                 // below 2¹⁶, as pygame's 16-bit lanes hold it).
-                let sum = sum_spread(&row[seg.first..seg.first + seg.whole], spread);
-                scratch.whole[j * 3..j * 3 + 3].copy_from_slice(&[field(sum, 42), field(sum, 21), field(sum, 0)]);
-                let v = unpack(row[seg.boundary]);
-                scratch.boundary[j * 3..j * 3 + 3].copy_from_slice(&v.map(|c| u16::from(c) * 4));
+                let (sum, b) = sum_and_boundary(&row[seg.first..=seg.boundary], spread);
+                for (c, shift) in [42, 21, 0].into_iter().enumerate() {
+                    whole[c] = field(sum, shift);
+                    boundary[c] = field(b, shift) * 4;
+                }
             }
             xs.close(scratch, line);
         }
@@ -602,18 +623,23 @@ pub fn spread_channels_bmi2(p: u32) -> u64 {
     unsafe { std::arch::x86_64::_pdep_u64(u64::from(p), SPREAD) }
 }
 
-/// The [`spread_channels`] sum of a few pixels. The lengths a 1000 → 96 shrink has are
-/// unrolled (a loop over 9–10 pixels costs more in its own bookkeeping than in the sums).
+/// The [`spread_channels`] sum of a segment's whole pixels (all but the last of `pixels`) and
+/// the spread boundary pixel (the last). The lengths a 1000 → 96 shrink has are unrolled: a
+/// loop over 9–10 pixels costs more in its own bookkeeping than in the sums.
 #[inline(always)]
-fn sum_spread(pixels: &[u32], spread: fn(u32) -> u64) -> u64 {
+fn sum_and_boundary(pixels: &[u32], spread: fn(u32) -> u64) -> (u64, u64) {
     #[inline(always)]
-    fn fixed<const N: usize>(pixels: &[u32; N], spread: fn(u32) -> u64) -> u64 {
-        pixels.iter().fold(0, |s, &p| s.wrapping_add(spread(p)))
+    fn fixed<const N: usize>(pixels: &[u32; N], spread: fn(u32) -> u64) -> (u64, u64) {
+        let sum = pixels[..N - 1].iter().fold(0, |s: u64, &p| s.wrapping_add(spread(p)));
+        (sum, spread(pixels[N - 1]))
     }
     match pixels.len() {
-        9 => <&[u32; 9]>::try_from(pixels).map_or(0, |p| fixed(p, spread)),
-        10 => <&[u32; 10]>::try_from(pixels).map_or(0, |p| fixed(p, spread)),
-        _ => pixels.iter().fold(0, |s, &p| s.wrapping_add(spread(p))),
+        10 => <&[u32; 10]>::try_from(pixels).map_or((0, 0), |p| fixed(p, spread)),
+        11 => <&[u32; 11]>::try_from(pixels).map_or((0, 0), |p| fixed(p, spread)),
+        _ => match pixels.split_last() {
+            Some((&last, whole)) => (whole.iter().fold(0, |s: u64, &p| s.wrapping_add(spread(p))), spread(last)),
+            None => (0, 0),
+        },
     }
 }
 
