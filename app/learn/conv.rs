@@ -167,6 +167,15 @@ impl Geometry {
         }
     }
 
+    /// One image's gradient with respect to the input, from its `grad (O×L)` with respect to
+    /// the pre-activation: col2im of `kernelᵀ (CKK×O) · grad`, through `cols` (the product).
+    pub(crate) fn input_grad(&self, kernel: &[f32], grad: &[f32], cols: &mut Vec<f32>, image: &mut [f32]) {
+        let (kk, l) = (self.patch(), self.positions());
+        let cols = at_least(cols, kk * l);
+        matmul(kk, l, self.cout, cols, false, Mat::transposed(kernel, kk), Mat::rows(grad, l));
+        self.col2im(cols, image);
+    }
+
     /// Adds each entry of a column matrix `(C·k·k) × (Ho·Wo)` (unpadded) back onto its pixel.
     pub(crate) fn col2im(&self, cols: &[f32], image: &mut [f32]) {
         let l = self.positions();
@@ -383,6 +392,15 @@ impl CustomOp3 for ConvReluOp {
     }
 }
 
+/// The gradient through a ReLU (and a dropout after it, which scaled what it kept by `scale`),
+/// from the layer's output: the output is positive exactly where the ReLU passed and dropout
+/// kept; elsewhere the gradient is 0.
+pub(crate) fn through_relu(grad: &mut [f32], out: &[f32], scale: f32) {
+    for (g, o) in grad.iter_mut().zip(out) {
+        *g = if *o > 0.0 { *g * scale } else { 0.0 };
+    }
+}
+
 /// `grad ⊙ (out > 0)`.
 struct ReluGrad;
 
@@ -396,7 +414,8 @@ impl CustomOp2 for ReluGrad {
         if grad.len() != out.len() {
             bail!("conv: gradient {:?} does not match output {:?}", l1.dims(), l2.dims());
         }
-        let masked = grad.iter().zip(out).map(|(g, o)| if *o > 0.0 { *g } else { 0.0 }).collect();
+        let mut masked = grad.to_vec();
+        through_relu(&mut masked, out, 1.0);
         Ok((CpuStorage::F32(masked), l1.shape().clone()))
     }
 }
@@ -453,13 +472,8 @@ impl CustomOp2 for InputGrad {
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
         let (grad, weight) = (f32_elements(s1, l1, "conv gradient")?, f32_elements(s2, l2, "conv kernel")?);
         let g = Geometry::new(&self.input, l2.dims(), self.shape)?;
-        let (kk, l) = (g.patch(), g.positions());
         let mut out = vec![0f32; g.batch * g.image()];
-        out.par_chunks_mut(g.image()).zip(grad.par_chunks(g.cout * l)).for_each_init(Vec::new, |cols, (image, grad)| {
-            cols.resize(kk * l, 0.0);
-            matmul(kk, l, g.cout, cols, false, Mat { data: weight, rs: 1, cs: kk }, Mat { data: grad, rs: l, cs: 1 });
-            g.col2im(cols, image);
-        });
+        out.par_chunks_mut(g.image()).zip(grad.par_chunks(g.cout * g.positions())).for_each_init(Vec::new, |cols, (image, grad)| g.input_grad(weight, grad, cols, image));
         Ok((CpuStorage::F32(out), Shape::from(self.input.as_slice())))
     }
 }

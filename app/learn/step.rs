@@ -11,7 +11,7 @@
 //! back, the buffers are kept from step to step, and the dense layers are one `gemm` each over
 //! the batch. AlexNet and VGG16, whose time is all in large convolutions, keep candle's autograd.
 
-use super::conv::{Geometry, Mat, Scratch, at_least, matmul, matmul_parallel};
+use super::conv::{Geometry, Mat, Scratch, matmul, matmul_parallel, through_relu};
 use super::dropout::Mask;
 use super::nets::{CLASSES, MyNet};
 use super::f32_elements;
@@ -149,15 +149,15 @@ impl MyNetStep {
         let mut d_joined = vec![0f32; n * joined];
         matmul_parallel(n, joined, dense.outputs, &mut d_joined, false, Mat::rows(&d_hidden, dense.outputs), Mat::rows(dense.weight, joined));
         let sensor_grads = sensor_layer.as_ref().map(|(layer, s)| {
-            // Through the branch's ReLU: where its output was positive.
-            let d: Vec<f32> = d_joined.chunks(joined).zip(self.sensor_features.chunks(layer.outputs)).flat_map(|(d, f)| d[flat..].iter().zip(f).map(|(d, f)| if *f > 0.0 { *d } else { 0.0 })).collect();
+            let mut d: Vec<f32> = d_joined.chunks(joined).flat_map(|row| row[flat..].iter().copied()).collect();
+            through_relu(&mut d, &self.sensor_features, 1.0);
             linear_weight_grad(layer, n, &d, s)
         });
 
         // Backward through the convolutions, image by image, summing the kernel gradients.
         let scales = (masks.0.as_ref().map_or(1.0, Mask::scale), masks.1.as_ref().map_or(1.0, Mask::scale));
         let (kk1, kk2) = (g1.patch(), conv2.geometry.patch());
-        let (l2, o2) = (conv2.geometry.positions(), conv2.geometry.cout);
+        let o2 = conv2.geometry.cout;
         let zero = || ConvGrads::new(g1.cout, kk1, o2, kk2);
         let grads = self
             .images
@@ -167,15 +167,12 @@ impl MyNetStep {
             .enumerate()
             .fold(zero, |mut acc, (i, ((state, row), d_row))| Scratch::with(|scratch| {
                 let d2 = &mut d_row[..flat];
-                through_relu_and_dropout(d2, &row[..flat], scales.1);
+                through_relu(d2, &row[..flat], scales.1);
                 conv2.geometry.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
                 conv2.geometry.kernel_grad(d2, &scratch.columns, &mut acc.kernel2, &mut acc.bias2);
-                // conv2's input gradient: col2im of kernelᵀ (CKK×O) · grad (O×L).
-                let product = at_least(&mut scratch.product, kk2 * l2);
-                matmul(kk2, l2, o2, product, false, Mat::transposed(conv2.kernel, kk2), Mat::rows(d2, l2));
                 acc.d1.resize(l1, 0.0);
-                conv2.geometry.col2im(product, &mut acc.d1);
-                through_relu_and_dropout(&mut acc.d1, &state.out1, scales.0);
+                conv2.geometry.input_grad(conv2.kernel, d2, &mut scratch.product, &mut acc.d1);
+                through_relu(&mut acc.d1, &state.out1, scales.0);
                 g1.columns_into(&images[i * image_size..(i + 1) * image_size], &mut scratch.phases, &mut scratch.columns);
                 g1.kernel_grad(&acc.d1, &scratch.columns, &mut acc.kernel1, &mut acc.bias1);
                 acc
@@ -332,14 +329,6 @@ impl ConvGrads {
             a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
         }
         self
-    }
-}
-
-/// The gradient through a ReLU followed by dropout, from the layer's output: the output is
-/// positive exactly where the ReLU passed and dropout kept, and was scaled there by `scale`.
-fn through_relu_and_dropout(grad: &mut [f32], out: &[f32], scale: f32) {
-    for (g, o) in grad.iter_mut().zip(out) {
-        *g = if *o > 0.0 { *g * scale } else { 0.0 };
     }
 }
 

@@ -56,6 +56,7 @@ pub enum Progress<'a> {
 
 /// A batch as the nets take it: images `(N, C, 96, 96)` in [0, 1], sensors `(N, 7)` (normalised
 /// when the pipeline says so) and class labels.
+#[derive(Clone)]
 pub struct Batch {
     pub channels: usize,
     pub images: Vec<f32>,
@@ -93,19 +94,19 @@ impl Batch {
     }
 
     /// Images, sensors and labels as tensors.
-    pub fn tensors(&self, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+    pub fn into_tensors(self, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
         let n = self.len();
         Ok((
-            Tensor::from_slice(&self.images, (n, self.channels, pipeline::SIDE, pipeline::SIDE), device)?,
-            Tensor::from_slice(&self.sensors, (n, 7), device)?,
-            Tensor::from_slice(&self.labels, n, device)?,
+            Tensor::from_vec(self.images, (n, self.channels, pipeline::SIDE, pipeline::SIDE), device)?,
+            Tensor::from_vec(self.sensors, (n, 7), device)?,
+            Tensor::from_vec(self.labels, n, device)?,
         ))
     }
 }
 
 /// Images, sensors and labels of a batch as tensors.
 pub fn batch(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
-    Batch::new(loaded, samples, s).tensors(device)
+    Batch::new(loaded, samples, s).into_tensors(device)
 }
 
 /// How a training step gets its gradients: MyNet's written-out step ([`super::step`]), or
@@ -132,7 +133,8 @@ impl Backprop {
                 Ok((out.loss, out.predicted))
             }
             _ => {
-                let (images, sensors, labels) = batch.tensors(&Device::Cpu)?;
+                // (A copy: the caller keeps the batch's labels.)
+                let (images, sensors, labels) = batch.clone().into_tensors(&Device::Cpu)?;
                 let logits = net.forward(&images, spec.sensors.then_some(&sensors), true)?;
                 let loss = candle_nn::loss::cross_entropy(&logits, &labels)?;
                 opt.backward_step(&loss)?;

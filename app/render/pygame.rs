@@ -488,12 +488,8 @@ impl Font {
     }
 }
 
-/// Blits the reward text centred at (60, 750) as an opaque grey-on-black box.
-pub fn blit_text(surf: &mut Surface, font: &Font, text: &str) {
-    blit_rendered(surf, &font.render(text));
-}
-
-/// [`blit_text`] of text already rendered by [`Font::render`] (`(width, height, grey)`).
+/// Blits the reward text, as [`Font::render`] rendered it (`(width, height, grey)`), centred at
+/// (60, 750) as an opaque grey-on-black box.
 pub fn blit_rendered(surf: &mut Surface, (w, h, grey): &(usize, usize, Vec<u8>)) {
     let (w, h) = (*w, *h);
     let x0 = 60 - (w as i32).div_euclid(2);
