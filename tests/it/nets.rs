@@ -282,18 +282,21 @@ fn mynets_written_out_step_computes_what_candles_autograd_does() {
             drop((ours_data, theirs_data));
             ours_opt.step(&out.gradients).unwrap();
             theirs_opt.step(&grads).unwrap();
-        }
-        // After two Adam steps on each, the weights agree. Adam divides each gradient by its own
-        // running magnitude, so where a gradient is within rounding of zero its weight's step
-        // (up to lr) amplifies the rounding: a few weights in ten thousand may differ by up to
-        // lr a step. A gradient handed to the wrong weight would move nearly all of them.
-        let theirs_data = theirs_vars.data().lock().unwrap();
-        for (name, var) in ours_vars.data().lock().unwrap().iter() {
-            let a = var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-            let b = theirs_data[name].as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-            let off: Vec<(usize, f32, f32)> = a.iter().zip(&b).enumerate().filter(|(_, (x, y))| (*x - *y).abs() >= 1e-5).map(|(i, (x, y))| (i, *x, *y)).collect();
-            let (few, small) = (off.len() <= 1 + a.len() / 2_000, off.iter().all(|(_, x, y)| (x - y).abs() <= 2.0 * 1e-3));
-            assert!(few && small, "{input:?} {name}: {} of {} off, e.g. {:?}", off.len(), a.len(), &off[..off.len().min(5)]);
+            // After an Adam step on each, the weights agree. Adam divides each gradient by its
+            // own running magnitude, so where a gradient is within rounding of zero its weight's
+            // step (up to lr) amplifies the rounding: a few weights in ten thousand may differ by
+            // up to lr. A gradient handed to the wrong weight would move nearly all of them.
+            let theirs_data = theirs_vars.data().lock().unwrap();
+            for (name, var) in ours_vars.data().lock().unwrap().iter() {
+                let a = var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                let b = theirs_data[name].as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                let off: Vec<(usize, f32, f32)> = a.iter().zip(&b).enumerate().filter(|(_, (x, y))| (*x - *y).abs() >= 1e-5).map(|(i, (x, y))| (i, *x, *y)).collect();
+                let (few, small) = (off.len() <= 1 + a.len() / 2_000, off.iter().all(|(_, x, y)| (x - y).abs() <= 2.0 * 1e-3));
+                assert!(few && small, "{context}: {name}: {} of {} off, e.g. {:?}", off.len(), a.len(), &off[..off.len().min(5)]);
+                // The next step starts both nets from the same weights, so that its loss and
+                // gradients compare to rounding rather than through those few weights.
+                theirs_data[name].set(var.as_tensor()).unwrap();
+            }
         }
     }
 }
