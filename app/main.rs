@@ -408,7 +408,17 @@ enum BenchCommand {
 }
 
 fn main() -> std::process::ExitCode {
+    // Like any Unix tool, end quietly when the reader of our output goes (`pitlane dataset
+    // info … | head`), instead of panicking on the broken pipe.
+    // SAFETY: called first, before any thread exists; SIG_DFL is a valid disposition.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     pitlane::learn::keep_freed_memory();
+    if let Err(err) = pitlane::data::files::inject_from_env() {
+        eprintln!("error: {err}");
+        return std::process::ExitCode::FAILURE;
+    }
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {

@@ -3,7 +3,7 @@
 //! the data is aggregated and the learner retrained — with the learner's score per iteration.
 
 use super::learn::{fit, load};
-use super::record::{bundled_model, parse_seeds, settle_journal};
+use super::record::{bundled_model, open_for_recording, parse_seeds};
 use crate::data::lerobot::Dataset;
 use crate::data::pipeline::PipelineSettings;
 use crate::drive::autopilot::Autopilot;
@@ -93,9 +93,8 @@ pub fn autopilot_pipeline(augment: usize, seed: u64) -> PipelineSettings {
 }
 
 fn record_rollouts(driver: Box<dyn Driver>, name: &str, dataset: &Path, episodes: usize, first_seed: u64) -> anyhow::Result<()> {
-    let mut ds = Dataset::open_or_create(dataset)?;
-    settle_journal(&mut ds, false)?;
-    let recorder = Recorder::new(ds, Some(name), 0.0)?;
+    let writer = open_for_recording(dataset, false)?;
+    let recorder = Recorder::new(writer, Some(name), 0.0)?;
     let env = new_env(EnvConfig::default(), ObsMode::Fast);
     let sinks: Vec<Box<dyn Sink>> = vec![Box::new(recorder)];
     let mut session = Session::new(env, driver, sinks, Pacing::AsFastAsPossible, Seeds::From(first_seed));
@@ -112,7 +111,10 @@ pub fn dagger(o: DaggerOptions) -> anyhow::Result<()> {
     if !(0.0..=1.0).contains(&o.beta) {
         bail!("--beta {} must be within 0..=1 (the expert's share of the driving, decaying as beta^iteration)", o.beta);
     }
-    let eval_seeds: Vec<u64> = parse_seeds(&o.eval_seeds)?.collect();
+    let eval_seeds: Vec<u64> = parse_seeds(&o.eval_seeds)?.take(1_000_001).collect();
+    if eval_seeds.len() > 1_000_000 {
+        bail!("--eval-seeds {:?} holds more than a million seeds: evaluate on fewer", o.eval_seeds);
+    }
     let (config, _) = Config::load(o.config.as_deref())?;
     std::fs::create_dir_all(&o.out).with_context(|| format!("cannot create {}", o.out.display()))?;
     let rollouts = o.out.join("data");
@@ -195,7 +197,7 @@ pub fn dagger(o: DaggerOptions) -> anyhow::Result<()> {
 
 fn write_report(out: &Path, reports: &[IterationReport], eval_seeds: &str) -> anyhow::Result<()> {
     let json = out.join("dagger.json");
-    crate::data::lerobot::write_atomic(&json, serde_json::to_string_pretty(reports)?.as_bytes())?;
+    crate::data::files::write_atomic(&json, serde_json::to_string_pretty(reports)?.as_bytes())?;
     let mut md = format!("# DAgger\n\nScore of the learner after each iteration, Gymnasium protocol (1000 steps) on seeds {eval_seeds}.\n\n");
     md.push_str("| iteration | expert share β | frames | validation accuracy | score | laps |\n|---:|---:|---:|---:|---:|---:|\n");
     for r in reports {
@@ -211,6 +213,6 @@ fn write_report(out: &Path, reports: &[IterationReport], eval_seeds: &str) -> an
             r.eval.episodes
         ));
     }
-    crate::data::lerobot::write_atomic(&out.join("dagger.md"), md.as_bytes())?;
+    crate::data::files::write_atomic(&out.join("dagger.md"), md.as_bytes())?;
     Ok(())
 }

@@ -8,7 +8,9 @@ use std::path::Path;
 pub fn info(root: &Path, json: bool) -> anyhow::Result<()> {
     let dataset = Dataset::open(root).map_err(|err| {
         if journal::journal_path(root).exists() {
-            anyhow::anyhow!("{err}\nan unfinished episode waits in its journal: `pitlane dataset recover {} --keep` makes it the first episode", root.display())
+            anyhow::anyhow!("{err}\nan unfinished episode waits in its journal: `pitlane dataset recover {} --keep` saves it", root.display())
+        } else if root.join(".pitlane").is_dir() {
+            anyhow::anyhow!("{err}\na save into it was interrupted: `pitlane dataset recover {}` completes it", root.display())
         } else {
             err.into()
         }
@@ -75,11 +77,21 @@ pub fn check(root: &Path, json: bool) -> anyhow::Result<bool> {
     Ok(report.errors.is_empty())
 }
 
+/// Completes an interrupted save and keeps (or discards) the unfinished episode. Never creates
+/// a dataset where there is none.
 pub fn recover(root: &Path, keep: bool) -> anyhow::Result<()> {
-    let mut dataset = Dataset::open_or_create(root)?;
-    match super::record::settle_journal(&mut dataset, !keep)? {
-        Some(_) => {}
-        None => println!("{} has no unfinished episode; nothing to do", root.display()),
+    let ours = root.join("meta/info.json").exists() || root.join(".pitlane").is_dir() || root.join("meta/episodes").is_dir();
+    if !ours {
+        anyhow::bail!("{} is not a dataset Pitlane has written to (no meta/info.json, no .pitlane/): check the path", root.display());
+    }
+    let (mut writer, repair) = lerobot::Writer::open(root)?;
+    if !repair.is_empty() {
+        println!("{}: {repair}", root.display());
+    }
+    match lerobot::recover_journal(&mut writer, keep)? {
+        Some(recovery) => println!("{recovery}"),
+        None if repair.is_empty() => println!("{} has no unfinished episode; nothing to do", root.display()),
+        None => {}
     }
     Ok(())
 }

@@ -96,6 +96,7 @@ pub fn load(data: &[PathBuf]) -> anyhow::Result<Loaded> {
 /// Trains `t` on `loaded` with a progress bar (and curves to `rerun`); `verbose` prints the
 /// dataset summary, every epoch and the final confusion matrix.
 pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunTarget], json: bool, verbose: bool) -> anyhow::Result<Vec<train::EpochReport>> {
+    pipeline::check_memory(loaded.frames(), &t.pipeline).map_err(anyhow::Error::msg)?;
     let plan = pipeline::plan(loaded, &t.pipeline);
     let say = |line: String| {
         if verbose {
@@ -150,6 +151,22 @@ pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunT
     Ok(reports)
 }
 
+/// `--out` can be written, checked before any training time is spent: its folder exists and
+/// takes a file, and it is not a folder itself.
+pub fn check_out(out: &std::path::Path) -> anyhow::Result<()> {
+    if out.is_dir() {
+        bail!("--out {} is a folder: name the checkpoint file, e.g. {}", out.display(), out.join("model.safetensors").display());
+    }
+    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if !dir.is_dir() {
+        bail!("--out {}: the folder {} does not exist; create it first", out.display(), dir.display());
+    }
+    let probe = dir.join(format!(".{}.probe", out.file_name().map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned())));
+    std::fs::write(&probe, b"").map_err(|err| anyhow::anyhow!("--out {}: cannot write into {} ({err})", out.display(), dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
 pub fn train(o: TrainOptions) -> anyhow::Result<()> {
     if o.data.is_empty() {
         bail!("give at least one --data DIR (a dataset recorded with `pitlane record`)");
@@ -184,6 +201,7 @@ pub fn train(o: TrainOptions) -> anyhow::Result<()> {
         datasets: o.data.iter().map(|d| d.display().to_string()).collect(),
         time_budget: None,
     };
+    check_out(&o.out)?;
     let reports = fit(&load(&o.data)?, &t, &o.rerun, o.json, true)?;
     let best = reports.iter().rfind(|r| r.saved);
     println!(

@@ -1,7 +1,6 @@
 //! `pitlane record` and `pitlane eval`: the drive loop, headless.
 
-use crate::data::journal::{self, Recovery};
-use crate::data::lerobot::Dataset;
+use crate::data::lerobot::{Dataset, Writer, recover_journal};
 use crate::drive::assists::AssistSettings;
 use crate::drive::config::Config;
 use crate::drive::eval::{self, EvalReport};
@@ -69,11 +68,15 @@ pub struct AssistFlags {
 
 impl AssistFlags {
     pub fn apply(&self, mut a: AssistSettings) -> anyhow::Result<AssistSettings> {
-        for (name, value) in [("--brake-gain", self.brake_gain), ("--gas-cut-threshold", self.gas_cut_threshold), ("--steer-rate", self.steer_rate), ("--throttle-rate", self.throttle_rate)] {
+        let flags = [
+            ("--brake-gain", "assists.brake_boost.gain", self.brake_gain),
+            ("--gas-cut-threshold", "assists.gas_cut.steer_threshold", self.gas_cut_threshold),
+            ("--steer-rate", "assists.steering.rate", self.steer_rate),
+            ("--throttle-rate", "assists.throttle.rate", self.throttle_rate),
+        ];
+        for (flag, key, value) in flags {
             if let Some(v) = value {
-                if !v.is_finite() || v < 0.0 {
-                    bail!("{name} {v}: must be a non-negative number");
-                }
+                crate::drive::config::check_setting(key, v).map_err(|err| anyhow::anyhow!("{flag} {v}: {err}"))?;
             }
         }
         if self.no_assists {
@@ -160,13 +163,17 @@ fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys:
     })
 }
 
-/// Recovers (or discards) an unfinished episode of `out` and reports what happened.
-pub fn settle_journal(dataset: &mut Dataset, discard: bool) -> anyhow::Result<Option<Recovery>> {
-    let recovery = journal::recover(dataset, !discard)?;
-    if let Some(recovery) = &recovery {
+/// Opens `out` for recording (one writer at a time): repairs what an interrupted save left, then
+/// recovers (or, with `discard`, deletes) an unfinished episode, and says what it did.
+pub fn open_for_recording(out: &Path, discard: bool) -> anyhow::Result<Writer> {
+    let (mut writer, repair) = Writer::open(out)?;
+    if !repair.is_empty() {
+        eprintln!("{}: {repair}", out.display());
+    }
+    if let Some(recovery) = recover_journal(&mut writer, !discard)? {
         eprintln!("{recovery}");
     }
-    Ok(recovery)
+    Ok(writer)
 }
 
 pub fn record(o: RecordOptions) -> anyhow::Result<()> {
@@ -180,8 +187,8 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
     let assists = o.assists.apply(config.assists)?;
     let driver = make_driver(o.driver, &config, assists, o.keys.as_deref(), o.model.as_deref(), o.split)?;
 
-    let mut dataset = Dataset::open_or_create(&o.out)?;
-    settle_journal(&mut dataset, o.discard_unfinished)?;
+    let writer = open_for_recording(&o.out, o.discard_unfinished)?;
+    let dataset = writer.dataset();
     let episodes_before = dataset.episodes.len();
     let streams = crate::telemetry::Streams::open(&o.rerun)?;
     let telemetry = (!streams.is_empty()).then(|| -> anyhow::Result<Telemetry> {
@@ -189,7 +196,7 @@ pub fn record(o: RecordOptions) -> anyhow::Result<()> {
         Ok(Telemetry::new(streams, &name, dataset.episodes.len() as u64, dataset.class_histogram()?, crate::drive::session::frames_in(o.erase_last)))
     });
     let telemetry = telemetry.transpose()?;
-    let recorder = Recorder::new(dataset, Some(o.driver.name()), o.erase_last)?;
+    let recorder = Recorder::new(writer, Some(o.driver.name()), o.erase_last)?;
     let realtime = o.realtime.unwrap_or(matches!(o.driver, DriverKind::Keyboard | DriverKind::Gamepad));
     let pacing = if realtime { Pacing::RealTime } else { Pacing::AsFastAsPossible };
     let seeds = o.seed.map_or(Seeds::Random, Seeds::From);
@@ -283,20 +290,20 @@ pub fn view(dir: &Path, episode: Option<i64>, rerun: &[crate::telemetry::RerunTa
     Ok(())
 }
 
-/// Parses `A..B` (B exclusive) or a single seed.
-pub fn parse_seeds(text: &str) -> anyhow::Result<std::ops::Range<u64>> {
-    let bad = || anyhow::anyhow!("--seeds {text:?} is not a range START..END (END exclusive), e.g. 0..100");
+/// Parses `A..B` (B exclusive) or a single seed (any u64, `18446744073709551615` too).
+pub fn parse_seeds(text: &str) -> anyhow::Result<std::ops::RangeInclusive<u64>> {
+    let bad = || anyhow::anyhow!("--seeds {text:?} is not a range START..END (END exclusive), e.g. 0..100, or one seed (a whole number from 0 to {})", u64::MAX);
     match text.split_once("..") {
         Some((a, b)) => {
             let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
             if b <= a {
                 bail!("--seeds {text:?} is empty: END must be larger than START");
             }
-            Ok(a..b)
+            Ok(a..=b - 1)
         }
         None => {
             let a: u64 = text.trim().parse().map_err(|_| bad())?;
-            Ok(a..a + 1)
+            Ok(a..=a)
         }
     }
 }
@@ -336,7 +343,16 @@ pub fn eval_plan(protocol: Protocol, episodes: Option<usize>, seeds: Option<&str
     let all: Vec<u64> = match (protocol, seeds) {
         (Protocol::Paper, Some(_)) => bail!("--protocol paper has its own ten seeds: drop --seeds (or use --protocol gymnasium)"),
         (Protocol::Paper, None) => PAPER_SEEDS.to_vec(),
-        (Protocol::Gymnasium, Some(s)) => parse_seeds(s)?.collect(),
+        (Protocol::Gymnasium, Some(s)) => {
+            let seeds = parse_seeds(s)?;
+            // A range can hold more seeds than there is memory for: take only what is used.
+            let wanted = episodes.unwrap_or(usize::MAX);
+            let all: Vec<u64> = seeds.clone().take(wanted.saturating_add(1)).collect();
+            if all.len() > 1_000_000 && episodes.is_none() {
+                bail!("--seeds {s:?} holds {} seeds or more: pass --episodes N to evaluate the first N", all.len());
+            }
+            all
+        }
         (Protocol::Gymnasium, None) => (0..episodes.unwrap_or(100) as u64).collect(),
     };
     let n = episodes.unwrap_or(all.len());

@@ -185,7 +185,7 @@ fn markdown(t: &Table) -> String {
 }
 
 fn write(out: &std::path::Path, t: &Table) -> anyhow::Result<()> {
-    crate::data::lerobot::write_atomic(&out.join("table3.json"), serde_json::to_string_pretty(t)?.as_bytes())?;
-    crate::data::lerobot::write_atomic(&out.join("table3.md"), markdown(t).as_bytes())?;
+    crate::data::files::write_atomic(&out.join("table3.json"), serde_json::to_string_pretty(t)?.as_bytes())?;
+    crate::data::files::write_atomic(&out.join("table3.md"), markdown(t).as_bytes())?;
     Ok(())
 }

@@ -5,10 +5,13 @@
 //!
 //! File: `<dataset>/.pitlane/journal.bin`, a sequence of records
 //! `[kind: u8][len: u32 LE][crc32 of payload: u32 LE][payload]`. Kind 0 is the header (the
-//! episode's metadata as JSON), 1 a frame, 2 "erase the last N frames" (u32). Reading stops at
-//! the first incomplete or corrupt record: that is where the process died.
+//! episode's metadata as JSON, with the episode's id), 1 a frame, 2 "erase the last N frames"
+//! (u32). Reading stops at the first incomplete or corrupt record: that is where the process
+//! died (or the disk damaged it), and how many bytes were dropped there is reported.
+//!
+//! A pure file format: what becomes of the episode is `data::lerobot::recover_journal`'s.
 
-use super::lerobot::{EpisodeMeta, FrameRecord};
+use super::episode::{EpisodeMeta, FrameRecord};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -34,8 +37,12 @@ pub struct Journal {
 pub struct Recovered {
     pub meta: EpisodeMeta,
     pub frames: Vec<FrameRecord>,
-    /// Bytes at the end that did not form a whole record (the write the process died in).
-    pub torn_bytes: usize,
+    /// Bytes at the end that were dropped: a record cut short (the write the process died in)
+    /// or one whose checksum does not match, and everything after it.
+    pub dropped_bytes: usize,
+    /// The frames were cut at a whole record whose checksum or contents are wrong (damage, not a
+    /// torn write).
+    pub damaged: bool,
 }
 
 impl Journal {
@@ -79,9 +86,10 @@ impl Journal {
     }
 
     /// The episode was saved or discarded: the journal goes.
-    pub fn remove(self) -> std::io::Result<()> {
+    pub fn remove(self) -> super::files::Result<()> {
         drop(self.file);
-        std::fs::remove_file(&self.path)
+        super::files::remove_file(&self.path)?;
+        super::files::sync_dir(self.path.parent().unwrap_or(Path::new(".")))
     }
 }
 
@@ -96,37 +104,53 @@ pub fn read(dataset: &Path) -> Result<Option<Recovered>, String> {
     let mut at = 0;
     let mut meta = None;
     let mut frames = Vec::new();
+    let mut damaged = false;
     while at + 9 <= bytes.len() {
         let kind = bytes[at];
         let len = u32::from_le_bytes([bytes[at + 1], bytes[at + 2], bytes[at + 3], bytes[at + 4]]) as usize;
         let crc = u32::from_le_bytes([bytes[at + 5], bytes[at + 6], bytes[at + 7], bytes[at + 8]]);
         let Some(payload) = bytes.get(at + 9..at + 9 + len) else { break };
         if crc32fast::hash(payload) != crc {
+            damaged = true;
             break;
         }
         match kind {
-            HEADER => meta = serde_json::from_slice::<EpisodeMeta>(payload).ok(),
+            HEADER if meta.is_none() => match serde_json::from_slice::<EpisodeMeta>(payload) {
+                Ok(m) => meta = Some(m),
+                Err(_) => {
+                    damaged = true;
+                    break;
+                }
+            },
             FRAME => match decode_frame(payload) {
                 Some(frame) => frames.push(frame),
-                None => break,
+                None => {
+                    damaged = true;
+                    break;
+                }
             },
             ERASE if payload.len() == 4 => {
                 let n = u32::from_le_bytes([payload[0], payload[1], payload[2], payload[3]]) as usize;
                 frames.truncate(frames.len().saturating_sub(n));
             }
-            _ => break,
+            _ => {
+                damaged = true;
+                break;
+            }
         }
         at += 9 + len;
     }
     let Some(meta) = meta else {
         return Err(format!("{}: the journal has no readable header; move it away to record into this dataset", path.display()));
     };
-    Ok(Some(Recovered { meta, frames, torn_bytes: bytes.len() - at }))
+    Ok(Some(Recovered { meta, frames, dropped_bytes: bytes.len() - at, damaged }))
 }
 
 /// Deletes the journal of `dataset`.
-pub fn discard(dataset: &Path) -> std::io::Result<()> {
-    std::fs::remove_file(journal_path(dataset))
+pub fn discard(dataset: &Path) -> super::files::Result<()> {
+    let path = journal_path(dataset);
+    super::files::remove_file(&path)?;
+    super::files::sync_dir(path.parent().unwrap_or(Path::new(".")))
 }
 
 fn encode_frame(f: &FrameRecord) -> Vec<u8> {
@@ -166,43 +190,4 @@ fn decode_frame(p: &[u8]) -> Option<FrameRecord> {
     let mut action = [0f32; 3];
     action.copy_from_slice(&floats[7..]);
     Some(FrameRecord { image_png, state, action, class, reward, done, source, intervention })
-}
-
-/// What [`recover`] did with an unfinished episode.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Recovery {
-    /// Appended as episode `index` with `frames` frames (marked `recovered`).
-    Kept { index: i64, frames: usize, seed: u64 },
-    /// Deleted, with the frames it held.
-    Discarded { frames: usize, seed: u64 },
-}
-
-impl std::fmt::Display for Recovery {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Recovery::Kept { index, frames, seed } => write!(f, "recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}"),
-            Recovery::Discarded { frames, seed } => write!(f, "discarded the unfinished episode of an earlier run (seed {seed}, {frames} frames)"),
-        }
-    }
-}
-
-/// Restores (`keep`) or deletes the unfinished episode of `dataset`, if there is one. A journal
-/// without frames is simply removed.
-pub fn recover(dataset: &mut super::lerobot::Dataset, keep: bool) -> anyhow::Result<Option<Recovery>> {
-    let Some(mut found) = read(&dataset.root).map_err(anyhow::Error::msg)? else {
-        return Ok(None);
-    };
-    let frames = found.frames.len();
-    let seed = found.meta.seed;
-    if keep && frames > 0 {
-        found.meta.recovered = true;
-        found.meta.ending = "interrupted".into();
-        found.meta.score = found.frames.iter().map(|f| f64::from(f.reward)).sum();
-        let index = dataset.episodes.len() as i64;
-        dataset.append_episode(found.meta, &found.frames)?;
-        discard(&dataset.root)?;
-        return Ok(Some(Recovery::Kept { index, frames, seed }));
-    }
-    discard(&dataset.root)?;
-    Ok(Some(Recovery::Discarded { frames, seed }))
 }

@@ -1,4 +1,6 @@
 pub mod codec;
+pub mod episode;
+pub mod files;
 pub mod journal;
 pub mod lerobot;
 pub mod pipeline;

@@ -15,7 +15,7 @@ use super::lerobot::{self, Dataset};
 use crate::sim::rng::Pcg64;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 pub const SIDE: usize = 96;
 /// First row of the indicator bar (the bottom 12 rows).
@@ -74,8 +74,8 @@ impl PipelineSettings {
         if !(0.0..1.0).contains(&self.validation_fraction) {
             return Err(format!("validation_fraction {} must be within 0..1", self.validation_fraction));
         }
-        if self.augment_copies == 0 {
-            return Err("augment_copies must be at least 1 (1 = no augmentation)".into());
+        if self.augment_copies == 0 || self.augment_copies > MAX_AUGMENT {
+            return Err(format!("augment_copies {} must be within 1..={MAX_AUGMENT} (1 = no augmentation)", self.augment_copies));
         }
         if self.max_shift >= SIDE / 2 {
             return Err(format!("max_shift {} is too large for a {SIDE}-pixel image", self.max_shift));
@@ -93,13 +93,43 @@ pub struct Frame {
     pub class: ActionClass,
 }
 
+/// More augmented copies of a frame than this add nothing a few epochs more would not.
+pub const MAX_AUGMENT: usize = 1000;
+
+/// Whether the training plan of `frames` frames fits in the memory this machine has free: the
+/// samples (each frame × its augmented copies) are listed twice (the plan and its shuffled
+/// order). Checked before anything is allocated.
+pub fn check_memory(frames: usize, settings: &PipelineSettings) -> Result<(), String> {
+    let per_sample = 2 * std::mem::size_of::<Sample>();
+    let needed = frames.checked_mul(settings.augment_copies).and_then(|n| n.checked_mul(per_sample));
+    let available = available_memory();
+    match (needed, available) {
+        (None, _) => Err(format!("{frames} frames × {} augmented copies is more samples than can be counted: lower --augment", settings.augment_copies)),
+        (Some(needed), Some(available)) if needed > available => Err(format!(
+            "{frames} frames × {} augmented copies need {:.1} GB for the sample list alone, and {:.1} GB are free: lower --augment",
+            settings.augment_copies,
+            needed as f64 / 1e9,
+            available as f64 / 1e9
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// `MemAvailable` of `/proc/meminfo`, in bytes (`None` where there is no such file).
+fn available_memory() -> Option<usize> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: usize = line.split_whitespace().nth(1)?.parse().ok()?;
+    kb.checked_mul(1024)
+}
+
 /// The frames of every episode of the datasets read.
 #[derive(Clone, Debug, Default)]
 pub struct Loaded {
     pub episodes: Vec<Vec<Frame>>,
     /// Dataset each episode came from.
     pub sources: Vec<PathBuf>,
-    /// Sensor mean and std pooled over the datasets' `stats.json` (from the frames if absent).
+    /// Sensor mean and std over every frame read.
     pub normalisation: Normalisation,
 }
 
@@ -119,17 +149,25 @@ impl Normalisation {
     pub fn apply(&self, state: &[f32; 7]) -> [f32; 7] {
         let mut out = [0f32; 7];
         for i in 0..7 {
-            out[i] = (state[i] - self.mean[i]) / self.std[i].max(1e-6);
+            // Checked positive when a checkpoint is loaded; computed so when training.
+            out[i] = (state[i] - self.mean[i]) / self.std[i];
         }
         out
     }
 }
 
 impl Loaded {
-    /// Reads and decodes every frame of `datasets` (both cores), reporting frames decoded.
+    /// Reads and decodes every frame of `datasets` (both cores), reporting frames decoded. A
+    /// dataset listed twice, or a frame with a non-finite sensor or action, is an error.
     pub fn read(datasets: &[PathBuf], progress: &(dyn Fn(usize) + Sync)) -> anyhow::Result<Loaded> {
+        let mut seen = std::collections::HashSet::new();
+        for root in datasets {
+            let key = std::fs::canonicalize(root).unwrap_or_else(|_| root.clone());
+            if !seen.insert(key) {
+                anyhow::bail!("--data {} is given twice: its episodes would be in both the training and the validation split", root.display());
+            }
+        }
         let mut loaded = Loaded::default();
-        let mut pooled = Vec::new();
         for root in datasets {
             let dataset = Dataset::open(root)?;
             for row in &dataset.episodes {
@@ -138,9 +176,12 @@ impl Loaded {
                     .par_iter()
                     .enumerate()
                     .map(|(i, r)| {
-                        let rgb = lerobot::decode_png(&r.image_png).map_err(|what| anyhow::anyhow!("{} episode {} frame {i}: {what}", root.display(), row.index))?;
-                        let class = ActionClass::from_index(r.class)
-                            .ok_or_else(|| anyhow::anyhow!("{} episode {} frame {i}: action.class {} is not one of the 7 classes", root.display(), row.index, r.class))?;
+                        let at = || format!("{} episode {} frame {i}", root.display(), row.index);
+                        if r.state.iter().chain(&r.action).any(|v| !v.is_finite()) {
+                            anyhow::bail!("{}: the sensors or the action hold a non-finite number (state {:?}, action {:?}); `pitlane dataset check {}` lists every such frame", at(), r.state, r.action, root.display());
+                        }
+                        let rgb = lerobot::decode_png(&r.image_png).map_err(|what| anyhow::anyhow!("{}: {what}", at()))?;
+                        let class = ActionClass::from_index(r.class).ok_or_else(|| anyhow::anyhow!("{}: action.class {} is not one of the 7 classes", at(), r.class))?;
                         Ok(Frame { rgb, state: r.state, action: r.action, class })
                     })
                     .collect::<anyhow::Result<Vec<Frame>>>()?;
@@ -148,9 +189,8 @@ impl Loaded {
                 loaded.episodes.push(frames);
                 loaded.sources.push(root.clone());
             }
-            pooled.push(stats_of(root, &loaded));
         }
-        loaded.normalisation = pool(&pooled);
+        loaded.normalisation = Normalisation::of(loaded.episodes.iter().flatten().map(|f| &f.state));
         Ok(loaded)
     }
 
@@ -159,34 +199,31 @@ impl Loaded {
     }
 }
 
-/// `(count, mean, std)` of `observation.state` from a dataset's stats.json.
-fn stats_of(root: &Path, loaded: &Loaded) -> Option<(f64, [f64; 7], [f64; 7])> {
-    let text = std::fs::read_to_string(root.join("meta/stats.json")).ok()?;
-    let stats: serde_json::Value = serde_json::from_str(&text).ok()?;
-    let s = &stats["observation.state"];
-    let vec7 = |v: &serde_json::Value| -> Option<[f64; 7]> {
-        let a = v.as_array()?;
-        (a.len() == 7).then(|| std::array::from_fn(|i| a[i].as_f64().unwrap_or(0.0)))
-    };
-    let count = s["count"].get(0).and_then(serde_json::Value::as_f64).unwrap_or(loaded.frames() as f64);
-    Some((count, vec7(&s["mean"])?, vec7(&s["std"])?))
-}
-
-/// Pooled mean/std of several datasets (count-weighted, with the between-dataset spread).
-fn pool(parts: &[Option<(f64, [f64; 7], [f64; 7])>]) -> Normalisation {
-    let parts: Vec<_> = parts.iter().flatten().collect();
-    let n: f64 = parts.iter().map(|p| p.0).sum();
-    if parts.is_empty() || n <= 0.0 {
-        return Normalisation::default();
+impl Normalisation {
+    /// Mean and std of the sensors over these frames (all of them, as read: the statistics
+    /// `stats.json` holds too, computed from the frames so a missing or stale file cannot skew
+    /// them). A sensor that never changes keeps std 1: normalising then only centres it.
+    pub fn of<'a>(states: impl Iterator<Item = &'a [f32; 7]>) -> Normalisation {
+        let (mut n, mut sum, mut sq) = (0f64, [0f64; 7], [0f64; 7]);
+        for s in states {
+            n += 1.0;
+            for d in 0..7 {
+                sum[d] += f64::from(s[d]);
+                sq[d] += f64::from(s[d]).powi(2);
+            }
+        }
+        let mut norm = Normalisation::default();
+        if n == 0.0 {
+            return norm;
+        }
+        for d in 0..7 {
+            let mean = sum[d] / n;
+            let std = (sq[d] / n - mean * mean).max(0.0).sqrt();
+            norm.mean[d] = mean as f32;
+            norm.std[d] = if std < 1e-6 { 1.0 } else { std as f32 };
+        }
+        norm
     }
-    let mut norm = Normalisation::default();
-    for d in 0..7 {
-        let mean = parts.iter().map(|p| p.0 * p.1[d]).sum::<f64>() / n;
-        let var = parts.iter().map(|p| p.0 * (p.2[d].powi(2) + (p.1[d] - mean).powi(2))).sum::<f64>() / n;
-        norm.mean[d] = mean as f32;
-        norm.std[d] = var.sqrt().max(1e-6) as f32;
-    }
-    norm
 }
 
 /// How one training sample is made from a recorded frame.

@@ -69,6 +69,80 @@ impl Config {
         };
         let text = std::fs::read_to_string(&path).map_err(|err| anyhow::anyhow!("cannot read the config {}: {err}", path.display()))?;
         let config = Config::parse(&text).map_err(|err| anyhow::anyhow!("config {} is invalid: {err}", path.display()))?;
+        config.validate().map_err(|err| anyhow::anyhow!("config {} is invalid: {err}", path.display()))?;
         Ok((config, Some(path)))
     }
+
+    /// Every numeric setting finite and within its range ([`check_setting`]), naming the key.
+    pub fn validate(&self) -> Result<(), String> {
+        fn walk(prefix: &str, value: &serde_json::Value, out: &mut Vec<(String, Option<f64>)>) {
+            match value {
+                serde_json::Value::Object(map) => {
+                    for (k, v) in map {
+                        walk(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out);
+                    }
+                }
+                // serde_json writes a NaN or an infinity as null.
+                serde_json::Value::Null => out.push((prefix.to_string(), None)),
+                serde_json::Value::Number(n) => out.push((prefix.to_string(), n.as_f64())),
+                _ => {}
+            }
+        }
+        let mut numbers = Vec::new();
+        walk("", &serde_json::to_value(self).map_err(|e| e.to_string())?, &mut numbers);
+        for (key, value) in numbers {
+            match value {
+                Some(v) => check_setting(&key, v)?,
+                None => return Err(format!("{key} is not a finite number")),
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where a numeric setting may lie: `min..=max`, `min` itself excluded where `open_min`.
+struct Range {
+    min: f64,
+    open_min: bool,
+    max: f64,
+    what: &'static str,
+}
+
+const fn range(min: f64, open_min: bool, max: f64, what: &'static str) -> Range {
+    Range { min, open_min, max, what }
+}
+
+/// Every numeric setting's range, by its key in `pitlane.toml`; the flags that override a
+/// setting are checked against the same entry.
+const RANGES: [(&str, Range); 16] = [
+    ("assists.brake_boost.gain", range(0.0, true, 100.0, "a brake multiplier")),
+    ("assists.gas_cut.steer_threshold", range(0.0, false, 1.0, "a steering magnitude")),
+    ("assists.steering.rate", range(0.0, true, 1000.0, "full steering ranges per second")),
+    ("assists.steering.return_rate", range(0.0, true, 1000.0, "full steering ranges per second")),
+    ("assists.throttle.rate", range(0.0, true, 1000.0, "gas per second")),
+    ("gamepad.deadzone", range(0.0, false, 0.99, "a stick deflection")),
+    ("record.erase_seconds", range(0.0, false, 20.0, "seconds (an episode is at most 20 s)")),
+    ("expert.lookahead_base", range(0.0, true, 1000.0, "metres")),
+    ("expert.lookahead_per_speed", range(0.0, false, 100.0, "seconds")),
+    ("expert.steer_gain", range(0.0, true, 1000.0, "a gain")),
+    ("expert.lateral_accel", range(0.0, true, 10_000.0, "m/s²")),
+    ("expert.brake_decel", range(0.0, true, 10_000.0, "m/s²")),
+    ("expert.max_speed", range(0.0, true, 1000.0, "m/s")),
+    ("expert.brake_margin", range(0.0, false, 1000.0, "m/s")),
+    ("expert.brake", range(0.0, false, 1.0, "a brake command")),
+    ("expert.gas_cut_steer", range(0.0, false, 1.0, "a steering magnitude")),
+];
+
+/// Checks one numeric setting, by its `pitlane.toml` key, whether it came from the file or a flag.
+pub fn check_setting(key: &str, value: f64) -> Result<(), String> {
+    if !value.is_finite() {
+        return Err(format!("{key} = {value}: must be a finite number"));
+    }
+    let Some((_, r)) = RANGES.iter().find(|(k, _)| *k == key) else { return Ok(()) };
+    let low = if r.open_min { value <= r.min } else { value < r.min };
+    if low || value > r.max {
+        let open = if r.open_min { "(" } else { "[" };
+        return Err(format!("{key} = {value}: must be within {open}{}, {}] ({})", r.min, r.max, r.what));
+    }
+    Ok(())
 }

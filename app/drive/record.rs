@@ -4,7 +4,7 @@
 
 use super::session::{EpisodeEnd, EpisodeStart, Frame, Sink};
 use crate::data::journal::{self, Journal};
-use crate::data::lerobot::{self, Dataset, EpisodeMeta, FrameRecord};
+use crate::data::lerobot::{self, EpisodeMeta, FrameRecord, Writer};
 
 struct OpenEpisode {
     meta: EpisodeMeta,
@@ -29,7 +29,8 @@ pub struct Saved {
 }
 
 pub struct Recorder {
-    pub dataset: Dataset,
+    /// The dataset, locked for this recorder alone.
+    writer: Writer,
     /// `expert`, `keyboard`, `gamepad`, `autopilot` (stored per episode); `None`: each episode
     /// is named by its driver's source (the window, where the driver changes with the mode).
     driver: Option<String>,
@@ -40,17 +41,20 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Records into `dataset`; its journal must have been recovered or discarded already.
-    pub fn new(dataset: Dataset, driver: Option<&str>, erase_last_seconds: f64) -> anyhow::Result<Recorder> {
-        if journal::journal_path(&dataset.root).exists() {
-            anyhow::bail!(
-                "{} holds an unfinished episode from an earlier run: run `pitlane dataset recover {} --keep` (or --discard) first",
-                dataset.root.display(),
-                dataset.root.display()
-            );
+    /// Records into the writer's dataset; its journal must have been recovered or discarded
+    /// already (`lerobot::recover_journal`).
+    pub fn new(writer: Writer, driver: Option<&str>, erase_last_seconds: f64) -> anyhow::Result<Recorder> {
+        let root = writer.root();
+        if journal::journal_path(root).exists() {
+            anyhow::bail!("{} holds an unfinished episode from an earlier run: run `pitlane dataset recover {} --keep` (or --discard) first", root.display(), root.display());
         }
         let erase_at_end = super::session::frames_in(erase_last_seconds);
-        Ok(Recorder { dataset, driver: driver.map(String::from), erase_at_end, open: None, saved: Vec::new() })
+        Ok(Recorder { writer, driver: driver.map(String::from), erase_at_end, open: None, saved: Vec::new() })
+    }
+
+    /// The dataset as saved so far.
+    pub fn dataset(&self) -> &lerobot::Dataset {
+        self.writer.dataset()
     }
 }
 
@@ -83,14 +87,15 @@ impl Recorder {
 impl Sink for Recorder {
     fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()> {
         let meta = EpisodeMeta {
+            id: crate::data::episode::new_episode_id(),
             seed: start.seed,
             env: lerobot::ENV_NAME.to_string(),
             driver: self.driver.clone().unwrap_or_else(|| start.source.name().to_string()),
             settings: start.driver_settings.to_string(),
             ..EpisodeMeta::default()
         };
-        let journal = Journal::create(&self.dataset.root, &meta)
-            .map_err(|err| anyhow::anyhow!("cannot start the episode journal in {}: {err}", self.dataset.root.display()))?;
+        let root = self.writer.root();
+        let journal = Journal::create(root, &meta).map_err(|err| anyhow::anyhow!("cannot start the episode journal in {}: {err}", root.display()))?;
         self.open = Some(OpenEpisode { meta, frames: Vec::new(), journal });
         Ok(())
     }
@@ -135,7 +140,6 @@ impl Sink for Recorder {
         open.meta.ending = serde_json::to_value(end.ending).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
         open.meta.tiles = end.tiles as i64;
         open.meta.tiles_total = end.tiles_total as i64;
-        let index = self.dataset.episodes.len() as i64;
         let classes = crate::data::stats::histogram(open.frames.iter().filter_map(|f| crate::data::codec::ActionClass::from_index(f.class)));
         let mut sources = [0; 3];
         for frame in &open.frames {
@@ -143,9 +147,10 @@ impl Sink for Recorder {
                 *n += 1;
             }
         }
-        let saved = Saved { index, seed: end.seed, frames: open.frames.len(), score: end.score, ending: open.meta.ending.clone(), driver: open.meta.driver.clone(), classes, sources };
-        // On failure the journal stays, so the episode can still be recovered.
-        self.dataset.append_episode(open.meta, &open.frames)?;
+        let mut saved = Saved { index: 0, seed: end.seed, frames: open.frames.len(), score: end.score, ending: open.meta.ending.clone(), driver: open.meta.driver.clone(), classes, sources };
+        // On failure the journal stays, so the episode can still be recovered (and is never
+        // stored twice: the journal and the index share its id).
+        saved.index = self.writer.append(open.meta, &open.frames)?.index;
         open.journal.remove()?;
         self.saved.push(saved);
         Ok(())

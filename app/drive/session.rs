@@ -212,7 +212,7 @@ impl Session {
         match self.seeds {
             Seeds::From(_) => {
                 let seed = self.next_seed;
-                self.next_seed += 1;
+                self.next_seed = self.next_seed.wrapping_add(1);
                 seed
             }
             // Kept short to type when replaying an episode.

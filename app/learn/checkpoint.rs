@@ -56,7 +56,32 @@ pub fn save(path: &Path, vars: &VarMap, meta: &CheckpointMeta) -> Result<(), Che
     let tensors: Vec<(String, candle_core::Tensor)> = data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
     drop(data);
     let bytes = safetensors::tensor::serialize(tensors, Some(HashMap::from([(KEY.to_string(), json)]))).map_err(|e| invalid(path, e.to_string()))?;
-    crate::data::lerobot::write_atomic(path, &bytes).map_err(|e| invalid(path, e.to_string()))
+    crate::data::files::write_atomic(path, &bytes).map_err(|e| invalid(path, e.to_string()))
+}
+
+/// Every weight finite (a checkpoint with a NaN or an infinity drives nonsense).
+pub fn check_finite(vars: &VarMap) -> Result<(), String> {
+    let data = vars.data().lock().map_err(|_| "the weights are poisoned by a panicked thread".to_string())?;
+    for (name, var) in data.iter() {
+        let values = var.as_tensor().flatten_all().and_then(|t| t.to_dtype(DType::F32)).and_then(|t| t.to_vec1::<f32>()).map_err(|e| format!("weight {name}: {e}"))?;
+        if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
+            return Err(format!("the weight {name} holds {bad}"));
+        }
+    }
+    Ok(())
+}
+
+/// The metadata a checkpoint must have to be driven with: the codec's classes in its order, and a
+/// usable sensor normalisation.
+fn check_meta(path: &Path, meta: &CheckpointMeta) -> Result<(), CheckpointError> {
+    if meta.classes != CheckpointMeta::classes() {
+        return Err(invalid(path, format!("its classes are {:?}, but this Pitlane's action codec is {:?}: the outputs would mean other actions", meta.classes, CheckpointMeta::classes())));
+    }
+    let n = &meta.normalisation;
+    if n.mean.iter().any(|v| !v.is_finite()) || n.std.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+        return Err(invalid(path, format!("its sensor normalisation is unusable (mean {:?}, std {:?}: every std must be a positive number)", n.mean, n.std)));
+    }
+    Ok(())
 }
 
 /// Reads only the metadata of a checkpoint.
@@ -68,6 +93,7 @@ pub fn read_meta(path: &Path) -> Result<(CheckpointMeta, Vec<u8>), CheckpointErr
     if meta.format != FORMAT {
         return Err(invalid(path, format!("is a {:?} checkpoint; this Pitlane reads {FORMAT:?}", meta.format)));
     }
+    check_meta(path, &meta)?;
     Ok((meta, bytes))
 }
 
@@ -89,5 +115,6 @@ pub fn load(path: &Path, expected: Option<NetSpec>) -> Result<(Net, VarMap, Chec
         var.set(tensor).map_err(|e| invalid(path, format!("weight {name}: {e}")))?;
     }
     drop(data);
+    check_finite(&vars).map_err(|what| invalid(path, format!("{what}: the checkpoint is damaged or training diverged")))?;
     Ok((net, vars, meta))
 }

@@ -196,6 +196,14 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
         for (k, chunk) in order.chunks(t.batch).enumerate() {
             let batch = Batch::new(loaded, chunk, &t.pipeline);
             let (loss, predicted) = backprop.step(&net, t.spec, &batch, &mut opt)?;
+            if !loss.is_finite() {
+                anyhow::bail!(
+                    "training diverged at epoch {epoch}, batch {} of {total}: the loss is {loss}; nothing more is written ({}): lower --lr (it is {})",
+                    k + 1,
+                    if best.is_some() { format!("{} holds the best epoch before it", t.out.display()) } else { "no checkpoint was saved".into() },
+                    t.lr
+                );
+            }
             correct += predicted.iter().zip(&batch.labels).filter(|(p, l)| p == l).count();
             loss_sum += f64::from(loss) * chunk.len() as f64;
             seen += chunk.len();
@@ -237,6 +245,8 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
                 validation_loss,
                 train_loss,
             };
+            // The loss stayed finite, but a weight can still have overflowed: never write one.
+            checkpoint::check_finite(&vars).map_err(|what| anyhow::anyhow!("training diverged at epoch {epoch}: {what}; lower --lr (it is {})", t.lr))?;
             checkpoint::save(&t.out, &vars, &meta)?;
         }
         let report = EpochReport { epoch, train_loss, train_accuracy: correct as f64 / seen.max(1) as f64, validation_loss, validation_accuracy, confusion, samples_per_second, samples: seen, saved };

@@ -3,7 +3,7 @@
 
 use super::app::{App, Mode, Notice};
 use crate::data::codec::{ActionClass, ClassHistogram};
-use crate::data::lerobot::Dataset;
+use crate::data::lerobot::{Recovery, Writer, recover_journal};
 use crate::data::{journal, stats};
 use crate::drive::record::{BackgroundRecorder, Recorder, Report};
 use egui::Ui;
@@ -44,15 +44,20 @@ impl DatasetPanel {
         let root = recordings.join(name);
         let mut panel = DatasetPanel { recordings: recordings.to_path_buf(), root: root.clone(), name: name.to_string(), episodes: Vec::new(), raw: [0; ActionClass::COUNT], reports: None };
         let unfinished = journal::journal_path(&root).exists();
-        if !root.join("meta/info.json").exists() && !unfinished {
+        if !root.join("meta/info.json").exists() && !unfinished && !root.join(".pitlane").is_dir() {
             return Ok(panel);
         }
-        // (A first episode cut short leaves a journal before there is a dataset.)
-        let mut dataset = Dataset::open_or_create(&root)?;
+        // (A first episode cut short leaves a journal before there is a dataset.) The writer is
+        // held only while recovering: recording takes it again.
+        let (mut writer, repair) = Writer::open(&root)?;
+        if !repair.is_empty() {
+            notices.push(Notice { text: format!("{}: {repair}", root.display()), error: false });
+        }
         // (An empty journal is removed without a word, as before any frame was driven.)
-        if let Some(recovery @ journal::Recovery::Kept { .. }) = journal::recover(&mut dataset, true)? {
+        if let Some(recovery @ (Recovery::Kept { .. } | Recovery::AlreadySaved { .. })) = recover_journal(&mut writer, true)? {
             notices.push(Notice { text: recovery.to_string(), error: false });
         }
+        let dataset = writer.dataset();
         panel.raw = dataset.class_histogram()?;
         panel.episodes = dataset
             .episodes
@@ -68,8 +73,8 @@ impl DatasetPanel {
     /// A recorder for this dataset on its own thread (its reports come back through
     /// [`DatasetPanel::drain`]).
     pub fn recorder(&mut self) -> anyhow::Result<BackgroundRecorder> {
-        let dataset = Dataset::open_or_create(&self.root)?;
-        let (recorder, reports) = BackgroundRecorder::spawn(Recorder::new(dataset, None, 0.0)?)?;
+        let (writer, _) = Writer::open(&self.root)?;
+        let (recorder, reports) = BackgroundRecorder::spawn(Recorder::new(writer, None, 0.0)?)?;
         self.reports = Some(reports);
         Ok(recorder)
     }

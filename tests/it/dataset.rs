@@ -1,7 +1,7 @@
 //! The LeRobot v3.0 writer/reader, the journal and the dataset checker (library level).
 
-use pitlane::data::journal::{self, Journal, Recovery};
-use pitlane::data::lerobot::{self, Dataset, EpisodeMeta, FrameRecord};
+use pitlane::data::journal::{self, Journal};
+use pitlane::data::lerobot::{self, Dataset, EpisodeMeta, FrameRecord, Recovery, Writer, recover_journal};
 use std::path::PathBuf;
 
 /// An empty directory under cargo's target/tmp for one test.
@@ -12,7 +12,7 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn frame(i: usize) -> FrameRecord {
+pub fn frame(i: usize) -> FrameRecord {
     let rgb: Vec<u8> = (0..96 * 96 * 3).map(|p| ((p * 7 + i * 13) % 256) as u8).collect();
     FrameRecord {
         image_png: lerobot::encode_png(&rgb).unwrap(),
@@ -26,11 +26,11 @@ fn frame(i: usize) -> FrameRecord {
     }
 }
 
-fn meta(seed: u64) -> EpisodeMeta {
+pub fn meta(seed: u64) -> EpisodeMeta {
     EpisodeMeta { seed, env: lerobot::ENV_NAME.into(), driver: "expert".into(), settings: "{}".into(), score: 12.5, ending: "saved".into(), ..EpisodeMeta::default() }
 }
 
-fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
     for entry in std::fs::read_dir(from).unwrap() {
         let entry = entry.unwrap();
         let target = to.join(entry.file_name());
@@ -43,11 +43,12 @@ fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
     }
 }
 
-fn written(name: &str) -> PathBuf {
+/// A two-episode dataset (12 and 8 frames, seeds 4 and 5).
+pub fn written(name: &str) -> PathBuf {
     let root = scratch(name).join("ds");
-    let mut ds = Dataset::open_or_create(&root).unwrap();
-    ds.append_episode(meta(4), &(0..12).map(frame).collect::<Vec<_>>()).unwrap();
-    ds.append_episode(meta(5), &(0..8).map(frame).collect::<Vec<_>>()).unwrap();
+    let (mut w, _) = Writer::open(&root).unwrap();
+    w.append(meta(4), &(0..12).map(frame).collect::<Vec<_>>()).unwrap();
+    w.append(meta(5), &(0..8).map(frame).collect::<Vec<_>>()).unwrap();
     root
 }
 
@@ -102,7 +103,7 @@ fn written_episodes_read_back_identically_with_global_indices() {
 fn a_new_dataset_refuses_a_non_empty_directory() {
     let dir = scratch("nonempty");
     std::fs::write(dir.join("notes.txt"), "mine").unwrap();
-    let err = Dataset::open_or_create(&dir).unwrap_err().to_string();
+    let err = Writer::open(&dir).unwrap_err().to_string();
     assert!(err.contains("not empty"), "{err}");
     assert_eq!(std::fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
 }
@@ -129,7 +130,7 @@ fn the_checker_reports_broken_files_without_panicking() {
         let text = std::fs::read_to_string(&path).unwrap().replace("\"total_frames\": 20", "\"total_frames\": 25");
         std::fs::write(path, text).unwrap();
     });
-    assert!(errors.iter().any(|e| e.contains("total_frames is Some(25)")), "{errors:?}");
+    assert!(errors.iter().any(|e| e.contains("total_frames is 25")), "{errors:?}");
     let errors = case("json", &|r| std::fs::write(r.join("meta/info.json"), "{ \"codebase_version\": ").unwrap());
     assert!(errors[0].contains("not valid JSON"), "{errors:?}");
     let errors = case("version", &|r| {
@@ -148,7 +149,7 @@ fn the_checker_reports_broken_files_without_panicking() {
 #[test]
 fn a_torn_journal_gives_back_every_whole_frame() {
     let root = scratch("journal").join("ds");
-    let mut ds = Dataset::open_or_create(&root).unwrap();
+    let (mut ds, _) = Writer::open(&root).unwrap();
     let mut journal = Journal::create(&root, &meta(9)).unwrap();
     for i in 0..10 {
         journal.frame(&frame(i)).unwrap();
@@ -164,28 +165,28 @@ fn a_torn_journal_gives_back_every_whole_frame() {
 
     let found = journal::read(&root).unwrap().unwrap();
     assert_eq!(found.meta.seed, 9);
-    assert_eq!(found.torn_bytes, 7);
+    assert_eq!((found.dropped_bytes, found.damaged), (7, false));
     let want: Vec<FrameRecord> = (0..8).chain([10]).map(frame).collect();
     assert_eq!(found.frames, want, "8 frames, 2 erased, then frame 10");
     assert!(Journal::create(&root, &meta(10)).is_err(), "one journal at a time");
 
-    assert_eq!(journal::recover(&mut ds, true).unwrap(), Some(Recovery::Kept { index: 0, frames: 9, seed: 9 }));
+    assert_eq!(recover_journal(&mut ds, true).unwrap(), Some(Recovery::Kept { index: 0, frames: 9, seed: 9, dropped_bytes: 7 }));
     assert!(!path.exists());
-    let ds = Dataset::open(&root).unwrap();
-    let m = ds.episodes[0].meta.as_ref().unwrap();
+    let read = Dataset::open(&root).unwrap();
+    let m = read.episodes[0].meta.as_ref().unwrap();
     assert!(m.recovered && m.ending == "interrupted");
-    assert_eq!(ds.read_episode(&ds.episodes[0]).unwrap(), want);
-    assert_eq!(journal::recover(&mut Dataset::open(&root).unwrap(), true).unwrap(), None);
+    assert_eq!(read.read_episode(&read.episodes[0]).unwrap(), want);
+    assert_eq!(recover_journal(&mut ds, true).unwrap(), None, "recovery is idempotent");
 }
 
 #[test]
 fn discarding_a_journal_keeps_the_dataset_as_it_was() {
     let root = written("discard");
-    let mut ds = Dataset::open(&root).unwrap();
+    let (mut ds, _) = Writer::open(&root).unwrap();
     let mut journal = Journal::create(&root, &meta(11)).unwrap();
     journal.frame(&frame(0)).unwrap();
     drop(journal);
     assert!(lerobot::check(&root).warnings.iter().any(|w| w.contains("unfinished")));
-    assert_eq!(journal::recover(&mut ds, false).unwrap(), Some(Recovery::Discarded { frames: 1, seed: 11 }));
+    assert_eq!(recover_journal(&mut ds, false).unwrap(), Some(Recovery::Discarded { frames: 1, seed: 11 }));
     assert_eq!(Dataset::open(&root).unwrap().total_frames(), 20);
 }

@@ -11,6 +11,7 @@ mod physics;
 mod pipeline;
 mod render;
 mod record;
+mod safety;
 mod rng;
 mod telemetry;
 mod teleop;

@@ -1,0 +1,221 @@
+//! LeRobot v3.0 datasets on disk (`../shared/spec/lerobot-v3.md`): the reader used by training,
+//! `dataset info` and `view`; the [`Writer`] used by recording; `stats.json`; and `check`.
+//!
+//! Layout: `meta/info.json`, `meta/stats.json`, `meta/tasks.parquet`,
+//! `meta/episodes/chunk-000/file-000.parquet` (the episode index, one row per episode) and one
+//! data file per episode, `data/chunk-CCC/file-FFF.parquet`.
+//!
+//! Per frame: the columns of [`schema::FEATURES`]. Per episode, beyond LeRobot's columns: `seed`,
+//! `env`, `driver`, `settings` (JSON), `score`, `ending`, `tiles`, `tiles_total`, `recovered`,
+//! `erased_frames`, `pitlane/episode_id`, the image's channel histograms and the numeric
+//! features' statistics (`stats/<feature>/<stat>`, as lerobot writes them), so `stats.json` is
+//! aggregated without reading old episodes again.
+//!
+//! How a save survives a crash is in [`write`].
+
+mod check;
+mod image;
+mod read;
+pub mod schema;
+mod stats;
+mod write;
+
+pub use super::episode::{EpisodeMeta, FrameRecord};
+pub use check::{CheckReport, check};
+pub use image::{decode_png, encode_png};
+pub use schema::{ACTION_NAMES, CHUNKS_SIZE, ENV_NAME, FPS, IMAGE_SIDE, STATE_NAMES, TASK};
+pub use stats::{EpisodeStats, FeatureStats};
+pub use write::{PITLANE_DIR, Recovery, Repair, Writer, recover_journal};
+
+use super::codec::{ActionClass, ClassHistogram};
+use super::files::{FileError, LockError};
+use schema::{EPISODES_PATH, INFO_PATH};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+/// One row of the episode index.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeRow {
+    pub index: i64,
+    pub length: i64,
+    pub chunk: i64,
+    pub file: i64,
+    pub from: i64,
+    pub to: i64,
+    /// `None` for datasets written by other tools.
+    pub meta: Option<EpisodeMeta>,
+    /// Per channel, 256 bins of pixel counts (`None` when not stored).
+    pub image_histogram: Option<Vec<i64>>,
+    /// The numeric features' statistics over this episode (`None` when not stored).
+    pub stats: Option<EpisodeStats>,
+}
+
+impl EpisodeRow {
+    /// The id the journal and the index both hold (empty for episodes stored without one).
+    pub fn id(&self) -> &str {
+        self.meta.as_ref().map_or("", |m| m.id.as_str())
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("{path}: {what}")]
+    Invalid { path: PathBuf, what: String },
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("{path}: not a readable parquet file ({source}); the file may be truncated or not parquet")]
+    Parquet { path: PathBuf, source: parquet::errors::ParquetError },
+    #[error("{path}: {source}")]
+    Arrow { path: PathBuf, source: arrow_schema::ArrowError },
+    #[error("{root}: another process is writing to this dataset ({holder}); wait for it to finish or stop it, then try again")]
+    Locked { root: PathBuf, holder: String },
+    /// The save failed before its commit: the dataset is as it was.
+    #[error("the episode was not saved, the dataset is as it was and the episode is still in its journal: {source}")]
+    NotSaved { source: Box<DatasetError> },
+    /// The episode is stored, but a file written after the commit is not up to date.
+    #[error("episode {index} is saved, but {source}; `pitlane dataset recover {}` brings the meta files up to date", root.display())]
+    SavedStale { index: i64, root: PathBuf, source: Box<DatasetError> },
+}
+
+impl From<LockError> for DatasetError {
+    fn from(err: LockError) -> Self {
+        match err {
+            LockError::Held { path, holder } => {
+                let root = path.parent().and_then(Path::parent).map_or_else(|| path.clone(), Path::to_path_buf);
+                DatasetError::Locked { root, holder }
+            }
+            LockError::File(err) => DatasetError::File(err),
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, DatasetError>;
+
+fn invalid(path: &Path, what: impl Into<String>) -> DatasetError {
+    DatasetError::Invalid { path: path.to_path_buf(), what: what.into() }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
+    move |source| DatasetError::File(FileError { path: path.to_path_buf(), source })
+}
+
+/// A dataset on disk: its root, `info.json` and episode index.
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    pub root: PathBuf,
+    pub info: Value,
+    pub episodes: Vec<EpisodeRow>,
+}
+
+impl Dataset {
+    /// Opens a dataset (written by Pitlane or anyone) and reads its episode index.
+    pub fn open(root: &Path) -> Result<Dataset> {
+        let info_path = root.join(INFO_PATH);
+        let text = std::fs::read_to_string(&info_path).map_err(|source| {
+            if source.kind() == std::io::ErrorKind::NotFound {
+                invalid(&info_path, "missing: this is not a LeRobot dataset (no meta/info.json)")
+            } else {
+                io(&info_path)(source)
+            }
+        })?;
+        let info = parse_info(&info_path, &text)?;
+        let episodes = read::read_episodes(&root.join(EPISODES_PATH))?;
+        Ok(Dataset { root: root.to_path_buf(), info, episodes })
+    }
+
+    pub fn total_frames(&self) -> i64 {
+        self.episodes.last().map_or(0, |e| e.to)
+    }
+
+    fn data_path(&self, chunk: i64, file: i64) -> PathBuf {
+        data_path(&self.root, chunk, file)
+    }
+
+    /// The data file of an episode.
+    pub fn episode_path(&self, episode: &EpisodeRow) -> PathBuf {
+        self.data_path(episode.chunk, episode.file)
+    }
+
+    /// Reads every frame of an episode.
+    pub fn read_episode(&self, episode: &EpisodeRow) -> Result<Vec<FrameRecord>> {
+        let path = self.episode_path(episode);
+        let frames = read::read_frames(&path)?;
+        let rows: Vec<FrameRecord> = frames.into_iter().filter(|(ep, _, _)| *ep == episode.index).map(|(_, _, f)| f).collect();
+        if rows.len() as i64 != episode.length {
+            return Err(invalid(&path, format!("episode {} has {} frames here but the episode index says {}", episode.index, rows.len(), episode.length)));
+        }
+        Ok(rows)
+    }
+
+    /// `action.class` of every frame, per episode (without decoding images).
+    pub fn classes(&self) -> Result<Vec<Vec<i64>>> {
+        let mut out = Vec::with_capacity(self.episodes.len());
+        for episode in &self.episodes {
+            let path = self.episode_path(episode);
+            let columns = read::read_columns(&path, &["action.class", "episode_index"])?;
+            let class = read::int64_column(&columns, "action.class", &path)?;
+            let ep = read::int64_column(&columns, "episode_index", &path)?;
+            out.push(class.iter().zip(ep).filter(|(_, e)| **e == episode.index).map(|(c, _)| *c).collect());
+        }
+        Ok(out)
+    }
+
+    /// Frames per action class over the whole dataset.
+    pub fn class_histogram(&self) -> Result<ClassHistogram> {
+        let mut histogram = [0u64; ActionClass::COUNT];
+        for classes in self.classes()? {
+            for class in classes {
+                if let Some(c) = ActionClass::from_index(class) {
+                    histogram[c.index()] += 1;
+                }
+            }
+        }
+        Ok(histogram)
+    }
+
+    /// `meta/stats.json` as LeRobot writes it (min, max, mean, std, count, q01…q99 per feature),
+    /// aggregated from the episodes' statistics; episodes stored without them are read.
+    pub fn compute_stats(&self) -> Result<Value> {
+        let mut per_episode = Vec::with_capacity(self.episodes.len());
+        for episode in &self.episodes {
+            per_episode.push(stats::of_row(self, episode)?);
+        }
+        Ok(stats::aggregate(&per_episode))
+    }
+
+    /// `meta/stats.json` as stored, checked against the episodes: the sensor statistics
+    /// training normalises with. A file that is missing, unreadable or out of date is an error
+    /// that says how to fix it.
+    pub fn stored_stats(&self) -> Result<Value> {
+        let path = self.root.join(schema::STATS_PATH);
+        let fix = format!("`pitlane dataset recover {}` rewrites it from the frames", self.root.display());
+        let text = match std::fs::read_to_string(&path) {
+            Ok(text) => text,
+            Err(err) if err.kind() == std::io::ErrorKind::NotFound => return Err(invalid(&path, format!("missing: {fix}"))),
+            Err(err) => return Err(io(&path)(err)),
+        };
+        let stats: Value = serde_json::from_str(&text).map_err(|err| invalid(&path, format!("not valid JSON ({err}): {fix}")))?;
+        if let Some(what) = stats::stale(&stats, self.total_frames()) {
+            return Err(invalid(&path, format!("{what}: {fix}")));
+        }
+        Ok(stats)
+    }
+}
+
+pub(crate) fn data_path(root: &Path, chunk: i64, file: i64) -> PathBuf {
+    root.join(format!("data/chunk-{chunk:03}/file-{file:03}.parquet"))
+}
+
+/// `info.json`, with the keys every reader relies on checked.
+fn parse_info(path: &Path, text: &str) -> Result<Value> {
+    let info: Value = serde_json::from_str(text).map_err(|err| invalid(path, format!("not valid JSON: {err}")))?;
+    match info.get("codebase_version").and_then(Value::as_str) {
+        Some("v3.0") => {}
+        Some(other) => return Err(invalid(path, format!("codebase_version is {other:?}; only LeRobot v3.0 datasets are supported"))),
+        None => return Err(invalid(path, "has no codebase_version (expected \"v3.0\")")),
+    }
+    if info.get("features").and_then(Value::as_object).is_none() {
+        return Err(invalid(path, "has no \"features\" object"));
+    }
+    Ok(info)
+}

@@ -1,0 +1,610 @@
+//! Saving episodes exactly once.
+//!
+//! One process writes a dataset at a time: a [`Writer`] holds `.pitlane/lock` (`flock`, freed
+//! by the OS however the process ends) for as long as it lives.
+//!
+//! A save has one commit point, the rename of the episode index. Before it, the episode's data
+//! file is renamed into place under a number no committed episode uses, and `stats.json`,
+//! `info.json` and the new index are written and synced under temporary names; none of that
+//! changes what the dataset holds. The index rename commits (the new row carries the episode's
+//! id, which its journal also holds); `stats.json` and `info.json` are renamed after it. A save
+//! that fails before the commit removes what it wrote; one killed before it leaves a data file
+//! no episode refers to, which the next [`Writer::open`] removes. One killed after it leaves
+//! meta files behind the index, which the next open rewrites, and a journal whose episode the
+//! index already holds, which [`recover_journal`] then deletes instead of saving again.
+
+use super::read::{EPISODE_ID, IMAGE_HISTOGRAM, read_episodes, stats_column};
+use super::schema::{self, Dtype, EPISODES_PATH, FEATURES, FPS, INFO_PATH, STATS_PATH, TASK, TASKS_PATH};
+use super::stats::{self, STAT_KEYS};
+use super::{Dataset, DatasetError, EpisodeMeta, EpisodeRow, FrameRecord, Result, data_path, invalid, io, parse_info};
+use crate::data::files::{self, Lock};
+use crate::data::journal;
+use arrow_array::builder::{BinaryBuilder, Float32Builder, Float64Builder, Int64Builder, ListBuilder, StringBuilder};
+use arrow_array::{ArrayRef, BooleanArray, Float32Array, Float64Array, Int64Array, RecordBatch, StringArray, StructArray, UInt64Array};
+use arrow_schema::{DataType, Field, Fields, Schema};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Where Pitlane keeps its own files inside a dataset (the journal, the lock).
+pub const PITLANE_DIR: &str = ".pitlane";
+
+/// The dataset, opened for appending by this process alone.
+#[derive(Debug)]
+pub struct Writer {
+    dataset: Dataset,
+    _lock: Lock,
+}
+
+/// What [`Writer::open`] found left by an interrupted save, and fixed.
+#[derive(Debug, Default, PartialEq)]
+pub struct Repair {
+    /// Files of a save that never committed (data files no episode refers to, temporary files).
+    pub removed: Vec<PathBuf>,
+    /// `info.json` / `stats.json` were behind the episode index and were rewritten.
+    pub rewrote_meta: bool,
+}
+
+impl Repair {
+    pub fn is_empty(&self) -> bool {
+        self.removed.is_empty() && !self.rewrote_meta
+    }
+}
+
+impl std::fmt::Display for Repair {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut parts = Vec::new();
+        if !self.removed.is_empty() {
+            let names: Vec<String> = self.removed.iter().map(|p| p.display().to_string()).collect();
+            parts.push(format!("removed {} file(s) of a save that never completed ({})", names.len(), names.join(", ")));
+        }
+        if self.rewrote_meta {
+            parts.push("brought meta/info.json and meta/stats.json up to date with the episode index".into());
+        }
+        write!(f, "{}", parts.join("; "))
+    }
+}
+
+impl Writer {
+    /// Opens `root` for appending, creating the dataset if there is none yet, and repairs what an
+    /// interrupted save left. Fails if another process is writing to it.
+    pub fn open(root: &Path) -> Result<(Writer, Repair)> {
+        let has_info = root.join(INFO_PATH).exists();
+        // A folder Pitlane has written to, even if its first save never completed.
+        let ours = root.join(PITLANE_DIR).is_dir() || root.join(EPISODES_PATH).exists();
+        if !has_info && !ours && root.exists() && std::fs::read_dir(root).map_err(io(root))?.next().is_some() {
+            return Err(invalid(root, "exists, is not empty and holds no meta/info.json: pick a new directory for the dataset"));
+        }
+        files::create_dir_all(root)?;
+        let lock = Lock::try_take(&root.join(PITLANE_DIR).join("lock"), &files::holder_description())?;
+
+        let info = if has_info {
+            let path = root.join(INFO_PATH);
+            let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+            let info = parse_info(&path, &text)?;
+            check_appendable(&path, &info)?;
+            info
+        } else {
+            Value::Null
+        };
+        let index = root.join(EPISODES_PATH);
+        let episodes = if index.exists() { read_episodes(&index)? } else { Vec::new() };
+        let mut expected_from = 0;
+        for (k, e) in episodes.iter().enumerate() {
+            if e.index != k as i64 || e.from != expected_from || e.to - e.from != e.length || e.length <= 0 {
+                return Err(invalid(&index, format!("row {k} (episode {}, frames {}..{}) does not follow on from the rows before it: the episode index is damaged; `pitlane dataset check {}` says more", e.index, e.from, e.to, root.display())));
+            }
+            expected_from = e.to;
+        }
+        let mut writer = Writer { dataset: Dataset { root: root.to_path_buf(), info, episodes }, _lock: lock };
+        let repair = writer.repair()?;
+        Ok((writer, repair))
+    }
+
+    /// The dataset as committed.
+    pub fn dataset(&self) -> &Dataset {
+        &self.dataset
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.dataset.root
+    }
+
+    /// The committed episode with this id.
+    pub fn find(&self, id: &str) -> Option<&EpisodeRow> {
+        if id.is_empty() {
+            return None;
+        }
+        self.dataset.episodes.iter().find(|e| e.id() == id)
+    }
+
+    /// Removes what a save that never committed left, and rewrites meta files that are behind
+    /// the index.
+    fn repair(&mut self) -> Result<Repair> {
+        let root = self.dataset.root.clone();
+        let mut repair = Repair::default();
+        let last = self.dataset.episodes.iter().map(|e| (e.chunk, e.file)).max();
+        let referenced: std::collections::HashSet<(i64, i64)> = self.dataset.episodes.iter().map(|e| (e.chunk, e.file)).collect();
+        let mut dirs = vec![root.join("meta"), root.join("meta/episodes/chunk-000")];
+        for chunk in list_dir(&root.join("data"))? {
+            let Some(c) = parse_numbered(&chunk, "chunk-", "") else { continue };
+            let dir = root.join("data").join(&chunk);
+            for name in list_dir(&dir)? {
+                // An uncommitted save's file sits where the next episode's would: past the last one.
+                if let Some(f) = parse_numbered(&name, "file-", ".parquet") {
+                    if !referenced.contains(&(c, f)) && last.is_none_or(|last| (c, f) > last) {
+                        let path = dir.join(&name);
+                        files::remove_file(&path)?;
+                        repair.removed.push(path);
+                    }
+                }
+            }
+            dirs.push(dir);
+        }
+        for dir in dirs {
+            for name in list_dir(&dir)? {
+                if files::is_temp_name(&name) {
+                    let path = dir.join(&name);
+                    files::remove_file(&path)?;
+                    repair.removed.push(path);
+                }
+            }
+        }
+        if !self.dataset.episodes.is_empty() && self.meta_is_behind() {
+            let stats = self.dataset.compute_stats()?;
+            if !root.join(TASKS_PATH).exists() {
+                write_parquet(&root.join(TASKS_PATH), &tasks_batch().map_err(arrow(&root.join(TASKS_PATH)))?)?;
+            }
+            files::write_atomic(&root.join(STATS_PATH), &pretty(&stats))?;
+            let info = schema::info_json(self.dataset.episodes.len(), self.dataset.total_frames(), &self.dataset.info);
+            files::write_atomic(&root.join(INFO_PATH), &pretty(&info))?;
+            self.dataset.info = info;
+            repair.rewrote_meta = true;
+        }
+        Ok(repair)
+    }
+
+    fn meta_is_behind(&self) -> bool {
+        let info = &self.dataset.info;
+        let episodes = info.get("total_episodes").and_then(Value::as_i64);
+        let frames = info.get("total_frames").and_then(Value::as_i64);
+        if episodes != Some(self.dataset.episodes.len() as i64) || frames != Some(self.dataset.total_frames()) {
+            return true;
+        }
+        let text = std::fs::read_to_string(self.dataset.root.join(STATS_PATH)).ok();
+        let stats: Option<Value> = text.and_then(|t| serde_json::from_str(&t).ok());
+        stats.is_none_or(|s| stats::stale(&s, self.dataset.total_frames()).is_some())
+    }
+
+    /// Saves one episode, exactly once: an episode whose id the index already holds is not
+    /// stored again (its row is returned). On an error before the commit the dataset is left as
+    /// it was ([`DatasetError::NotSaved`]); after it, the episode is stored and the error says
+    /// which meta file is behind ([`DatasetError::SavedStale`]).
+    pub fn append(&mut self, mut meta: EpisodeMeta, frames: &[FrameRecord]) -> Result<EpisodeRow> {
+        if let Some(row) = self.find(&meta.id) {
+            return Ok(row.clone());
+        }
+        if frames.is_empty() {
+            return Err(invalid(&self.dataset.root, "an episode needs at least one frame"));
+        }
+        if meta.id.is_empty() {
+            meta.id = crate::data::episode::new_episode_id();
+        }
+        let root = self.dataset.root.clone();
+        let index = self.dataset.episodes.len() as i64;
+        let (chunk, file) = match self.dataset.episodes.last() {
+            None => (0, 0),
+            Some(last) if (last.file + 1) as u64 >= schema::CHUNKS_SIZE => (last.chunk + 1, 0),
+            Some(last) => (last.chunk, last.file + 1),
+        };
+        let from = self.dataset.total_frames();
+        let row = EpisodeRow {
+            index,
+            length: frames.len() as i64,
+            chunk,
+            file,
+            from,
+            to: from + frames.len() as i64,
+            meta: Some(meta),
+            image_histogram: None,
+            stats: Some(stats::of_frames(frames, index, from)),
+        };
+
+        let mut written = Vec::new();
+        let prepared = self.prepare(row, frames, &mut written);
+        let (row, pending) = match prepared {
+            Ok(p) => p,
+            Err(err) => {
+                self.roll_back(&written);
+                return Err(DatasetError::NotSaved { source: Box::new(err) });
+            }
+        };
+
+        // The commit.
+        let index_path = root.join(EPISODES_PATH);
+        if let Err(err) = files::rename(&pending.index_tmp, &index_path) {
+            // The rename may have happened with only the directory sync failing: ask the disk.
+            let committed = !files::killed() && read_episodes(&index_path).is_ok_and(|rows| rows.iter().any(|r| r.id() == row.id()));
+            if !committed {
+                self.roll_back(&written);
+                return Err(DatasetError::NotSaved { source: Box::new(err.into()) });
+            }
+        }
+        self.dataset.episodes = pending.episodes;
+        let after = files::rename(&pending.stats_tmp, &root.join(STATS_PATH)).and_then(|()| files::rename(&pending.info_tmp, &root.join(INFO_PATH)));
+        match after {
+            Ok(()) => {
+                self.dataset.info = pending.info;
+                Ok(row)
+            }
+            Err(err) => Err(DatasetError::SavedStale { index, root, source: Box::new(err.into()) }),
+        }
+    }
+
+    /// Everything of a save up to its commit; `written` collects what to remove if it fails.
+    fn prepare(&self, mut row: EpisodeRow, frames: &[FrameRecord], written: &mut Vec<PathBuf>) -> Result<(EpisodeRow, Pending)> {
+        let root = &self.dataset.root;
+        let path = data_path(root, row.chunk, row.file);
+        let batch = frames_batch(frames, row.index, row.from).map_err(arrow(&path))?;
+        let bytes = parquet_bytes(&path, &batch)?;
+        // Each file goes on the list before it is written: a write that fails half-way is
+        // removed too.
+        written.push(files::temp_name(&path));
+        let tmp = files::write_temp(&path, &bytes)?;
+        match files::rename_new(&tmp, &path) {
+            Err(err) if err.source.kind() == std::io::ErrorKind::AlreadyExists => return Err(err.into()),
+            // Renamed, perhaps, with the directory sync failing: it is ours to remove.
+            Err(err) => {
+                written.push(path.clone());
+                return Err(err.into());
+            }
+            Ok(()) => written.push(path.clone()),
+        }
+        row.image_histogram = Some(super::image::histogram(frames.iter().map(|f| f.image_png.as_slice()), &path)?);
+
+        // Episodes saved without statistics (older Pitlane, other tools) get them now, once.
+        let mut episodes = Vec::with_capacity(self.dataset.episodes.len() + 1);
+        let mut per_episode = Vec::with_capacity(episodes.capacity());
+        for old in self.dataset.episodes.iter().chain(std::iter::once(&row)) {
+            let (numeric, histogram) = stats::of_row(&self.dataset, old)?;
+            let mut old = old.clone();
+            old.stats = Some(numeric.clone());
+            old.image_histogram = Some(histogram.clone());
+            per_episode.push((numeric, histogram));
+            episodes.push(old);
+        }
+        let tasks = root.join(TASKS_PATH);
+        if !tasks.exists() {
+            // Always the same bytes: written before the commit, it changes nothing a reader sees.
+            written.push(files::temp_name(&tasks));
+            written.push(tasks.clone());
+            files::write_atomic(&tasks, &parquet_bytes(&tasks, &tasks_batch().map_err(arrow(&tasks))?)?)?;
+        }
+        written.push(files::temp_name(&root.join(STATS_PATH)));
+        let stats_tmp = files::write_temp(&root.join(STATS_PATH), &pretty(&stats::aggregate(&per_episode)))?;
+        let info = schema::info_json(episodes.len(), row.to, &self.dataset.info);
+        written.push(files::temp_name(&root.join(INFO_PATH)));
+        let info_tmp = files::write_temp(&root.join(INFO_PATH), &pretty(&info))?;
+        let index_path = root.join(EPISODES_PATH);
+        let index_bytes = parquet_bytes(&index_path, &episodes_batch(&episodes).map_err(arrow(&index_path))?)?;
+        written.push(files::temp_name(&index_path));
+        let index_tmp = files::write_temp(&index_path, &index_bytes)?;
+        Ok((row, Pending { episodes, info, stats_tmp, info_tmp, index_tmp }))
+    }
+
+    /// Removes what a failed save wrote (best effort: the next open removes what is left). A
+    /// killed process does nothing more.
+    fn roll_back(&self, written: &[PathBuf]) {
+        if files::killed() {
+            return;
+        }
+        for path in written.iter().rev() {
+            let _ = files::remove_file(path);
+        }
+    }
+}
+
+/// A save between its preparation and its commit.
+struct Pending {
+    episodes: Vec<EpisodeRow>,
+    info: Value,
+    stats_tmp: PathBuf,
+    info_tmp: PathBuf,
+    index_tmp: PathBuf,
+}
+
+/// A dataset must have every feature Pitlane records, and no others, to be appended to.
+fn check_appendable(path: &Path, info: &Value) -> Result<()> {
+    let features = info.get("features").and_then(Value::as_object);
+    let missing: Vec<&str> = schema::RECORDED.into_iter().filter(|k| features.is_none_or(|f| !f.contains_key(*k))).collect();
+    if !missing.is_empty() {
+        return Err(invalid(path, format!("lacks the features {missing:?} that Pitlane records; record into a new directory instead")));
+    }
+    let extra: Vec<&String> = features.into_iter().flat_map(|f| f.keys()).filter(|k| schema::feature_named(k).is_none()).collect();
+    if !extra.is_empty() {
+        return Err(invalid(path, format!("has features Pitlane does not record ({extra:?}): episodes appended here would lack those columns; record into a new directory instead")));
+    }
+    Ok(())
+}
+
+/// The names in a directory (none if it is not there).
+fn list_dir(dir: &Path) -> Result<Vec<String>> {
+    match std::fs::read_dir(dir) {
+        Ok(entries) => Ok(entries.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect()),
+        Err(err) if err.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(err) => Err(io(dir)(err)),
+    }
+}
+
+/// `file-007.parquet` → 7 (for prefix `file-`, suffix `.parquet`).
+fn parse_numbered(name: &str, prefix: &str, suffix: &str) -> Option<i64> {
+    let digits = name.strip_prefix(prefix)?.strip_suffix(suffix)?;
+    (digits.len() >= 3 && digits.bytes().all(|b| b.is_ascii_digit())).then(|| digits.parse().ok()).flatten()
+}
+
+/// What [`recover_journal`] did with an unfinished episode.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Recovery {
+    /// Saved as episode `index` with `frames` frames (marked `recovered`); `dropped_bytes` at the
+    /// journal's end were torn or damaged and not kept.
+    Kept { index: i64, frames: usize, seed: u64, dropped_bytes: usize },
+    /// Deleted, with the frames it held.
+    Discarded { frames: usize, seed: u64 },
+    /// A save that was interrupted after its commit: the episode is already episode `index`, so
+    /// only the journal was deleted.
+    AlreadySaved { index: i64, seed: u64 },
+}
+
+impl std::fmt::Display for Recovery {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Recovery::Kept { index, frames, seed, dropped_bytes } => {
+                write!(f, "recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}")?;
+                if *dropped_bytes > 0 {
+                    write!(f, "; the last {dropped_bytes} bytes of its journal were torn or damaged and were dropped, the {frames} frames before them are kept")?;
+                }
+                Ok(())
+            }
+            Recovery::Discarded { frames, seed } => write!(f, "discarded the unfinished episode of an earlier run (seed {seed}, {frames} frames)"),
+            Recovery::AlreadySaved { index, seed } => write!(f, "the episode of an earlier run (seed {seed}) had been saved as episode {index} before it stopped; removed its journal"),
+        }
+    }
+}
+
+/// Saves (`keep`) or deletes the unfinished episode in the journal of the writer's dataset, if
+/// there is one. Idempotent: an episode the index already holds is never saved twice, and a
+/// journal without frames is simply removed.
+pub fn recover_journal(writer: &mut Writer, keep: bool) -> Result<Option<Recovery>> {
+    let root = writer.root().to_path_buf();
+    let path = journal::journal_path(&root);
+    let Some(found) = journal::read(&root).map_err(|what| invalid(&path, what))? else {
+        return Ok(None);
+    };
+    let mut meta = found.meta;
+    let frames = found.frames.len();
+    let seed = meta.seed;
+    if let Some(row) = writer.find(&meta.id) {
+        let index = row.index;
+        journal::discard(&root)?;
+        return Ok(Some(Recovery::AlreadySaved { index, seed }));
+    }
+    if keep && frames > 0 {
+        meta.recovered = true;
+        meta.ending = "interrupted".into();
+        meta.score = found.frames.iter().map(|f| f64::from(f.reward)).sum();
+        let row = writer.append(meta, &found.frames)?;
+        journal::discard(&root)?;
+        return Ok(Some(Recovery::Kept { index: row.index, frames, seed, dropped_bytes: found.dropped_bytes }));
+    }
+    journal::discard(&root)?;
+    Ok(Some(Recovery::Discarded { frames, seed }))
+}
+
+pub(super) fn timestamp(frame: usize) -> f32 {
+    frame as f32 / FPS as f32
+}
+
+fn arrow(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> DatasetError + '_ {
+    move |source| DatasetError::Arrow { path: path.to_path_buf(), source }
+}
+
+fn pretty(value: &Value) -> Vec<u8> {
+    // LeRobot writes its meta JSON with an indent of 4.
+    let mut out = Vec::new();
+    let mut ser = serde_json::Serializer::with_formatter(&mut out, serde_json::ser::PrettyFormatter::with_indent(b"    "));
+    if value.serialize(&mut ser).is_err() {
+        out = value.to_string().into_bytes();
+    }
+    out.push(b'\n');
+    out
+}
+
+fn list_of(t: DataType) -> DataType {
+    DataType::List(Arc::new(Field::new("element", t, true)))
+}
+
+fn float_list(values: impl Iterator<Item = f32>, per_row: usize, rows: usize) -> ArrayRef {
+    let mut builder = ListBuilder::new(Float32Builder::new()).with_field(Arc::new(Field::new("element", DataType::Float32, true)));
+    let values: Vec<f32> = values.collect();
+    for r in 0..rows {
+        builder.values().append_slice(&values[r * per_row..(r + 1) * per_row]);
+        builder.append(true);
+    }
+    Arc::new(builder.finish())
+}
+
+fn image_fields() -> Fields {
+    Fields::from(vec![Field::new("bytes", DataType::Binary, true), Field::new("path", DataType::Utf8, true)])
+}
+
+/// A data file's rows: the columns of [`FEATURES`], in its order.
+fn frames_batch(frames: &[FrameRecord], episode: i64, first_index: i64) -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
+    let n = frames.len();
+    let mut fields = Vec::with_capacity(FEATURES.len());
+    let mut columns: Vec<ArrayRef> = Vec::with_capacity(FEATURES.len());
+    for feature in &FEATURES {
+        let column: ArrayRef = match feature.name {
+            "observation.image" => {
+                let mut bytes = BinaryBuilder::new();
+                let mut paths = StringBuilder::new();
+                for (i, f) in frames.iter().enumerate() {
+                    bytes.append_value(&f.image_png);
+                    paths.append_value(format!("frame-{i:06}.png"));
+                }
+                Arc::new(StructArray::try_new(image_fields(), vec![Arc::new(bytes.finish()) as ArrayRef, Arc::new(paths.finish())], None)?)
+            }
+            "observation.state" => float_list(frames.iter().flat_map(|f| f.state), feature.dim(), n),
+            "action" => float_list(frames.iter().flat_map(|f| f.action), feature.dim(), n),
+            "action.class" => Arc::new(Int64Array::from_iter_values(frames.iter().map(|f| f.class))),
+            "next.reward" => Arc::new(Float32Array::from_iter_values(frames.iter().map(|f| f.reward))),
+            "next.done" => Arc::new(BooleanArray::from(frames.iter().map(|f| f.done).collect::<Vec<_>>())),
+            "source" => Arc::new(Int64Array::from_iter_values(frames.iter().map(|f| f.source))),
+            "intervention" => Arc::new(BooleanArray::from(frames.iter().map(|f| f.intervention).collect::<Vec<_>>())),
+            "timestamp" => Arc::new(Float32Array::from_iter_values((0..n).map(timestamp))),
+            "frame_index" => Arc::new(Int64Array::from_iter_values(0..n as i64)),
+            "episode_index" => Arc::new(Int64Array::from_iter_values(std::iter::repeat_n(episode, n))),
+            "index" => Arc::new(Int64Array::from_iter_values(first_index..first_index + n as i64)),
+            "task_index" => Arc::new(Int64Array::from_iter_values(std::iter::repeat_n(0, n))),
+            other => return Err(arrow_schema::ArrowError::SchemaError(format!("no column is written for the feature {other:?}"))),
+        };
+        let data_type = match feature.dtype {
+            Dtype::Image => DataType::Struct(image_fields()),
+            Dtype::Float32 if feature.dim() > 1 => list_of(DataType::Float32),
+            Dtype::Float32 => DataType::Float32,
+            Dtype::Int64 => DataType::Int64,
+            Dtype::Bool => DataType::Boolean,
+        };
+        fields.push(Field::new(feature.name, data_type, true));
+        columns.push(column);
+    }
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)
+}
+
+fn tasks_batch() -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
+    // pandas metadata makes `task` the index column, which is how lerobot reads task strings.
+    let pandas = r#"{"index_columns": ["task"], "column_indexes": [{"name": null, "field_name": null, "pandas_type": "unicode", "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}], "columns": [{"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64", "metadata": null}, {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": null}]}"#;
+    let schema = Schema::new_with_metadata(
+        vec![Field::new("task_index", DataType::Int64, true), Field::new("task", DataType::Utf8, true)],
+        HashMap::from([("pandas".to_string(), pandas.to_string())]),
+    );
+    RecordBatch::try_new(Arc::new(schema), vec![Arc::new(Int64Array::from(vec![0i64])), Arc::new(StringArray::from(vec![TASK]))])
+}
+
+/// The episode index: LeRobot's columns, Pitlane's metadata, and each episode's statistics.
+fn episodes_batch(episodes: &[EpisodeRow]) -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
+    let ints = |f: &dyn Fn(&EpisodeRow) -> i64| Arc::new(Int64Array::from_iter_values(episodes.iter().map(f))) as ArrayRef;
+    let meta = |e: &EpisodeRow| e.meta.clone().unwrap_or_default();
+    let strings = |f: &dyn Fn(EpisodeMeta) -> String| Arc::new(StringArray::from_iter_values(episodes.iter().map(|e| f(meta(e))))) as ArrayRef;
+    let mut tasks = ListBuilder::new(StringBuilder::new()).with_field(Arc::new(Field::new("element", DataType::Utf8, true)));
+    let mut histograms = ListBuilder::new(Int64Builder::new()).with_field(Arc::new(Field::new("element", DataType::Int64, true)));
+    for e in episodes {
+        tasks.values().append_value(TASK);
+        tasks.append(true);
+        match &e.image_histogram {
+            Some(h) => {
+                histograms.values().append_slice(h);
+                histograms.append(true);
+            }
+            None => histograms.append(false),
+        }
+    }
+    let mut fields = vec![
+        Field::new("episode_index", DataType::Int64, true),
+        Field::new("tasks", list_of(DataType::Utf8), true),
+        Field::new("length", DataType::Int64, true),
+        Field::new("data/chunk_index", DataType::Int64, true),
+        Field::new("data/file_index", DataType::Int64, true),
+        Field::new("dataset_from_index", DataType::Int64, true),
+        Field::new("dataset_to_index", DataType::Int64, true),
+        Field::new("seed", DataType::UInt64, true),
+        Field::new("env", DataType::Utf8, true),
+        Field::new("driver", DataType::Utf8, true),
+        Field::new("settings", DataType::Utf8, true),
+        Field::new("score", DataType::Float64, true),
+        Field::new("ending", DataType::Utf8, true),
+        Field::new("tiles", DataType::Int64, true),
+        Field::new("tiles_total", DataType::Int64, true),
+        Field::new("recovered", DataType::Boolean, true),
+        Field::new("erased_frames", DataType::Int64, true),
+        Field::new(EPISODE_ID, DataType::Utf8, true),
+        Field::new(IMAGE_HISTOGRAM, list_of(DataType::Int64), true),
+    ];
+    let mut columns: Vec<ArrayRef> = vec![
+        ints(&|e| e.index),
+        Arc::new(tasks.finish()),
+        ints(&|e| e.length),
+        ints(&|e| e.chunk),
+        ints(&|e| e.file),
+        ints(&|e| e.from),
+        ints(&|e| e.to),
+        Arc::new(UInt64Array::from_iter_values(episodes.iter().map(|e| meta(e).seed))),
+        strings(&|m| m.env),
+        strings(&|m| m.driver),
+        strings(&|m| m.settings),
+        Arc::new(Float64Array::from_iter_values(episodes.iter().map(|e| meta(e).score))),
+        strings(&|m| m.ending),
+        ints(&|e| meta(e).tiles),
+        ints(&|e| meta(e).tiles_total),
+        Arc::new(BooleanArray::from(episodes.iter().map(|e| meta(e).recovered).collect::<Vec<_>>())),
+        ints(&|e| meta(e).erased_frames),
+        strings(&|m| m.id),
+        Arc::new(histograms.finish()),
+    ];
+    // stats/<feature>/<stat>, as lerobot writes them: list<double>, the count list<int64>.
+    for feature in FEATURES.iter().filter(|f| f.is_numeric()) {
+        for stat in STAT_KEYS {
+            let of = |e: &EpisodeRow| -> Option<Vec<f64>> {
+                let s = e.stats.as_ref()?.get(feature.name)?;
+                let v = s.get(stat);
+                (!v.is_empty()).then_some(v)
+            };
+            let column: ArrayRef = if stat == "count" {
+                let mut b = ListBuilder::new(Int64Builder::new()).with_field(Arc::new(Field::new("element", DataType::Int64, true)));
+                for e in episodes {
+                    match of(e) {
+                        Some(v) => {
+                            b.values().append_slice(&v.iter().map(|&c| c as i64).collect::<Vec<_>>());
+                            b.append(true);
+                        }
+                        None => b.append(false),
+                    }
+                }
+                Arc::new(b.finish())
+            } else {
+                let mut b = ListBuilder::new(Float64Builder::new()).with_field(Arc::new(Field::new("element", DataType::Float64, true)));
+                for e in episodes {
+                    match of(e) {
+                        Some(v) => {
+                            b.values().append_slice(&v);
+                            b.append(true);
+                        }
+                        None => b.append(false),
+                    }
+                }
+                Arc::new(b.finish())
+            };
+            fields.push(Field::new(stats_column(feature.name, stat), column.data_type().clone(), true));
+            columns.push(column);
+        }
+    }
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), columns)
+}
+
+fn parquet_bytes(path: &Path, batch: &RecordBatch) -> Result<Vec<u8>> {
+    let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
+    let mut buffer = Vec::new();
+    let parquet = |source| DatasetError::Parquet { path: path.to_path_buf(), source };
+    let mut writer = ArrowWriter::try_new(&mut buffer, batch.schema(), Some(props)).map_err(parquet)?;
+    writer.write(batch).map_err(parquet)?;
+    writer.close().map_err(parquet)?;
+    Ok(buffer)
+}
+
+fn write_parquet(path: &Path, batch: &RecordBatch) -> Result<()> {
+    Ok(files::write_atomic(path, &parquet_bytes(path, batch)?)?)
+}
