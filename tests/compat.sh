@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
 # Compatibility of the datasets Pitlane writes with the real consumers:
 #   - lerobot 0.6.1 (`../shared/tools/lerobot/loadcheck.py`, Python 3.12) loads the dataset the
-#     kill test recovered and a fresh 3-episode expert recording;
+#     kill test recovered, datasets recovered after saves interrupted by the fault-injection
+#     test, and a fresh 3-episode expert recording;
+#   - `pitlane dataset check` agrees with lerobot on every dataset of the corpus test (good and
+#     damaged ones, `tests/lerobot_verdict.py`): any disagreement fails;
+#   - stats.json equals lerobot's own `aggregate_stats` of the per-episode statistics;
 #   - Rerun 0.36.3 (`rerun DIR`) imports the recording with one image chunk per episode, and
 #     `rerun rrd verify` accepts the .rrd the telemetry test wrote.
 # Runs after `cargo test` (it reads the kill test's dataset from target/tmp). The venvs live
@@ -63,11 +67,36 @@ rerun_import() {
     local chunks; chunks=$("$venv_rerun/bin/rerun" rrd print "$work/demo.rrd" | grep -c '/observation.image')
     echo "image chunks: $chunks"; [ "$chunks" -eq 3 ]
 }
+# The corpus: lerobot's verdict and Pitlane's check on each case, side by side.
+corpus_agrees() {
+    local cases="$target/tmp/it-corpus/cases.json"
+    [ -f "$cases" ] || { echo "$cases is missing: the corpus test did not run"; return 1; }
+    local roots; roots=$(python3 -c 'import json,sys; print("\n".join(c["root"] for c in json.load(open(sys.argv[1]))))' "$cases")
+    # shellcheck disable=SC2086
+    "$venv_lerobot/bin/python" tests/lerobot_verdict.py $roots > "$work/verdicts.jsonl"
+    local disagree=0
+    while read -r line; do
+        local root ok why mine
+        root=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["root"])' "$line")
+        ok=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["ok"])' "$line")
+        why=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["why"] or "")' "$line")
+        mine=$("$pitlane" dataset check "$root" --json | python3 -c 'import json,sys; print(not json.load(sys.stdin)["errors"])')
+        if [ "$ok" = "$mine" ]; then echo "  agree  ($ok) $(basename "$root") $why"; else echo "  DISAGREE: lerobot $ok, pitlane check $mine: $(basename "$root") $why"; disagree=$((disagree + 1)); fi
+    done < "$work/verdicts.jsonl"
+    [ "$(wc -l < "$work/verdicts.jsonl")" -ge 20 ] && [ "$disagree" -eq 0 ]
+}
+faulted=""
+for d in "$target"/tmp/it-fault-first-Kill-2[0-9]/ds "$target"/tmp/it-fault-append-NoSpace-2[0-9]/ds; do
+    [ -f "$d/meta/info.json" ] && faulted="$d" && break
+done
 rrd="$target/tmp/it-rerun-record/demo.rrd"
 [ -f "$rrd" ] || { echo "compat: $rrd is missing: the Rerun test did not run" >&2; exit 1; }
 check rerun_verifies_recorded_rrd "$venv_rerun/bin/rerun" rrd verify "$rrd"
 check lerobot_loads_killed_and_recovered loadcheck killed "$killed"
 check lerobot_loads_expert_demo loadcheck demo "$work/demo"
+check lerobot_loads_a_save_recovered_after_a_kill loadcheck faulted "$faulted"
+check stats_json_is_lerobots_aggregate "$venv_lerobot/bin/python" tests/lerobot_stats.py "$work/demo"
+check check_agrees_with_lerobot_on_the_corpus corpus_agrees
 check rerun_imports_expert_demo rerun_import
 echo "compat: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

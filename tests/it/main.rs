@@ -3,6 +3,7 @@
 mod autopilot;
 mod cli;
 mod codec;
+mod corpus;
 mod dataset;
 mod nets;
 mod drive;

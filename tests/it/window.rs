@@ -314,18 +314,24 @@ fn egui_keys_and_pitlane_keys_map_both_ways() {
 fn an_episode_cut_short_by_a_crash_comes_back_when_the_window_opens_again() {
     let dir = scratch("window-crash");
     let root = dir.join("kt");
-    let mut h = ui::harness(app(&dir, Mode::Expert, 9), SIZE);
-    h.key_press(Key::C);
-    frames(&mut h, 40);
-    let driven = h.state().session.open_episode().unwrap().1 as usize;
-    // The recorder's thread journals every frame it is handed.
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while pitlane::data::journal::read(&root).ok().flatten().map_or(0, |j| j.frames.len()) < driven {
+    // The real window, offscreen, in a process of its own, recording the expert; killed while
+    // it drives (SIGKILL: nothing is closed, saved or flushed, and the OS frees its lock).
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_pitlane"))
+        .args(["run", "--headless", "--mode", "expert", "--seed", "9", "--record", "--frames", "100000", "--dataset", "kt", "--recordings"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let journaled = || pitlane::data::journal::read(&root).ok().flatten().map_or(0, |j| j.frames.len());
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while journaled() < 40 {
         assert!(Instant::now() < deadline, "the journal did not fill");
         std::thread::sleep(Duration::from_millis(20));
     }
-    // A crash: nothing is closed, saved or flushed by the window.
-    std::mem::forget(h);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let driven = journaled();
     let reopened = app(&dir, Mode::Manual, 9);
     assert!(reopened.notices.iter().any(|n| n.text.contains("recovered the unfinished episode")), "{:?}", reopened.notices);
     assert_eq!(reopened.dataset.episodes.len(), 1);

@@ -269,7 +269,8 @@ fn check_columns(path: &Path, features: &[String]) -> Result<(), String> {
             schema::Dtype::Image => matches!(field.data_type(), DataType::Struct(_)),
             schema::Dtype::Float32 if ours.dim() > 1 => matches!(element, Some(DataType::Float32 | DataType::Float64)),
             schema::Dtype::Float32 => matches!(field.data_type(), DataType::Float32 | DataType::Float64),
-            schema::Dtype::Int64 => matches!(field.data_type(), DataType::Int64),
+            // lerobot casts floats to the declared int64 (whole numbers are checked frame by frame).
+            schema::Dtype::Int64 => matches!(field.data_type(), DataType::Int64 | DataType::Float64 | DataType::Float32),
             schema::Dtype::Bool => matches!(field.data_type(), DataType::Boolean),
         };
         if !fits {

@@ -153,9 +153,9 @@ impl Dataset {
         for episode in &self.episodes {
             let path = self.episode_path(episode);
             let columns = read::read_columns(&path, &["action.class", "episode_index"])?;
-            let class = read::int64_column(&columns, "action.class", &path)?;
-            let ep = read::int64_column(&columns, "episode_index", &path)?;
-            out.push(class.iter().zip(ep).filter(|(_, e)| **e == episode.index).map(|(c, _)| *c).collect());
+            let class = read::whole_numbers(&columns, "action.class", &path)?;
+            let ep = read::whole_numbers(&columns, "episode_index", &path)?;
+            out.push(class.iter().zip(ep).filter(|(_, e)| *e == episode.index).map(|(c, _)| *c).collect());
         }
         Ok(out)
     }

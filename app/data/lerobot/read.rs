@@ -2,7 +2,7 @@
 
 use super::stats::{EpisodeStats, FeatureStats, STAT_KEYS};
 use super::{DatasetError, EpisodeMeta, EpisodeRow, FrameRecord, Result, invalid, io, schema};
-use arrow_array::{Array, ArrayRef, Int64Array};
+use arrow_array::{Array, ArrayRef};
 use arrow_schema::DataType;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use std::collections::HashMap;
@@ -38,13 +38,15 @@ pub(super) fn read_columns(path: &Path, names: &[&str]) -> Result<HashMap<String
     Ok(out)
 }
 
-pub(super) fn int64_column<'a>(columns: &'a HashMap<String, ArrayRef>, name: &str, path: &Path) -> Result<&'a [i64]> {
+/// A whole-number column (int64, or floats that lerobot casts to int64) as i64; a fraction is an
+/// error, since lerobot would silently truncate it.
+pub(super) fn whole_numbers(columns: &HashMap<String, ArrayRef>, name: &str, path: &Path) -> Result<Vec<i64>> {
     let column = columns.get(name).ok_or_else(|| invalid(path, format!("has no column {name:?}")))?;
-    column
-        .as_any()
-        .downcast_ref::<Int64Array>()
-        .map(|a| a.values().as_ref())
-        .ok_or_else(|| invalid(path, format!("column {name:?} is {}, expected int64", column.data_type())))
+    let values = as_f64_rows(column.as_ref(), 1).map_err(|what| invalid(path, format!("column {name:?}: {what}")))?;
+    match values.iter().position(|v| v.fract() != 0.0 || !v.is_finite()) {
+        Some(row) => Err(invalid(path, format!("column {name:?}, row {row}: {} is not a whole number", values[row]))),
+        None => Ok(values.into_iter().map(|v| v as i64).collect()),
+    }
 }
 
 /// Rows of a numeric column (scalar, list or fixed-size list) as f64, `dim` values a row.
@@ -100,7 +102,10 @@ pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
     let state = rows("observation.state", 7)?;
     let action = rows("action", 3)?;
     let optional = |name: &str| if columns.contains_key(name) { rows(name, 1) } else { Ok(vec![0.0; bytes.len()]) };
-    let class = rows("action.class", 1)?;
+    let class = whole_numbers(&columns, "action.class", path)?;
+    if class.len() != bytes.len() {
+        return Err(invalid(path, format!("column \"action.class\" has {} values for {} rows", class.len(), bytes.len())));
+    }
     let reward = rows("next.reward", 1)?;
     let done = rows("next.done", 1)?;
     let source = optional("source")?;
@@ -127,7 +132,7 @@ pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
                 image_png: bytes.value(i).to_vec(),
                 state: s,
                 action: a,
-                class: class[i] as i64,
+                class: class[i],
                 reward: reward[i] as f32,
                 done: done[i] != 0.0,
                 source: source[i] as i64,
