@@ -394,6 +394,20 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Time of saving an episode into a dataset as it grows: the 1st, …, the Nth save (synthetic
+    /// episodes of real observations), beside re-reading every data file for the statistics
+    /// (what each save did before they were kept per episode).
+    Save {
+        #[arg(long, default_value_t = 500)]
+        episodes: usize,
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+        /// Where the dataset is built (must not exist; removed afterwards unless --keep).
+        #[arg(long, default_value = "target/bench-save")]
+        out: PathBuf,
+        #[arg(long)]
+        keep: bool,
+    },
     /// Env steps per second (observation rendered every step) and reset time, one thread.
     Env {
         #[arg(long, default_value_t = 20_000)]
@@ -513,6 +527,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Command::Bench { what: BenchCommand::Save { episodes, frames, out, keep } } => cli::dataset::bench_save(episodes, frames, &out, keep),
         Command::Bench { what: BenchCommand::Env { steps, render, resets, json } } => {
             if steps == 0 {
                 bail!("--steps must be at least 1");

@@ -86,7 +86,7 @@ corpus_agrees() {
     [ "$(wc -l < "$work/verdicts.jsonl")" -ge 20 ] && [ "$disagree" -eq 0 ]
 }
 faulted=""
-for d in "$target"/tmp/it-fault-first-Kill-2[0-9]/ds "$target"/tmp/it-fault-append-NoSpace-2[0-9]/ds; do
+for d in "$target"/tmp/it-fault-append-Kill-2[0-9]/ds "$target"/tmp/it-fault-append-NoSpace-2[0-9]/ds; do
     [ -f "$d/meta/info.json" ] && faulted="$d" && break
 done
 rrd="$target/tmp/it-rerun-record/demo.rrd"

@@ -97,7 +97,8 @@ fn operations_of_a_save(base: Option<&Path>, name: &str, frames: &[FrameRecord])
 #[test]
 fn a_save_interrupted_at_any_operation_stores_the_episode_exactly_once() {
     let base = written("fault-base");
-    let frames = driven(7);
+    // 12 frames: the appended dataset (32 frames) is one lerobot's loadcheck reads in compat.sh.
+    let frames = driven(12);
     let mut points = 0;
     // The first episode of a new dataset, and an episode appended to one.
     for (case, base) in [("first", None), ("append", Some(base.as_path()))] {

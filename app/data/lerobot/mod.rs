@@ -183,6 +183,17 @@ impl Dataset {
         Ok(stats::aggregate(&per_episode))
     }
 
+    /// `meta/stats.json` computed from the frames of every data file, ignoring the statistics
+    /// kept per episode: what each save cost before they were kept (`pitlane bench save`).
+    pub fn compute_stats_from_frames(&self) -> Result<Value> {
+        let mut bare = self.clone();
+        for row in &mut bare.episodes {
+            row.stats = None;
+            row.image_histogram = None;
+        }
+        bare.compute_stats()
+    }
+
     /// `meta/stats.json` as stored, checked against the episodes: the sensor statistics
     /// training normalises with. A file that is missing, unreadable or out of date is an error
     /// that says how to fix it.
