@@ -346,10 +346,11 @@ pub fn eval_plan(protocol: Protocol, episodes: Option<usize>, seeds: Option<&str
         (Protocol::Gymnasium, Some(s)) => {
             let seeds = parse_seeds(s)?;
             // A range can hold more seeds than there is memory for: take only what is used.
-            let wanted = episodes.unwrap_or(usize::MAX);
-            let all: Vec<u64> = seeds.clone().take(wanted.saturating_add(1)).collect();
-            if all.len() > 1_000_000 && episodes.is_none() {
-                bail!("--seeds {s:?} holds {} seeds or more: pass --episodes N to evaluate the first N", all.len());
+            const MAX_LISTED: usize = 1_000_000;
+            let wanted = episodes.unwrap_or(MAX_LISTED + 1).min(MAX_LISTED + 1);
+            let all: Vec<u64> = seeds.take(wanted).collect();
+            if all.len() > MAX_LISTED {
+                bail!("--seeds {s:?} holds more than {MAX_LISTED} seeds: pass --episodes N to evaluate the first N");
             }
             all
         }

@@ -8,6 +8,7 @@ mod dataset;
 mod nets;
 mod drive;
 mod env;
+mod fuzz;
 mod physics;
 mod pipeline;
 mod render;

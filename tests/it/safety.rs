@@ -313,3 +313,140 @@ fn appends_keep_the_info_fields_they_do_not_own() {
     let info: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     assert_eq!((info["license"].as_str(), info["robot_type"].as_str(), info["total_episodes"].as_i64()), (Some("CC-BY-4.0"), Some("my_car"), Some(3)));
 }
+
+// Inputs checked at the door.
+
+#[test]
+fn a_damaged_journal_record_is_reported_with_the_frames_kept() {
+    let root = scratch("journal-damaged").join("ds");
+    let (mut w, _) = Writer::open(&root).unwrap();
+    let mut j = pitlane::data::journal::Journal::create(&root, &meta(4)).unwrap();
+    for i in 0..6 {
+        j.frame(&frame(i)).unwrap();
+    }
+    drop(j);
+    // A flipped byte inside the fourth frame's record.
+    let path = journal::journal_path(&root);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let record = (bytes.len() - 200) / 6;
+    let at = bytes.len() - 2 * record - record / 2;
+    bytes[at] ^= 0x10;
+    std::fs::write(&path, &bytes).unwrap();
+    let found = journal::read(&root).unwrap().unwrap();
+    assert!(found.damaged && found.dropped_bytes > 0 && found.frames.len() < 6, "{} frames, {} bytes dropped", found.frames.len(), found.dropped_bytes);
+    let kept = found.frames.len();
+    let recovery = recover_journal(&mut w, true).unwrap().unwrap();
+    let text = recovery.to_string();
+    assert!(text.contains(&format!("{kept} frames")) && text.contains("bytes of its journal"), "{text}");
+}
+
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    let root = written("broken-pipe");
+    let out = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!("'{}' dataset info '{}' | head -c 1 >/dev/null", env!("CARGO_BIN_EXE_pitlane"), root.display()))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked") && !stderr.contains("Broken pipe"), "{stderr}");
+}
+
+#[test]
+fn seeds_near_u64_max_drive_and_evaluate() {
+    let out = scratch("seed-max").join("ds");
+    let max = u64::MAX.to_string();
+    ok(&["record", "--episodes", "2", "--seed", &max, "--max-steps", "5", "--render", "off", "--out", out.to_str().unwrap()]);
+    let seeds: Vec<u64> = Dataset::open(&out).unwrap().episodes.iter().map(|e| e.meta.as_ref().unwrap().seed).collect();
+    assert_eq!(seeds, [u64::MAX, 0], "the seed plan wraps round");
+    let r: serde_json::Value = serde_json::from_str(&ok(&["eval", "--driver", "expert", "--seeds", &max, "--steps", "5", "--json"])).unwrap();
+    assert_eq!(r["episodes"][0]["seed"].as_u64(), Some(u64::MAX));
+    let r: serde_json::Value = serde_json::from_str(&ok(&["eval", "--driver", "expert", "--seeds", &format!("18446744073709551614..{max}"), "--steps", "5", "--json"])).unwrap();
+    assert_eq!(r["episodes"].as_array().unwrap().len(), 1);
+    let err = fails(&["eval", "--driver", "expert", "--seeds", "0..18446744073709551615", "--steps", "5"]);
+    assert!(err.contains("--episodes"), "a range too large to list says how to pick from it: {err}");
+}
+
+#[test]
+fn settings_from_the_file_and_the_flags_are_checked_alike() {
+    let dir = scratch("settings");
+    let out = dir.join("ds");
+    for (toml, key) in [
+        ("[expert]\nlateral_accel = nan\n", "expert.lateral_accel"),
+        ("[expert]\nmax_speed = -3.0\n", "expert.max_speed"),
+        ("[assists.steering]\nrate = 0.0\n", "assists.steering.rate"),
+        ("[gamepad]\ndeadzone = inf\n", "gamepad.deadzone"),
+        ("[record]\nerase_seconds = -1\n", "record.erase_seconds"),
+    ] {
+        let config = dir.join("pitlane.toml");
+        std::fs::write(&config, toml).unwrap();
+        let err = fails(&["record", "--config", config.to_str().unwrap(), "--episodes", "1", "--max-steps", "5", "--out", out.to_str().unwrap()]);
+        assert!(err.contains(key) && err.contains("pitlane.toml"), "{toml}: {err}");
+        let err = fails(&["eval", "--driver", "expert", "--config", config.to_str().unwrap(), "--episodes", "1", "--steps", "5"]);
+        assert!(err.contains(key), "{toml}: {err}");
+    }
+    let err = fails(&["record", "--steer-rate", "0", "--episodes", "1", "--max-steps", "5", "--out", out.to_str().unwrap()]);
+    assert!(err.contains("--steer-rate") && err.contains("assists.steering.rate"), "the flag is held to the key's range: {err}");
+    assert!(!out.join("meta/info.json").exists());
+}
+
+#[test]
+fn checkpoints_that_cannot_drive_are_refused_on_load() {
+    use pitlane::learn::checkpoint;
+    let dir = scratch("checkpoint-validate");
+    let bundled = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors");
+    let (_, vars, meta) = checkpoint::load(&bundled, None).unwrap();
+    let refused = |name: &str, meta: &checkpoint::CheckpointMeta, vars: &candle_nn::VarMap, what: &str| {
+        let path = dir.join(name);
+        checkpoint::save(&path, vars, meta).unwrap();
+        let err = checkpoint::load(&path, None).err().unwrap_or_else(|| panic!("{name} was accepted")).to_string();
+        assert!(err.contains(what), "{name}: {err}");
+        let err = fails(&["eval", "--model", path.to_str().unwrap(), "--episodes", "1", "--steps", "5"]);
+        assert!(err.contains(what), "{name}: {err}");
+    };
+    let mut reordered = meta.clone();
+    reordered.classes.swap(0, 1);
+    refused("classes.safetensors", &reordered, &vars, "classes");
+    let mut negative = meta.clone();
+    negative.normalisation.std[2] = -1.0;
+    refused("std.safetensors", &negative, &vars, "normalisation");
+    {
+        let data = vars.data().lock().unwrap();
+        let (_, var) = data.iter().next().unwrap();
+        let nan = candle_core::Tensor::full(f32::NAN, var.shape(), &candle_core::Device::Cpu).unwrap();
+        var.set(&nan).unwrap();
+    }
+    refused("nan.safetensors", &meta, &vars, "NaN");
+}
+
+#[test]
+fn training_refuses_what_would_make_a_silently_wrong_model() {
+    let dir = scratch("train-door");
+    let data = crate::pipeline::dataset().clone();
+    let d = data.to_str().unwrap();
+    let out = dir.join("m.safetensors");
+    let o = out.to_str().unwrap();
+    let train = |extra: &[&str]| {
+        let mut args = vec!["train", "--data", d, "--arch", "mynet", "--input", "gray", "--epochs", "1", "--batch", "64", "--augment", "1"];
+        args.extend_from_slice(extra);
+        fails(&args)
+    };
+    let err = train(&["--lr", "1e30", "--out", o]);
+    assert!(err.contains("diverged") && err.contains("--lr"), "{err}");
+    assert!(!out.exists(), "no non-finite checkpoint is written");
+    let err = fails(&["train", "--data", d, "--augment", "100000000", "--out", o]);
+    assert!(err.contains("--augment") || err.contains("augment_copies"), "{err}");
+    let err = train(&["--out", dir.join("no/such/dir/m.safetensors").to_str().unwrap()]);
+    assert!(err.contains("does not exist"), "--out is checked before training: {err}");
+    let err = fails(&["train", "--data", d, "--data", d, "--out", o]);
+    assert!(err.contains("given twice"), "{err}");
+    // A dataset whose sensors hold a NaN.
+    let nan = dir.join("nan");
+    let (mut w, _) = Writer::open(&nan).unwrap();
+    let mut frames = driven(30);
+    frames[4].state[3] = f32::NAN;
+    w.append(meta(1), &frames).unwrap();
+    drop(w);
+    let err = fails(&["train", "--data", nan.to_str().unwrap(), "--out", o]);
+    assert!(err.contains("non-finite"), "{err}");
+}
