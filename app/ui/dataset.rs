@@ -49,15 +49,33 @@ impl DatasetPanel {
         }
         // (A first episode cut short leaves a journal before there is a dataset.) The writer is
         // held only while recovering: recording takes it again.
-        let (mut writer, repair) = Writer::open(&root)?;
-        if !repair.is_empty() {
-            notices.push(Notice { text: format!("{}: {repair}", root.display()), error: false });
-        }
-        // (An empty journal is removed without a word, as before any frame was driven.)
-        if let Some(recovery @ (Recovery::Kept { .. } | Recovery::AlreadySaved { .. })) = recover_journal(&mut writer, true)? {
-            notices.push(Notice { text: recovery.to_string(), error: false });
-        }
-        let dataset = writer.dataset();
+        let writer = match Writer::open(&root) {
+            Ok((mut writer, repair)) => {
+                if !repair.is_empty() {
+                    notices.push(Notice { text: format!("{}: {repair}", root.display()), error: false });
+                }
+                // (An empty journal is removed without a word, as before any frame was driven.)
+                if let Some(recovery @ (Recovery::Kept { .. } | Recovery::AlreadySaved { .. })) = recover_journal(&mut writer, true)? {
+                    notices.push(Notice { text: recovery.to_string(), error: false });
+                }
+                Some(writer)
+            }
+            // Another process records into it: show what it holds; recording here waits for it.
+            Err(err @ crate::data::lerobot::DatasetError::Locked { .. }) => {
+                notices.push(Notice { text: format!("{err}: recording into {name} is not possible until it stops"), error: true });
+                None
+            }
+            Err(err) => return Err(err.into()),
+        };
+        let read;
+        let dataset = match &writer {
+            Some(w) => w.dataset(),
+            None if root.join("meta/info.json").exists() => {
+                read = crate::data::lerobot::Dataset::open(&root)?;
+                &read
+            }
+            None => return Ok(panel),
+        };
         panel.raw = dataset.class_histogram()?;
         panel.episodes = dataset
             .episodes

@@ -391,3 +391,18 @@ fn f1_opens_the_help_overlay_listing_keys_and_pad_buttons() {
     assert!(!h.state().show_help);
     assert!(h.query_by_label("Keys and buttons").is_none());
 }
+
+#[test]
+fn the_window_opens_on_a_dataset_another_process_writes_and_says_so() {
+    let dir = scratch("window-locked");
+    let root = dir.join("kt");
+    let (mut writer, _) = pitlane::data::lerobot::Writer::open(&root).unwrap();
+    writer.append(crate::dataset::meta(1), &[crate::dataset::frame(0), crate::dataset::frame(1)]).unwrap();
+    let mut app = app(&dir, Mode::Manual, 9);
+    assert!(app.notices.iter().any(|n| n.error && n.text.contains("another process is writing")), "{:?}", app.notices);
+    assert_eq!(app.dataset.episodes.len(), 1, "what it holds is shown");
+    // Recording refuses, with the reason, and loses nothing.
+    assert!(app.dataset.recorder().is_err());
+    drop(writer);
+    assert!(app.dataset.recorder().is_ok(), "once the other writer is gone, recording works");
+}
