@@ -92,10 +92,11 @@ pub fn killed() -> bool {
 
 /// An error with the path it happened on.
 #[derive(Debug, thiserror::Error)]
-#[error("{}: {source}{}", path.display(), advice(source))]
+#[error("{}: {error}{}", path.display(), advice(error))]
 pub struct FileError {
     pub path: PathBuf,
-    pub source: std::io::Error,
+    /// Not `source`: the message already says it, and a chain would say it twice.
+    pub error: std::io::Error,
 }
 
 /// What a person can do about an I/O error.
@@ -112,7 +113,7 @@ fn advice(err: &std::io::Error) -> &'static str {
 pub type Result<T> = std::result::Result<T, FileError>;
 
 fn at(path: &Path) -> impl FnOnce(std::io::Error) -> FileError + '_ {
-    move |source| FileError { path: path.to_path_buf(), source }
+    move |error| FileError { path: path.to_path_buf(), error }
 }
 
 /// The temporary name `path` is written under before it is renamed into place: hidden, and not
@@ -157,7 +158,7 @@ pub fn rename(from: &Path, to: &Path) -> Result<()> {
 /// Renames `from` to `to`, refusing to replace a file that is already there.
 pub fn rename_new(from: &Path, to: &Path) -> Result<()> {
     if to.exists() {
-        return Err(FileError { path: to.to_path_buf(), source: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "already exists; it is never written over") });
+        return Err(FileError { path: to.to_path_buf(), error: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "already exists; it is never written over") });
     }
     rename(from, to)
 }
@@ -234,9 +235,32 @@ impl Lock {
     }
 }
 
-/// Who this process is, for a lock file: `pitlane record (pid 1234) since 2026-…`.
+/// Who this process is, for a lock file: `` `pitlane record --out d` (pid 1234, since 2026-12-16 02:31 UTC) ``.
 pub fn holder_description() -> String {
-    let args: Vec<String> = std::env::args().take(3).collect();
+    let mut command = std::env::args().map(|a| a.rsplit('/').next().unwrap_or_default().to_string()).next().unwrap_or_default();
+    for arg in std::env::args().skip(1) {
+        command.push(' ');
+        command.push_str(&arg);
+    }
+    if command.chars().count() > 160 {
+        command = command.chars().take(157).collect::<String>() + "…";
+    }
     let since = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    format!("`{}` (pid {}, since unix time {since})", args.join(" "), std::process::id())
+    format!("`{command}` (pid {}, since {})", std::process::id(), utc(since))
+}
+
+/// Unix seconds as `YYYY-MM-DD HH:MM UTC` (the civil calendar from days, after Howard Hinnant).
+fn utc(seconds: u64) -> String {
+    let days = (seconds / 86_400) as i64;
+    let (hour, minute) = ((seconds % 86_400) / 3600, (seconds % 3600) / 60);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02} {hour:02}:{minute:02} UTC")
 }

@@ -41,8 +41,8 @@ impl CheckpointMeta {
 pub enum CheckpointError {
     #[error("{path}: {what}")]
     Invalid { path: String, what: String },
-    #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    #[error("{path}: {error}")]
+    Io { path: String, error: std::io::Error },
 }
 
 fn invalid(path: &Path, what: impl Into<String>) -> CheckpointError {
@@ -86,7 +86,7 @@ fn check_meta(path: &Path, meta: &CheckpointMeta) -> Result<(), CheckpointError>
 
 /// Reads only the metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<(CheckpointMeta, Vec<u8>), CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.display().to_string(), source })?;
+    let bytes = std::fs::read(path).map_err(|error| CheckpointError::Io { path: path.display().to_string(), error })?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| invalid(path, format!("not a safetensors file ({e})")))?;
     let json = header.metadata().as_ref().and_then(|m| m.get(KEY)).ok_or_else(|| invalid(path, "has no Pitlane metadata: it was not written by `pitlane train`"))?;
     let meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| invalid(path, format!("its Pitlane metadata is unreadable ({e})")))?;

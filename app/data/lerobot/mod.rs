@@ -63,18 +63,18 @@ pub enum DatasetError {
     Invalid { path: PathBuf, what: String },
     #[error(transparent)]
     File(#[from] FileError),
-    #[error("{path}: not a readable parquet file ({source}); the file may be truncated or not parquet")]
-    Parquet { path: PathBuf, source: parquet::errors::ParquetError },
-    #[error("{path}: {source}")]
-    Arrow { path: PathBuf, source: arrow_schema::ArrowError },
+    #[error("{path}: not a readable parquet file ({error}); the file may be truncated or not parquet")]
+    Parquet { path: PathBuf, error: parquet::errors::ParquetError },
+    #[error("{path}: {error}")]
+    Arrow { path: PathBuf, error: arrow_schema::ArrowError },
     #[error("{root}: another process is writing to this dataset ({holder}); wait for it to finish or stop it, then try again")]
     Locked { root: PathBuf, holder: String },
     /// The save failed before its commit: the dataset is as it was.
-    #[error("the episode was not saved, the dataset is as it was and the episode is still in its journal: {source}")]
-    NotSaved { source: Box<DatasetError> },
+    #[error("the episode was not saved; the dataset is as it was and the episode is still in its journal: {error}")]
+    NotSaved { error: Box<DatasetError> },
     /// The episode is stored, but a file written after the commit is not up to date.
-    #[error("episode {index} is saved, but {source}; `pitlane dataset recover {}` brings the meta files up to date", root.display())]
-    SavedStale { index: i64, root: PathBuf, source: Box<DatasetError> },
+    #[error("episode {index} is saved, but {error}; `pitlane dataset recover {}` brings the meta files up to date", root.display())]
+    SavedStale { index: i64, root: PathBuf, error: Box<DatasetError> },
 }
 
 impl From<LockError> for DatasetError {
@@ -96,7 +96,7 @@ fn invalid(path: &Path, what: impl Into<String>) -> DatasetError {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
-    move |source| DatasetError::File(FileError { path: path.to_path_buf(), source })
+    move |error| DatasetError::File(FileError { path: path.to_path_buf(), error })
 }
 
 /// A dataset on disk: its root, `info.json` and episode index.

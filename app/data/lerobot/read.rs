@@ -16,7 +16,7 @@ pub(super) const IMAGE_HISTOGRAM: &str = "pitlane/image_histogram";
 /// Named columns of a parquet file (all row groups concatenated).
 pub(super) fn read_columns(path: &Path, names: &[&str]) -> Result<HashMap<String, ArrayRef>> {
     let file = std::fs::File::open(path).map_err(io(path))?;
-    let parquet = |source| DatasetError::Parquet { path: path.to_path_buf(), source };
+    let parquet = |error| DatasetError::Parquet { path: path.to_path_buf(), error };
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(parquet)?;
     let schema = builder.schema().clone();
     let roots: Vec<usize> = names.iter().filter_map(|n| schema.index_of(n).ok()).collect();
@@ -24,7 +24,7 @@ pub(super) fn read_columns(path: &Path, names: &[&str]) -> Result<HashMap<String
     let reader = builder.with_projection(mask).build().map_err(parquet)?;
     let mut batches = Vec::new();
     for batch in reader {
-        batches.push(batch.map_err(|source| DatasetError::Arrow { path: path.to_path_buf(), source })?);
+        batches.push(batch.map_err(|error| DatasetError::Arrow { path: path.to_path_buf(), error })?);
     }
     let mut out = HashMap::new();
     let Some(first) = batches.first() else {
@@ -32,7 +32,7 @@ pub(super) fn read_columns(path: &Path, names: &[&str]) -> Result<HashMap<String
     };
     for (i, field) in first.schema().fields().iter().enumerate() {
         let parts: Vec<&dyn Array> = batches.iter().map(|b| b.column(i).as_ref()).collect();
-        let joined = arrow_select::concat::concat(&parts).map_err(|source| DatasetError::Arrow { path: path.to_path_buf(), source })?;
+        let joined = arrow_select::concat::concat(&parts).map_err(|error| DatasetError::Arrow { path: path.to_path_buf(), error })?;
         out.insert(field.name().clone(), joined);
     }
     Ok(out)

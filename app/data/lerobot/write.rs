@@ -221,7 +221,7 @@ impl Writer {
             Ok(p) => p,
             Err(err) => {
                 self.roll_back(&written);
-                return Err(DatasetError::NotSaved { source: Box::new(err) });
+                return Err(DatasetError::NotSaved { error: Box::new(err) });
             }
         };
 
@@ -232,7 +232,7 @@ impl Writer {
             let committed = !files::killed() && read_episodes(&index_path).is_ok_and(|rows| rows.iter().any(|r| r.id() == row.id()));
             if !committed {
                 self.roll_back(&written);
-                return Err(DatasetError::NotSaved { source: Box::new(err.into()) });
+                return Err(DatasetError::NotSaved { error: Box::new(err.into()) });
             }
         }
         self.dataset.episodes = pending.episodes;
@@ -242,7 +242,7 @@ impl Writer {
                 self.dataset.info = pending.info;
                 Ok(row)
             }
-            Err(err) => Err(DatasetError::SavedStale { index, root, source: Box::new(err.into()) }),
+            Err(err) => Err(DatasetError::SavedStale { index, root, error: Box::new(err.into()) }),
         }
     }
 
@@ -257,7 +257,7 @@ impl Writer {
         written.push(files::temp_name(&path));
         let tmp = files::write_temp(&path, &bytes)?;
         match files::rename_new(&tmp, &path) {
-            Err(err) if err.source.kind() == std::io::ErrorKind::AlreadyExists => return Err(err.into()),
+            Err(err) if err.error.kind() == std::io::ErrorKind::AlreadyExists => return Err(err.into()),
             // Renamed, perhaps, with the directory sync failing: it is ours to remove.
             Err(err) => {
                 written.push(path.clone());
@@ -410,7 +410,7 @@ pub(super) fn timestamp(frame: usize) -> f32 {
 }
 
 fn arrow(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> DatasetError + '_ {
-    move |source| DatasetError::Arrow { path: path.to_path_buf(), source }
+    move |error| DatasetError::Arrow { path: path.to_path_buf(), error }
 }
 
 fn pretty(value: &Value) -> Vec<u8> {
@@ -598,7 +598,7 @@ fn episodes_batch(episodes: &[EpisodeRow]) -> std::result::Result<RecordBatch, a
 fn parquet_bytes(path: &Path, batch: &RecordBatch) -> Result<Vec<u8>> {
     let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
     let mut buffer = Vec::new();
-    let parquet = |source| DatasetError::Parquet { path: path.to_path_buf(), source };
+    let parquet = |error| DatasetError::Parquet { path: path.to_path_buf(), error };
     let mut writer = ArrowWriter::try_new(&mut buffer, batch.schema(), Some(props)).map_err(parquet)?;
     writer.write(batch).map_err(parquet)?;
     writer.close().map_err(parquet)?;
