@@ -446,7 +446,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run { headless, mode, frames, screenshot, keys, recordings, dataset, model, seed, record, episode, config, render, size, json } => {
             let size = parse_size(&size)?;
-            cli::window::run(cli::window::RunOptions { headless, mode, frames, screenshot, keys, recordings, dataset, model, seed, record, episode, config, render, size, json })
+            cli::window::run(cli::window::RunOptions {
+                headless,
+                mode,
+                frames,
+                screenshot,
+                keys,
+                recordings,
+                dataset,
+                model,
+                seed,
+                record,
+                episode,
+                config,
+                render,
+                size,
+                json,
+            })
         }
         Command::Track { seed, json, domain_randomize } => cli::track(seed, json, domain_randomize),
         Command::Rollout { seed, actions, render, json } => {
@@ -459,8 +475,32 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let (w, h) = parse_size(&size)?;
             cli::render(seed, &script, steps, &out, (w, h), render)
         }
-        Command::Record { driver, model, split, episodes, seed, out, realtime, no_realtime, erase_last, keys, config, assists, discard_unfinished, render, max_steps, rerun, json } => {
-            let realtime = if realtime { Some(true) } else if no_realtime { Some(false) } else { None };
+        Command::Record {
+            driver,
+            model,
+            split,
+            episodes,
+            seed,
+            out,
+            realtime,
+            no_realtime,
+            erase_last,
+            keys,
+            config,
+            assists,
+            discard_unfinished,
+            render,
+            max_steps,
+            rerun,
+            json,
+        } => {
+            let realtime = if realtime {
+                Some(true)
+            } else if no_realtime {
+                Some(false)
+            } else {
+                None
+            };
             cli::record::record(cli::record::RecordOptions {
                 driver,
                 model,
@@ -493,13 +533,81 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval { driver, model, protocol, episodes, seeds, steps, render, rerun, config, json } => {
             cli::record::eval_cmd(cli::record::EvalOptions { driver, model, episodes, seeds, steps, protocol, render, config, rerun, json })
         }
-        Command::Dagger { expert, iterations, out, data, initial_episodes, episodes, beta, epochs, iteration_epochs, lr, batch, augment, arch, input, eval_seeds, seed, config } => {
-            cli::dagger::dagger(cli::dagger::DaggerOptions { expert, iterations, out, data, initial_episodes, episodes, beta, epochs, iteration_epochs, lr, batch, augment, arch, input, eval_seeds, seed, config })
+        Command::Dagger {
+            expert,
+            iterations,
+            out,
+            data,
+            initial_episodes,
+            episodes,
+            beta,
+            epochs,
+            iteration_epochs,
+            lr,
+            batch,
+            augment,
+            arch,
+            input,
+            eval_seeds,
+            seed,
+            config,
+        } => cli::dagger::dagger(cli::dagger::DaggerOptions {
+            expert,
+            iterations,
+            out,
+            data,
+            initial_episodes,
+            episodes,
+            beta,
+            epochs,
+            iteration_epochs,
+            lr,
+            batch,
+            augment,
+            arch,
+            input,
+            eval_seeds,
+            seed,
+            config,
+        }),
+        Command::Table3 { data, out, epochs, minutes, lr, batch, protocol, seed, arch } => {
+            cli::table3::table3(cli::table3::Table3Options { data, out, epochs, minutes, lr, batch, protocol, seed, arch })
         }
-        Command::Table3 { data, out, epochs, minutes, lr, batch, protocol, seed, arch } => cli::table3::table3(cli::table3::Table3Options { data, out, epochs, minutes, lr, batch, protocol, seed, arch }),
-        Command::Train { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, rerun, json } => {
-            cli::learn::train(cli::learn::TrainOptions { data, arch, input, no_sensors, epochs, batch, lr, seed, out, resume, augment, accelerate_drop, skip_first, validation, rerun, json })
-        }
+        Command::Train {
+            data,
+            arch,
+            input,
+            no_sensors,
+            epochs,
+            batch,
+            lr,
+            seed,
+            out,
+            resume,
+            augment,
+            accelerate_drop,
+            skip_first,
+            validation,
+            rerun,
+            json,
+        } => cli::learn::train(cli::learn::TrainOptions {
+            data,
+            arch,
+            input,
+            no_sensors,
+            epochs,
+            batch,
+            lr,
+            seed,
+            out,
+            resume,
+            augment,
+            accelerate_drop,
+            skip_first,
+            validation,
+            rerun,
+            json,
+        }),
         Command::Dataset { what } => match what {
             DatasetCommand::Info { dir, json } => cli::dataset::info(&dir, json),
             DatasetCommand::Check { dir, json } => {
@@ -538,9 +646,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn parse_size(size: &str) -> anyhow::Result<(usize, usize)> {
-    let (w, h) = size
-        .split_once(['x', 'X'])
-        .with_context(|| format!("--size {size:?} is not WIDTHxHEIGHT, e.g. 96x96 or 1000x800"))?;
+    let (w, h) = size.split_once(['x', 'X']).with_context(|| format!("--size {size:?} is not WIDTHxHEIGHT, e.g. 96x96 or 1000x800"))?;
     let parse = |v: &str| v.trim().parse::<usize>().ok().filter(|&n| (1..=8192).contains(&n));
     match (parse(w), parse(h)) {
         (Some(w), Some(h)) => Ok((w, h)),

@@ -76,11 +76,8 @@ pub struct ObsDigest {
 }
 
 pub fn load_reference(path: &Path) -> anyhow::Result<ReferenceFile> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read the reference file {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| {
-        format!("{} is not a reference file of dump_reference.py (seeds with tracks and scripts)", path.display())
-    })
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the reference file {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not a reference file of dump_reference.py (seeds with tracks and scripts)", path.display()))
 }
 
 /// The steps at which rollouts record observation digests, as the reference does.

@@ -19,7 +19,8 @@ pub fn info(root: &Path, json: bool) -> anyhow::Result<()> {
     let scores: Vec<Option<f64>> = dataset.episodes.iter().map(|e| e.meta.as_ref().map(|m| m.score)).collect();
     let unfinished = journal::read(root).ok().flatten().map(|r| r.frames.len());
     if json {
-        let classes: serde_json::Map<String, serde_json::Value> = ActionClass::ALL.iter().map(|c| (c.name().to_string(), histogram[c.index()].into())).collect();
+        let classes: serde_json::Map<String, serde_json::Value> =
+            ActionClass::ALL.iter().map(|c| (c.name().to_string(), histogram[c.index()].into())).collect();
         let out = serde_json::json!({
             "episodes": dataset.episodes.len(),
             "frames": dataset.total_frames(),
@@ -35,11 +36,27 @@ pub fn info(root: &Path, json: bool) -> anyhow::Result<()> {
         println!("{out}");
         return Ok(());
     }
-    println!("{}: {} episodes, {} frames ({:.1} s at {} fps)", root.display(), dataset.episodes.len(), dataset.total_frames(), dataset.total_frames() as f64 / f64::from(lerobot::FPS), lerobot::FPS);
+    println!(
+        "{}: {} episodes, {} frames ({:.1} s at {} fps)",
+        root.display(),
+        dataset.episodes.len(),
+        dataset.total_frames(),
+        dataset.total_frames() as f64 / f64::from(lerobot::FPS),
+        lerobot::FPS
+    );
     println!("\n{:>7} {:>6} {:>10} {:>9} {:>8} {:<14}", "episode", "frames", "seed", "driver", "score", "ending");
     for e in &dataset.episodes {
         match &e.meta {
-            Some(m) => println!("{:>7} {:>6} {:>10} {:>9} {:>8.1} {:<14}{}", e.index, e.length, m.seed, m.driver, m.score, m.ending, if m.recovered { " (recovered)" } else { "" }),
+            Some(m) => println!(
+                "{:>7} {:>6} {:>10} {:>9} {:>8.1} {:<14}{}",
+                e.index,
+                e.length,
+                m.seed,
+                m.driver,
+                m.score,
+                m.ending,
+                if m.recovered { " (recovered)" } else { "" }
+            ),
             None => println!("{:>7} {:>6} {:>10} {:>9} {:>8} {:<14}", e.index, e.length, "-", "-", "-", "-"),
         }
     }
@@ -156,5 +173,10 @@ pub fn bench_save(episodes: usize, frames: usize, out: &Path, keep: bool) -> any
 }
 
 fn walk_size(dir: &Path) -> u64 {
-    std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| if e.path().is_dir() { walk_size(&e.path()) } else { e.metadata().map_or(0, |m| m.len()) }).sum()
+    std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| if e.path().is_dir() { walk_size(&e.path()) } else { e.metadata().map_or(0, |m| m.len()) })
+        .sum()
 }

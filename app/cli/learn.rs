@@ -126,7 +126,8 @@ pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunT
     };
     let bar = ProgressBar::new(0);
     bar.set_style(
-        ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} batches {msg} eta {eta}").map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
+        ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} batches {msg} eta {eta}")
+            .map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
     );
     let reports = train::train(loaded, &plan, t, &mut |p| {
         if let Some(c) = curves.as_mut() {

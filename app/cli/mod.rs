@@ -4,8 +4,8 @@ pub mod dagger;
 pub mod dataset;
 pub mod learn;
 pub mod record;
+mod sim;
 pub mod table3;
 pub mod window;
-mod sim;
 
 pub use sim::*;

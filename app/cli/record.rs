@@ -1,18 +1,18 @@
 //! `pitlane record` and `pitlane eval`: the drive loop, headless.
 
 use crate::data::lerobot::{Dataset, Writer, recover_journal};
+use crate::drive::Driver;
 use crate::drive::assists::AssistSettings;
+use crate::drive::autopilot::{Autopilot, Split};
 use crate::drive::config::Config;
 use crate::drive::eval::{self, EvalReport};
-use crate::drive::autopilot::{Autopilot, Split};
 use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::record::Recorder;
 use crate::drive::session::{Pacing, Seeds, Session, SharedSink, Sink, Tick};
 use crate::drive::teleop::{Input, KeyScript, Teleop};
-use crate::drive::Driver;
 use crate::render::{ObsMode, new_env};
-use crate::telemetry::sink::Telemetry;
 use crate::sim::EnvConfig;
+use crate::telemetry::sink::Telemetry;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -128,7 +128,14 @@ fn key_script_teleop(keys: &Path, config: &Config, assists: AssistSettings) -> a
     Ok(Teleop::new(input, assists))
 }
 
-fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys: Option<&Path>, model: Option<&Path>, split: Split) -> anyhow::Result<Box<dyn Driver>> {
+fn make_driver(
+    kind: DriverKind,
+    config: &Config,
+    assists: AssistSettings,
+    keys: Option<&Path>,
+    model: Option<&Path>,
+    split: Split,
+) -> anyhow::Result<Box<dyn Driver>> {
     if model.is_some() && kind != DriverKind::Autopilot {
         bail!("--model is for --driver autopilot");
     }
@@ -145,7 +152,9 @@ fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys:
         DriverKind::ExpertClasses => Box::new(ClassExpert(Expert::new(config.expert))),
         DriverKind::Keyboard => {
             let Some(keys) = keys else {
-                bail!("--driver keyboard needs key-up events, which a terminal cannot give: pass --keys FILE (a key script, see README) or drive in the window app");
+                bail!(
+                    "--driver keyboard needs key-up events, which a terminal cannot give: pass --keys FILE (a key script, see README) or drive in the window app"
+                );
             };
             Box::new(key_script_teleop(keys, config, assists)?)
         }
@@ -156,7 +165,9 @@ fn make_driver(kind: DriverKind, config: &Config, assists: AssistSettings, keys:
                     eprintln!("no gamepad is connected yet: plug one in (pads are picked up while recording)");
                 }
             }
-            eprintln!("gamepad: left stick/d-pad steer, RT gas, LT brake; A save, B discard, Y re-record, X erase last seconds, Start pause/resume. Ctrl-C stops: the open episode stays in the journal.");
+            eprintln!(
+                "gamepad: left stick/d-pad steer, RT gas, LT brake; A save, B discard, Y re-record, X erase last seconds, Start pause/resume. Ctrl-C stops: the open episode stays in the journal."
+            );
             eprintln!("paused: press Start to drive");
             Box::new(Teleop::new(input, assists))
         }
@@ -292,7 +303,8 @@ pub fn view(dir: &Path, episode: Option<i64>, rerun: &[crate::telemetry::RerunTa
 
 /// Parses `A..B` (B exclusive) or a single seed (any u64, `18446744073709551615` too).
 pub fn parse_seeds(text: &str) -> anyhow::Result<std::ops::RangeInclusive<u64>> {
-    let bad = || anyhow::anyhow!("--seeds {text:?} is not a range START..END (END exclusive), e.g. 0..100, or one seed (a whole number from 0 to {})", u64::MAX);
+    let bad =
+        || anyhow::anyhow!("--seeds {text:?} is not a range START..END (END exclusive), e.g. 0..100, or one seed (a whole number from 0 to {})", u64::MAX);
     match text.split_once("..") {
         Some((a, b)) => {
             let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);

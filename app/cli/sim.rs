@@ -16,9 +16,8 @@ use std::time::Instant;
 
 /// Parses `[[repeat, [steer, gas, brake]], …]`.
 pub fn parse_script(text: &str) -> anyhow::Result<Script> {
-    let script: Script = serde_json::from_str(text).with_context(|| {
-        format!("--actions {text:?} is not a JSON list of [repeat, [steer, gas, brake]], e.g. '[[100,[0,1,0]],[50,[-0.5,1,0]]]'")
-    })?;
+    let script: Script = serde_json::from_str(text)
+        .with_context(|| format!("--actions {text:?} is not a JSON list of [repeat, [steer, gas, brake]], e.g. '[[100,[0,1,0]],[50,[-0.5,1,0]]]'"))?;
     for (i, (_, a)) in script.iter().enumerate() {
         if a.iter().any(|v| !v.is_finite()) {
             bail!("--actions: entry {i} has a non-finite number; actions must be finite");
@@ -144,11 +143,7 @@ pub struct ParityReport {
 }
 
 pub fn parity_report(reference: &ReferenceFile, mode: ObsMode) -> anyhow::Result<ParityReport> {
-    let seeds: Vec<SeedParity> = reference
-        .seeds
-        .par_iter()
-        .map(|s| seed_parity(s, mode))
-        .collect::<anyhow::Result<_>>()?;
+    let seeds: Vec<SeedParity> = reference.seeds.par_iter().map(|s| seed_parity(s, mode)).collect::<anyhow::Result<_>>()?;
     let scripts: Vec<&ScriptParity> = seeds.iter().flat_map(|s| &s.scripts).collect();
     let stats = |pick: fn(&ScriptParity) -> Option<f64>| {
         let mut v: Vec<f64> = scripts.iter().filter_map(|s| pick(s)).collect();
@@ -193,15 +188,10 @@ fn seed_parity(s: &parity::SeedReference, mode: ObsMode) -> anyhow::Result<SeedP
 
 fn compare_script(seed: u64, name: &str, mine: &Rollout, r: &parity::ScriptReference, mode: ObsMode) -> ScriptParity {
     let n = mine.n_steps.min(r.n_steps);
-    let reward_mismatches = (0..n)
-        .filter(|&k| (mine.steps.reward[k] - r.steps.reward[k]).abs() > 1e-4 + 1e-5 * r.steps.reward[k].abs())
-        .count()
-        + mine.n_steps.abs_diff(r.n_steps);
-    let pos_error = |k: usize| {
-        (k <= n && k > 0).then(|| {
-            ((mine.steps.x[k - 1] - r.steps.x[k - 1]).powi(2) + (mine.steps.y[k - 1] - r.steps.y[k - 1]).powi(2)).sqrt()
-        })
-    };
+    let reward_mismatches =
+        (0..n).filter(|&k| (mine.steps.reward[k] - r.steps.reward[k]).abs() > 1e-4 + 1e-5 * r.steps.reward[k].abs()).count() + mine.n_steps.abs_diff(r.n_steps);
+    let pos_error =
+        |k: usize| (k <= n && k > 0).then(|| ((mine.steps.x[k - 1] - r.steps.x[k - 1]).powi(2) + (mine.steps.y[k - 1] - r.steps.y[k - 1]).powi(2)).sqrt());
     let (mut obs_equal, mut obs_compared) = (0, 0);
     if mode == ObsMode::Exact {
         for (k, d) in &r.obs {
@@ -313,8 +303,7 @@ pub fn write_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> anyhow::Result<
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create the folder {}", dir.display()))?;
     }
-    image::save_buffer(path, rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)
-        .with_context(|| format!("cannot write the PNG {}", path.display()))
+    image::save_buffer(path, rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8).with_context(|| format!("cannot write the PNG {}", path.display()))
 }
 
 #[derive(Debug, Serialize)]

@@ -145,7 +145,8 @@ pub fn table3(o: Table3Options) -> anyhow::Result<()> {
         rows.push(row);
         // In the paper's order.
         rows.sort_by_key(|r| PAPER.iter().position(|(a, i, _)| (*a, *i) == (r.arch, r.input)));
-        let table = Table { budget: budget.clone(), protocol: protocol.clone(), pipeline, lr: o.lr, batch: o.batch, datasets: datasets.clone(), rows: rows.clone() };
+        let table =
+            Table { budget: budget.clone(), protocol: protocol.clone(), pipeline, lr: o.lr, batch: o.batch, datasets: datasets.clone(), rows: rows.clone() };
         write(&o.out, &table)?;
     }
     let md = std::fs::read_to_string(o.out.join("table3.md")).with_context(|| "table3.md was not written")?;

@@ -158,7 +158,10 @@ pub fn rename(from: &Path, to: &Path) -> Result<()> {
 /// Renames `from` to `to`, refusing to replace a file that is already there.
 pub fn rename_new(from: &Path, to: &Path) -> Result<()> {
     if to.exists() {
-        return Err(FileError { path: to.to_path_buf(), error: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "already exists; it is never written over") });
+        return Err(FileError {
+            path: to.to_path_buf(),
+            error: std::io::Error::new(std::io::ErrorKind::AlreadyExists, "already exists; it is never written over"),
+        });
     }
     rename(from, to)
 }
@@ -224,7 +227,8 @@ impl Lock {
         match taken {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
-                let holder = std::fs::read_to_string(path).ok().map(|t| t.trim().to_string()).filter(|t| !t.is_empty()).unwrap_or_else(|| "another process".into());
+                let holder =
+                    std::fs::read_to_string(path).ok().map(|t| t.trim().to_string()).filter(|t| !t.is_empty()).unwrap_or_else(|| "another process".into());
                 return Err(LockError::Held { path: path.to_path_buf(), holder });
             }
             Err(std::fs::TryLockError::Error(err)) => return Err(at(path)(err).into()),

@@ -115,11 +115,7 @@ impl Assists {
         };
 
         let target_gas = raw.gas.clamp(0.0, 1.0);
-        self.gas = if s.throttle.enabled && target_gas > self.gas {
-            approach(self.gas, target_gas, s.throttle.rate * dt)
-        } else {
-            target_gas
-        };
+        self.gas = if s.throttle.enabled && target_gas > self.gas { approach(self.gas, target_gas, s.throttle.rate * dt) } else { target_gas };
         let mut gas = self.gas;
         if s.gas_cut.enabled && self.steer.abs() > s.gas_cut.steer_threshold {
             gas = 0.0;

@@ -64,7 +64,13 @@ pub fn episode_with(driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: Obs
 
 /// Every seed in parallel on all cores, each with its own driver from `make_driver`; `done` is
 /// called as each episode ends. The report lists the episodes in `seeds` order.
-pub fn evaluate(seeds: &[u64], max_steps: u32, obs: ObsMode, make_driver: impl Fn() -> Box<dyn Driver> + Sync, done: &(dyn Fn() + Sync)) -> anyhow::Result<EvalReport> {
+pub fn evaluate(
+    seeds: &[u64],
+    max_steps: u32,
+    obs: ObsMode,
+    make_driver: impl Fn() -> Box<dyn Driver> + Sync,
+    done: &(dyn Fn() + Sync),
+) -> anyhow::Result<EvalReport> {
     let episodes = seeds
         .par_iter()
         .map(|&seed| {

@@ -115,7 +115,8 @@ impl Expert {
         let angle = world.car.joint_angle(0);
         let step = WHEEL_RATE * crate::sim::consts::DT;
         let straight = angle - angle.signum() * step.min(angle.abs());
-        let candidates = [(ActionClass::Left, (angle + step).min(MAX_WHEEL)), (ActionClass::Right, (angle - step).max(-MAX_WHEEL)), (ActionClass::Keep, straight)];
+        let candidates =
+            [(ActionClass::Left, (angle + step).min(MAX_WHEEL)), (ActionClass::Right, (angle - step).max(-MAX_WHEEL)), (ActionClass::Keep, straight)];
         let (turn, _) = candidates.into_iter().min_by(|a, b| (a.1 - wanted).abs().total_cmp(&(b.1 - wanted).abs())).unwrap_or((ActionClass::Keep, straight));
         let braking = speed > plan + c.brake_margin;
         let turned = matches!(self.last_class, Some(ActionClass::Left | ActionClass::Right));

@@ -142,4 +142,3 @@ impl Driver for expert::Expert {
         serde_json::to_value(self.config).unwrap_or_default()
     }
 }
-

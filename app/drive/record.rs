@@ -46,7 +46,11 @@ impl Recorder {
     pub fn new(writer: Writer, driver: Option<&str>, erase_last_seconds: f64) -> anyhow::Result<Recorder> {
         let root = writer.root();
         if journal::journal_path(root).exists() {
-            anyhow::bail!("{} holds an unfinished episode from an earlier run: run `pitlane dataset recover {} --keep` (or --discard) first", root.display(), root.display());
+            anyhow::bail!(
+                "{} holds an unfinished episode from an earlier run: run `pitlane dataset recover {} --keep` (or --discard) first",
+                root.display(),
+                root.display()
+            );
         }
         let erase_at_end = super::session::frames_in(erase_last_seconds);
         Ok(Recorder { writer, driver: driver.map(String::from), erase_at_end, open: None, saved: Vec::new() })
@@ -147,7 +151,16 @@ impl Sink for Recorder {
                 *n += 1;
             }
         }
-        let mut saved = Saved { index: 0, seed: end.seed, frames: open.frames.len(), score: end.score, ending: open.meta.ending.clone(), driver: open.meta.driver.clone(), classes, sources };
+        let mut saved = Saved {
+            index: 0,
+            seed: end.seed,
+            frames: open.frames.len(),
+            score: end.score,
+            ending: open.meta.ending.clone(),
+            driver: open.meta.driver.clone(),
+            classes,
+            sources,
+        };
         // On failure the journal stays, so the episode can still be recovered (and is never
         // stored twice: the journal and the index share its id).
         saved.index = self.writer.append(open.meta, &open.frames)?.index;

@@ -285,7 +285,10 @@ impl Session {
         // Rounded to the f32 that datasets store, so a recorded episode replays bit for bit.
         let action = self.driver.act(&view, DT)?.map(|v| v as f32 as f64);
         let intervention = self.driver.intervening();
-        let step = self.env.step(Action::Continuous(action)).map_err(|err| anyhow::anyhow!("the {} driver gave an invalid action: {err}", self.driver.source().name()))?;
+        let step = self
+            .env
+            .step(Action::Continuous(action))
+            .map_err(|err| anyhow::anyhow!("the {} driver gave an invalid action: {err}", self.driver.source().name()))?;
         let Some(world) = self.env.world() else {
             anyhow::bail!("the env lost its world after a step");
         };

@@ -166,11 +166,7 @@ struct PadState {
 impl PadState {
     fn command(&self, deadzone: f64) -> RawCommand {
         let dpad = f64::from(u8::from(self.dpad_right)) - f64::from(u8::from(self.dpad_left));
-        let stick = if self.stick.abs() <= deadzone {
-            0.0
-        } else {
-            (self.stick.abs() - deadzone) / (1.0 - deadzone).max(1e-9) * self.stick.signum()
-        };
+        let stick = if self.stick.abs() <= deadzone { 0.0 } else { (self.stick.abs() - deadzone) / (1.0 - deadzone).max(1e-9) * self.stick.signum() };
         let steer = if dpad != 0.0 { dpad } else { stick.clamp(-1.0, 1.0) };
         RawCommand { steer, gas: self.gas.clamp(0.0, 1.0), brake: self.brake.clamp(0.0, 1.0) }
     }
@@ -367,9 +363,8 @@ pub enum Input {
 impl Input {
     /// Opens gilrs; an error says why no gamepad can be read.
     pub fn gamepad(settings: GamepadSettings, erase_seconds: f64) -> anyhow::Result<Input> {
-        let gilrs = gilrs::Gilrs::new().map_err(|err| {
-            anyhow::anyhow!("cannot read gamepads ({err}); check that /dev/input is readable, or drive with --driver keyboard")
-        })?;
+        let gilrs = gilrs::Gilrs::new()
+            .map_err(|err| anyhow::anyhow!("cannot read gamepads ({err}); check that /dev/input is readable, or drive with --driver keyboard"))?;
         let pads = Gamepads::from_gilrs(&gilrs, settings, erase_seconds);
         Ok(Input::Gamepad { gilrs, pads })
     }
@@ -419,7 +414,12 @@ impl KeyScript {
             if line.is_empty() {
                 continue;
             }
-            let bad = || anyhow::anyhow!("key script line {}: {line:?} is not `STEP +KEY` or `STEP -KEY` (keys: up down left right w a s d enter backspace r e space tab m c)", n + 1);
+            let bad = || {
+                anyhow::anyhow!(
+                    "key script line {}: {line:?} is not `STEP +KEY` or `STEP -KEY` (keys: up down left right w a s d enter backspace r e space tab m c)",
+                    n + 1
+                )
+            };
             let (step, event) = line.split_once(char::is_whitespace).ok_or_else(bad)?;
             let step: u64 = step.parse().map_err(|_| bad())?;
             let event = event.trim();

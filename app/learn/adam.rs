@@ -86,11 +86,13 @@ impl InplaceOp1 for Update<'_> {
         }
         let Constants { b1, b2, lr, eps, correction1, correction2 } = self.constants;
         let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
-        data[start..end].par_iter_mut().zip(m.par_iter_mut()).zip(v.par_iter_mut()).zip(self.grad.par_iter()).with_min_len(4096).for_each(|(((w, m), v), g)| {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *w -= lr * (*m / correction1) / ((*v / correction2).sqrt() + eps);
-        });
+        data[start..end].par_iter_mut().zip(m.par_iter_mut()).zip(v.par_iter_mut()).zip(self.grad.par_iter()).with_min_len(4096).for_each(
+            |(((w, m), v), g)| {
+                *m = b1 * *m + (1.0 - b1) * g;
+                *v = b2 * *v + (1.0 - b2) * g * g;
+                *w -= lr * (*m / correction1) / ((*v / correction2).sqrt() + eps);
+            },
+        );
         Ok(())
     }
 }

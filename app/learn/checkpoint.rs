@@ -63,7 +63,8 @@ pub fn save(path: &Path, vars: &VarMap, meta: &CheckpointMeta) -> Result<(), Che
 pub fn check_finite(vars: &VarMap) -> Result<(), String> {
     let data = vars.data().lock().map_err(|_| "the weights are poisoned by a panicked thread".to_string())?;
     for (name, var) in data.iter() {
-        let values = var.as_tensor().flatten_all().and_then(|t| t.to_dtype(DType::F32)).and_then(|t| t.to_vec1::<f32>()).map_err(|e| format!("weight {name}: {e}"))?;
+        let values =
+            var.as_tensor().flatten_all().and_then(|t| t.to_dtype(DType::F32)).and_then(|t| t.to_vec1::<f32>()).map_err(|e| format!("weight {name}: {e}"))?;
         if let Some(bad) = values.iter().find(|v| !v.is_finite()) {
             return Err(format!("the weight {name} holds {bad}"));
         }
@@ -75,7 +76,14 @@ pub fn check_finite(vars: &VarMap) -> Result<(), String> {
 /// usable sensor normalisation.
 fn check_meta(path: &Path, meta: &CheckpointMeta) -> Result<(), CheckpointError> {
     if meta.classes != CheckpointMeta::classes() {
-        return Err(invalid(path, format!("its classes are {:?}, but this Pitlane's action codec is {:?}: the outputs would mean other actions", meta.classes, CheckpointMeta::classes())));
+        return Err(invalid(
+            path,
+            format!(
+                "its classes are {:?}, but this Pitlane's action codec is {:?}: the outputs would mean other actions",
+                meta.classes,
+                CheckpointMeta::classes()
+            ),
+        ));
     }
     let n = &meta.normalisation;
     if n.mean.iter().any(|v| !v.is_finite()) || n.std.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
@@ -88,7 +96,8 @@ fn check_meta(path: &Path, meta: &CheckpointMeta) -> Result<(), CheckpointError>
 pub fn read_meta(path: &Path) -> Result<(CheckpointMeta, Vec<u8>), CheckpointError> {
     let bytes = std::fs::read(path).map_err(|error| CheckpointError::Io { path: path.display().to_string(), error })?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| invalid(path, format!("not a safetensors file ({e})")))?;
-    let json = header.metadata().as_ref().and_then(|m| m.get(KEY)).ok_or_else(|| invalid(path, "has no Pitlane metadata: it was not written by `pitlane train`"))?;
+    let json =
+        header.metadata().as_ref().and_then(|m| m.get(KEY)).ok_or_else(|| invalid(path, "has no Pitlane metadata: it was not written by `pitlane train`"))?;
     let meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| invalid(path, format!("its Pitlane metadata is unreadable ({e})")))?;
     if meta.format != FORMAT {
         return Err(invalid(path, format!("is a {:?} checkpoint; this Pitlane reads {FORMAT:?}", meta.format)));

@@ -9,9 +9,9 @@
 //! does not track gradients. The weights are candle's (`(out, in, k, k)`, same names and
 //! initialisation as `candle_nn::conv2d`), so checkpoints do not depend on which path ran.
 
+use super::{f32_elements, poisoned};
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, CustomOp3, Layout, Module, Result, Shape, Tensor, bail};
 use candle_nn::VarBuilder;
-use super::{f32_elements, poisoned};
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex};
 
@@ -387,7 +387,8 @@ impl CustomOp3 for ConvReluOp {
         let kernel_grad = both.narrow(1, 0, kk)?.reshape(weight.dims())?;
         let bias_grad = both.narrow(1, kk, 1)?.reshape(o)?;
         // The first layer's input is data: nothing upstream wants its gradient.
-        let input_grad = if input.track_op() { Some(grad.apply_op2_no_bwd(weight, &InputGrad { shape: self.shape, input: input.dims().to_vec() })?) } else { None };
+        let input_grad =
+            if input.track_op() { Some(grad.apply_op2_no_bwd(weight, &InputGrad { shape: self.shape, input: input.dims().to_vec() })?) } else { None };
         Ok((input_grad, Some(kernel_grad), Some(bias_grad)))
     }
 }
@@ -473,7 +474,9 @@ impl CustomOp2 for InputGrad {
         let (grad, weight) = (f32_elements(s1, l1, "conv gradient")?, f32_elements(s2, l2, "conv kernel")?);
         let g = Geometry::new(&self.input, l2.dims(), self.shape)?;
         let mut out = vec![0f32; g.batch * g.image()];
-        out.par_chunks_mut(g.image()).zip(grad.par_chunks(g.cout * g.positions())).for_each_init(Vec::new, |cols, (image, grad)| g.input_grad(weight, grad, cols, image));
+        out.par_chunks_mut(g.image())
+            .zip(grad.par_chunks(g.cout * g.positions()))
+            .for_each_init(Vec::new, |cols, (image, grad)| g.input_grad(weight, grad, cols, image));
         Ok((CpuStorage::F32(out), Shape::from(self.input.as_slice())))
     }
 }

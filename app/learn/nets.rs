@@ -13,10 +13,10 @@
 //! VGG16 configuration D: 96 → 3, 512×3×3) with their 4096-unit heads and dropout 0.5; the sensor
 //! branch joins before the head, as in MyNet.
 
-use candle_core::{D, Module, Result, Tensor};
 use super::conv::{ConvRelu, ConvShape};
 use super::dropout::Dropout;
 use super::pool::max_pool;
+use candle_core::{D, Module, Result, Tensor};
 use candle_nn::{Linear, VarBuilder, linear};
 use serde::{Deserialize, Serialize};
 
@@ -218,7 +218,6 @@ impl Vgg16 {
         Ok(Vgg16 { convs, head: Head::new(512 * 3 * 3, with_sensors, DropoutAt::After, vb)? })
     }
 }
-
 
 /// One of the three nets.
 pub enum Net {

@@ -4,8 +4,8 @@
 //! stride, and AlexNet pools 3x3 with stride 2. Here the forward pass keeps, for every output,
 //! which input won, and the backward pass sends each gradient back to that input.
 
-use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor, bail};
 use super::{f32_elements, poisoned};
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor, bail};
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex};
 
@@ -79,7 +79,9 @@ impl CustomOp1 for Unpool {
 
     fn cpu_fwd(&self, s: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
         let grad = f32_elements(s, layout, "max pool gradient")?;
-        let (&[n, c, h, w], &[_, _, ho, wo]) = (self.input.as_slice(), layout.dims()) else { bail!("max pool: gradient {:?} for input {:?}", layout.dims(), self.input) };
+        let (&[n, c, h, w], &[_, _, ho, wo]) = (self.input.as_slice(), layout.dims()) else {
+            bail!("max pool: gradient {:?} for input {:?}", layout.dims(), self.input)
+        };
         if grad.len() != self.winners.len() {
             bail!("max pool: gradient {:?} does not match the forward pass", layout.dims());
         }

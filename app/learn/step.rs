@@ -13,8 +13,8 @@
 
 use super::conv::{Geometry, Mat, Scratch, matmul, matmul_parallel, through_relu};
 use super::dropout::Mask;
-use super::nets::{CLASSES, MyNet};
 use super::f32_elements;
+use super::nets::{CLASSES, MyNet};
 use candle_core::{Result, Storage, Tensor, TensorId, bail};
 use rayon::prelude::*;
 use std::borrow::Cow;
@@ -165,18 +165,20 @@ impl MyNetStep {
             .zip(self.joined.par_chunks(joined))
             .zip(d_joined.par_chunks_mut(joined))
             .enumerate()
-            .fold(zero, |mut acc, (i, ((state, row), d_row))| Scratch::with(|scratch| {
-                let d2 = &mut d_row[..flat];
-                through_relu(d2, &row[..flat], scales.1);
-                conv2.geometry.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
-                conv2.geometry.kernel_grad(d2, &scratch.columns, &mut acc.kernel2, &mut acc.bias2);
-                acc.d1.resize(l1, 0.0);
-                conv2.geometry.input_grad(conv2.kernel, d2, &mut scratch.product, &mut acc.d1);
-                through_relu(&mut acc.d1, &state.out1, scales.0);
-                g1.columns_into(&images[i * image_size..(i + 1) * image_size], &mut scratch.phases, &mut scratch.columns);
-                g1.kernel_grad(&acc.d1, &scratch.columns, &mut acc.kernel1, &mut acc.bias1);
-                acc
-            }))
+            .fold(zero, |mut acc, (i, ((state, row), d_row))| {
+                Scratch::with(|scratch| {
+                    let d2 = &mut d_row[..flat];
+                    through_relu(d2, &row[..flat], scales.1);
+                    conv2.geometry.columns_into(&state.out1, &mut scratch.phases, &mut scratch.columns);
+                    conv2.geometry.kernel_grad(d2, &scratch.columns, &mut acc.kernel2, &mut acc.bias2);
+                    acc.d1.resize(l1, 0.0);
+                    conv2.geometry.input_grad(conv2.kernel, d2, &mut scratch.product, &mut acc.d1);
+                    through_relu(&mut acc.d1, &state.out1, scales.0);
+                    g1.columns_into(&images[i * image_size..(i + 1) * image_size], &mut scratch.phases, &mut scratch.columns);
+                    g1.kernel_grad(&acc.d1, &scratch.columns, &mut acc.kernel1, &mut acc.bias1);
+                    acc
+                })
+            })
             .reduce(zero, ConvGrads::sum);
 
         let mut gradients = vec![
@@ -325,7 +327,9 @@ impl ConvGrads {
     }
 
     fn sum(mut self, other: ConvGrads) -> ConvGrads {
-        for (a, b) in [(&mut self.kernel1, &other.kernel1), (&mut self.bias1, &other.bias1), (&mut self.kernel2, &other.kernel2), (&mut self.bias2, &other.bias2)] {
+        for (a, b) in
+            [(&mut self.kernel1, &other.kernel1), (&mut self.bias1, &other.bias1), (&mut self.kernel2, &other.kernel2), (&mut self.bias2, &other.bias2)]
+        {
             a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
         }
         self

@@ -145,7 +145,14 @@ impl Backprop {
 }
 
 /// Loss, accuracy and confusion of `net` on `samples` (no dropout).
-pub fn evaluate(net: &Net, spec: NetSpec, loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, batch_size: usize) -> candle_core::Result<(f64, f64, [[u64; CLASSES]; CLASSES])> {
+pub fn evaluate(
+    net: &Net,
+    spec: NetSpec,
+    loaded: &Loaded,
+    samples: &[Sample],
+    s: &PipelineSettings,
+    batch_size: usize,
+) -> candle_core::Result<(f64, f64, [[u64; CLASSES]; CLASSES])> {
     let mut confusion = [[0u64; CLASSES]; CLASSES];
     let (mut loss_sum, mut correct) = (0.0, 0usize);
     for chunk in samples.chunks(batch_size.max(1)) {
@@ -249,7 +256,17 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
             checkpoint::check_finite(&vars).map_err(|what| anyhow::anyhow!("training diverged at epoch {epoch}: {what}; lower --lr (it is {})", t.lr))?;
             checkpoint::save(&t.out, &vars, &meta)?;
         }
-        let report = EpochReport { epoch, train_loss, train_accuracy: correct as f64 / seen.max(1) as f64, validation_loss, validation_accuracy, confusion, samples_per_second, samples: seen, saved };
+        let report = EpochReport {
+            epoch,
+            train_loss,
+            train_accuracy: correct as f64 / seen.max(1) as f64,
+            validation_loss,
+            validation_accuracy,
+            confusion,
+            samples_per_second,
+            samples: seen,
+            saved,
+        };
         progress(Progress::Epoch(&report));
         reports.push(report);
     }

@@ -5,8 +5,8 @@ pub mod pygame;
 pub mod raster;
 pub mod scene;
 
-use crate::sim::env::{Env, EnvConfig, NoObservation, Observer};
 use crate::sim::consts::{STATE_H, STATE_W};
+use crate::sim::env::{Env, EnvConfig, NoObservation, Observer};
 
 /// How the env renders its observation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize)]

@@ -429,13 +429,7 @@ impl Font {
                 .glyphs
                 .into_iter()
                 .map(|(k, g)| {
-                    let glyph = Glyph {
-                        left: g.left,
-                        width: g.width,
-                        top_row: g.top_row,
-                        advance_px: g.advance_px,
-                        bitmap: g.bitmap,
-                    };
+                    let glyph = Glyph { left: g.left, width: g.width, top_row: g.top_row, advance_px: g.advance_px, bitmap: g.bitmap };
                     (first_char(&k), glyph)
                 })
                 .collect(),

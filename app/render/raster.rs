@@ -319,7 +319,10 @@ fn to_u8(channels: &[f32], out: &mut [u8]) {
     let done = 0;
     #[cfg(target_arch = "x86_64")]
     let done = {
-        use std::arch::x86_64::{_mm_add_ps, _mm_cvttps_epi32, _mm_loadu_ps, _mm_max_ps, _mm_min_ps, _mm_packs_epi32, _mm_packus_epi16, _mm_set1_ps, _mm_setzero_ps, _mm_storeu_si128};
+        use std::arch::x86_64::{
+            _mm_add_ps, _mm_cvttps_epi32, _mm_loadu_ps, _mm_max_ps, _mm_min_ps, _mm_packs_epi32, _mm_packus_epi16, _mm_set1_ps, _mm_setzero_ps,
+            _mm_storeu_si128,
+        };
         for (src, dst) in channels[..n].chunks_exact(16).zip(out[..n].chunks_exact_mut(16)) {
             // SAFETY: SSE2 is part of the x86_64 baseline; the unaligned loads read 4×4 floats of
             // `src` and the store writes the 16 bytes of `dst`, both exactly 16 long.

@@ -6,11 +6,11 @@
 //! bar is in the flipped frame (as it is drawn after the flip). Renderers of other sizes
 //! scale these coordinates.
 
-use crate::sim::sign;
+use crate::sim::World;
 use crate::sim::box2d::box2d_hull_order;
 use crate::sim::car::{hull_polys, wheel_poly};
 use crate::sim::consts::*;
-use crate::sim::World;
+use crate::sim::sign;
 
 /// How a polygon is filled in the reference.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -118,7 +118,10 @@ impl Camera {
 enum Rotation {
     /// Exact quarter turns: pygame special-cases angles within 1e-6 of a multiple of π/2.
     Quarter(i32),
-    General { sin: f64, cos: f64 },
+    General {
+        sin: f64,
+        cos: f64,
+    },
 }
 
 impl Rotation {
@@ -150,9 +153,7 @@ impl Rotation {
 
 fn visible(points: &[[f64; 2]]) -> bool {
     let (w, h) = (WINDOW_W as f64, WINDOW_H as f64);
-    points.iter().any(|p| {
-        (-MAX_SHAPE_DIM..=w + MAX_SHAPE_DIM).contains(&p[0]) && (-MAX_SHAPE_DIM..=h + MAX_SHAPE_DIM).contains(&p[1])
-    })
+    points.iter().any(|p| (-MAX_SHAPE_DIM..=w + MAX_SHAPE_DIM).contains(&p[0]) && (-MAX_SHAPE_DIM..=h + MAX_SHAPE_DIM).contains(&p[1]))
 }
 
 fn color_u8(c: [f64; 3]) -> [u8; 3] {
@@ -173,10 +174,7 @@ pub struct CarShapes {
 impl Default for CarShapes {
     fn default() -> Self {
         let to_f32 = |poly: &[[f64; 2]]| poly.iter().map(|p| [p[0] as f32, p[1] as f32]).collect::<Vec<_>>();
-        CarShapes {
-            hull: hull_polys().iter().map(|p| box2d_hull_order(&to_f32(p))).collect(),
-            wheel: box2d_hull_order(&to_f32(&wheel_poly())),
-        }
+        CarShapes { hull: hull_polys().iter().map(|p| box2d_hull_order(&to_f32(p))).collect(), wheel: box2d_hull_order(&to_f32(&wheel_poly())) }
     }
 }
 
@@ -200,8 +198,7 @@ pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut S
     for x in (-20..20).step_by(2) {
         for y in (-20..20).step_by(2) {
             let (x, y) = (f64::from(x), f64::from(y));
-            let quad = [[g * x + g, g * y], [g * x, g * y], [g * x, g * y + g], [g * x + g, g * y + g]]
-                .map(|p| cam.project(p));
+            let quad = [[g * x + g, g * y], [g * x, g * y], [g * x, g * y + g], [g * x + g, g * y + g]].map(|p| cam.project(p));
             if visible(&quad) {
                 scene.push(Layer::World, quad, grass, Fill::AntiAliased);
             }
@@ -242,12 +239,7 @@ pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut S
         }
         let (hw, r) = (WHEEL_W * SIZE, WHEEL_R);
         let stripe = [[-hw, r * c1 * SIZE], [hw, r * c1 * SIZE], [hw, r * c2 * SIZE], [-hw, r * c2 * SIZE]];
-        scene.push(
-            Layer::World,
-            stripe.map(|[x, y]| project([x as f32, y as f32])),
-            WHEEL_WHITE,
-            Fill::Solid,
-        );
+        scene.push(Layer::World, stripe.map(|[x, y]| project([x as f32, y as f32])), WHEEL_WHITE, Fill::Solid);
     }
     let (pos, (cos, sin)) = car.hull_transform();
     for part in &shapes.hull {
@@ -260,7 +252,6 @@ pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut S
     let _ = write!(scene.reward_text, "{:04.0}", world.reward);
 }
 
-
 /// The black panel and the bars of `_render_indicators`.
 fn push_indicators(world: &World, scene: &mut Scene) {
     let (w, h) = (WINDOW_W as f64, WINDOW_H as f64);
@@ -268,20 +259,10 @@ fn push_indicators(world: &World, scene: &mut Scene) {
     let hh = h / 40.0;
     scene.push(Layer::Hud, [[w, h], [w, h - 5.0 * hh], [0.0, h - 5.0 * hh], [0.0, h]], [0, 0, 0], Fill::Solid);
     let vertical = |place: f64, val: f64| {
-        [
-            [place * s, h - (hh + hh * val)],
-            [(place + 1.0) * s, h - (hh + hh * val)],
-            [(place + 1.0) * s, h - hh],
-            [(place + 0.0) * s, h - hh],
-        ]
+        [[place * s, h - (hh + hh * val)], [(place + 1.0) * s, h - (hh + hh * val)], [(place + 1.0) * s, h - hh], [(place + 0.0) * s, h - hh]]
     };
     let horizontal = |place: f64, val: f64| {
-        [
-            [(place + 0.0) * s, h - 4.0 * hh],
-            [(place + val) * s, h - 4.0 * hh],
-            [(place + val) * s, h - 2.0 * hh],
-            [(place + 0.0) * s, h - 2.0 * hh],
-        ]
+        [[(place + 0.0) * s, h - 4.0 * hh], [(place + val) * s, h - 4.0 * hh], [(place + val) * s, h - 2.0 * hh], [(place + 0.0) * s, h - 2.0 * hh]]
     };
     let car = &world.car;
     let [vx, vy] = car.hull_linvel();

@@ -181,4 +181,3 @@ pub fn box2d_hull_order(points: &[[f32; 2]]) -> Vec<[f32; 2]> {
     }
     hull.into_iter().map(|i| points[i]).collect()
 }
-

@@ -6,11 +6,11 @@
 //! the reference does with Box2D's float32 values. Box2D's sleeping is modelled by hand
 //! because an idle car's trajectory depends on it.
 
-use super::sign;
+use super::box2d::{self, MassData, box2d_hull_order};
 use super::consts::*;
+use super::sign;
 use rapier2d::math::{Rotation, Vector};
 use rapier2d::prelude::*;
-use super::box2d::{self, MassData, box2d_hull_order};
 
 /// Rapier's solver settings that track Box2D's 180 velocity / 60 position iterations.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,13 +24,7 @@ pub struct SolverSettings {
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        SolverSettings {
-            substeps: 1,
-            pgs_iterations: 20,
-            stabilization_iterations: 5,
-            max_corrective_velocity: 3.0,
-            warmstart_joints: true,
-        }
+        SolverSettings { substeps: 1, pgs_iterations: 20, stabilization_iterations: 5, max_corrective_velocity: 3.0, warmstart_joints: true }
     }
 }
 
@@ -120,12 +114,8 @@ impl Car {
         let hull_mass = box2d::body_mass(&hull_polys().map(|p| box2d_polygon(&p)), HULL_DENSITY as f32);
         let wheel_mass = box2d::body_mass(&[box2d_polygon(&wheel_poly())], WHEEL_DENSITY as f32);
         let props = |m: &MassData| MassProperties::new(Vector::from(m.local_center), m.mass, m.inertia);
-        let hull_body = RigidBodyBuilder::dynamic()
-            .translation(vec2(x, y))
-            .rotation(angle as f32)
-            .can_sleep(false)
-            .additional_mass_properties(props(&hull_mass))
-            .build();
+        let hull_body =
+            RigidBodyBuilder::dynamic().translation(vec2(x, y)).rotation(angle as f32).can_sleep(false).additional_mass_properties(props(&hull_mass)).build();
         let hull = world.bodies.insert(hull_body);
 
         let wheels = WHEELPOS.map(|(wx, wy)| {
@@ -146,18 +136,7 @@ impl Car {
                 .motor_max_force(STEER_MOTOR_MAX_TORQUE as f32)
                 .build();
             let joint = world.impulse_joints.insert(hull, body, joint, true);
-            Wheel {
-                gas: 0.0,
-                brake: 0.0,
-                steer: 0.0,
-                phase: 0.0,
-                omega: 0.0,
-                tiles: Vec::new(),
-                body,
-                joint,
-                sleep_time: 0.0,
-                angle,
-            }
+            Wheel { gas: 0.0, brake: 0.0, steer: 0.0, phase: 0.0, omega: 0.0, tiles: Vec::new(), body, joint, sleep_time: 0.0, angle }
         });
         Car { world, hull, wheels, hull_angle: angle, hull_sleep_time: 0.0, masses: (hull_mass, wheel_mass), reset_step_pending: true }
     }
@@ -192,11 +171,8 @@ impl Car {
             let err = w.steer - joint_angle;
             let motor_speed = sign(err) * (50.0 * err.abs()).min(3.0);
 
-            let friction_limit = if w.tiles.is_empty() {
-                FRICTION_LIMIT * GRASS_FRICTION_FACTOR
-            } else {
-                (FRICTION_LIMIT * GRASS_FRICTION_FACTOR).max(FRICTION_LIMIT)
-            };
+            let friction_limit =
+                if w.tiles.is_empty() { FRICTION_LIMIT * GRASS_FRICTION_FACTOR } else { (FRICTION_LIMIT * GRASS_FRICTION_FACTOR).max(FRICTION_LIMIT) };
             let rot = body.rotation();
             let (c, s) = (rot.cos(), rot.sin());
             let forw = [f64::from(-s), f64::from(c)];
@@ -387,7 +363,6 @@ fn unwrap(previous: f64, rotation: &Rotation) -> f64 {
     let delta = if delta > std::f64::consts::PI { delta - std::f64::consts::TAU } else { delta };
     previous + delta
 }
-
 
 impl Car {
     /// Box2D-style float32 transform of wheel `i`: position and (cos, sin).

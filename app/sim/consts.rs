@@ -20,8 +20,7 @@ pub const BORDER: f64 = 8.0 / SCALE;
 pub const BORDER_MIN_COUNT: usize = 4;
 pub const GRASS_DIM: f64 = PLAYFIELD / 20.0;
 /// Off-screen culling margin in pixels of the 1000x800 surface.
-pub const MAX_SHAPE_DIM: f64 =
-    GRASS_DIM.max(TRACK_WIDTH).max(TRACK_DETAIL_STEP) * std::f64::consts::SQRT_2 * ZOOM * SCALE;
+pub const MAX_SHAPE_DIM: f64 = GRASS_DIM.max(TRACK_WIDTH).max(TRACK_DETAIL_STEP) * std::f64::consts::SQRT_2 * ZOOM * SCALE;
 pub const CHECKPOINTS: usize = 12;
 /// `TimeLimit(max_episode_steps=1000)` of `gym.make("CarRacing-v3")`.
 pub const MAX_EPISODE_STEPS: u32 = 1000;
@@ -46,16 +45,8 @@ pub const WHEEL_W: f64 = 14.0;
 pub const WHEELPOS: [(f64, f64); 4] = [(-55.0, 80.0), (55.0, 80.0), (-55.0, -82.0), (55.0, -82.0)];
 pub const HULL_POLY1: [(f64, f64); 4] = [(-60.0, 130.0), (60.0, 130.0), (60.0, 110.0), (-60.0, 110.0)];
 pub const HULL_POLY2: [(f64, f64); 4] = [(-15.0, 120.0), (15.0, 120.0), (20.0, 20.0), (-20.0, 20.0)];
-pub const HULL_POLY3: [(f64, f64); 8] = [
-    (25.0, 20.0),
-    (50.0, -10.0),
-    (50.0, -40.0),
-    (20.0, -90.0),
-    (-20.0, -90.0),
-    (-50.0, -40.0),
-    (-50.0, -10.0),
-    (-25.0, 20.0),
-];
+pub const HULL_POLY3: [(f64, f64); 8] =
+    [(25.0, 20.0), (50.0, -10.0), (50.0, -40.0), (20.0, -90.0), (-20.0, -90.0), (-50.0, -40.0), (-50.0, -10.0), (-25.0, 20.0)];
 pub const HULL_POLY4: [(f64, f64); 4] = [(-50.0, -120.0), (50.0, -120.0), (50.0, -90.0), (-50.0, -90.0)];
 pub const SLIP_FORCE_GAIN: f64 = 205_000.0 * SIZE * SIZE;
 pub const STEER_MOTOR_MAX_TORQUE: f64 = 180.0 * 900.0 * SIZE * SIZE;

@@ -17,10 +17,7 @@ pub struct Convex {
 impl Convex {
     pub fn new(verts: Vec<Point>) -> Convex {
         let n = verts.len() as f64;
-        let center = [
-            verts.iter().map(|v| v[0]).sum::<f64>() / n,
-            verts.iter().map(|v| v[1]).sum::<f64>() / n,
-        ];
+        let center = [verts.iter().map(|v| v[0]).sum::<f64>() / n, verts.iter().map(|v| v[1]).sum::<f64>() / n];
         let radius = verts.iter().map(|v| dist2(*v, center)).fold(0.0, f64::max).sqrt();
         Convex { verts, center, radius }
     }
@@ -71,8 +68,6 @@ pub fn touching(a: &Convex, b: &Convex) -> bool {
         return true;
     }
     let m2 = margin * margin;
-    let near = |p: &[Point], q: &[Point]| {
-        p.iter().any(|&v| (0..q.len()).any(|i| point_segment_dist2(v, q[i], q[(i + 1) % q.len()]) < m2))
-    };
+    let near = |p: &[Point], q: &[Point]| p.iter().any(|&v| (0..q.len()).any(|i| point_segment_dist2(v, q[i], q[(i + 1) % q.len()]) < m2));
     near(&a.verts, &b.verts) || near(&b.verts, &a.verts)
 }

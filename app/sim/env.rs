@@ -24,12 +24,7 @@ pub struct EnvConfig {
 
 impl Default for EnvConfig {
     fn default() -> Self {
-        EnvConfig {
-            lap_complete_percent: DEFAULT_LAP_COMPLETE_PERCENT,
-            domain_randomize: false,
-            continuous: true,
-            solver: SolverSettings::default(),
-        }
+        EnvConfig { lap_complete_percent: DEFAULT_LAP_COMPLETE_PERCENT, domain_randomize: false, continuous: true, solver: SolverSettings::default() }
     }
 }
 
@@ -216,9 +211,7 @@ impl Env {
     }
 
     fn advance(&mut self, controls: Option<[f64; 3]>) -> Step {
-        let Some(world) = self.world.as_mut() else {
-            unreachable!("advance is only called after reset created the world")
-        };
+        let Some(world) = self.world.as_mut() else { unreachable!("advance is only called after reset created the world") };
         if let Some([steer, gas, brake]) = controls {
             world.car.steer(-steer);
             world.car.gas(gas);
@@ -232,14 +225,7 @@ impl Env {
         let mut obs = Vec::with_capacity(OBS_LEN);
         self.observer.observe(world, &mut obs);
 
-        let mut step = Step {
-            obs,
-            sensors: world.sensors(),
-            reward: 0.0,
-            terminated: false,
-            truncated: false,
-            info: StepInfo::default(),
-        };
+        let mut step = Step { obs, sensors: world.sensors(), reward: 0.0, terminated: false, truncated: false, info: StepInfo::default() };
         if controls.is_some() {
             world.reward -= 0.1;
             step.reward = world.reward - world.prev_reward;
@@ -275,15 +261,7 @@ impl World {
         let car = &self.car;
         let [vx, vy] = car.hull_linvel();
         let w = &car.wheels;
-        [
-            (vx * vx + vy * vy).sqrt(),
-            w[0].omega,
-            w[1].omega,
-            w[2].omega,
-            w[3].omega,
-            car.joint_angle(0),
-            car.hull_angvel(),
-        ]
+        [(vx * vx + vy * vy).sqrt(), w[0].omega, w[1].omega, w[2].omega, w[3].omega, car.joint_angle(0), car.hull_angvel()]
     }
 
     /// Box2D's narrow phase for the tile sensors: begin/end events from the poses the
@@ -291,10 +269,8 @@ impl World {
     fn update_contacts(&mut self) {
         let n = self.tiles.len();
         let hull_pose = self.car.hull_pose();
-        let hull_parts: Vec<Convex> = super::car::hull_polys()
-            .iter()
-            .map(|poly| Convex::new(transform(poly, hull_pose.x, hull_pose.y, hull_pose.angle)))
-            .collect();
+        let hull_parts: Vec<Convex> =
+            super::car::hull_polys().iter().map(|poly| Convex::new(transform(poly, hull_pose.x, hull_pose.y, hull_pose.angle))).collect();
         let mut now: Vec<usize> = Vec::new();
         for tile in 0..n {
             if hull_parts.iter().any(|part| touching(part, &self.tiles[tile].shape)) {

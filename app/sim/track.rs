@@ -1,9 +1,9 @@
 //! Track generation exactly as Gymnasium's `CarRacing._create_track` (fact sheet §4):
 //! checkpoints, the tracing loop, lap extraction with the closure test, kerbs, tiles.
 
-use super::sign;
 use super::consts::*;
 use super::rng::Pcg64;
+use super::sign;
 use std::f64::consts::PI;
 
 /// One traced point, `(alpha, beta, x, y)` as in `env.unwrapped.track`.
@@ -97,24 +97,14 @@ impl Track {
             let p2 = points[(i + n - 1) % n];
             let (c1, s1) = (p1.beta.cos(), p1.beta.sin());
             let (c2, s2) = (p2.beta.cos(), p2.beta.sin());
-            let quad = [
-                [p1.x - w * c1, p1.y - w * s1],
-                [p1.x + w * c1, p1.y + w * s1],
-                [p2.x + w * c2, p2.y + w * s2],
-                [p2.x - w * c2, p2.y - w * s2],
-            ];
+            let quad = [[p1.x - w * c1, p1.y - w * s1], [p1.x + w * c1, p1.y + w * s1], [p2.x + w * c2, p2.y + w * s2], [p2.x - w * c2, p2.y - w * s2]];
             let shade = 0.01 * (i % 3) as f64 * 255.0;
             tile_poly.push(road_polys.len());
             road_polys.push(RoadPoly { quad, color: road_color.map(|c| c + shade), tile: Some(i) });
             if border[i] {
                 let side = sign(p2.beta - p1.beta);
                 let (a, b) = (side * w, side * (w + BORDER));
-                let quad = [
-                    [p1.x + a * c1, p1.y + a * s1],
-                    [p1.x + b * c1, p1.y + b * s1],
-                    [p2.x + b * c2, p2.y + b * s2],
-                    [p2.x + a * c2, p2.y + a * s2],
-                ];
+                let quad = [[p1.x + a * c1, p1.y + a * s1], [p1.x + b * c1, p1.y + b * s1], [p2.x + b * c2, p2.y + b * s2], [p2.x + a * c2, p2.y + a * s2]];
                 let color = if i % 2 == 0 { KERB_WHITE } else { KERB_RED };
                 road_polys.push(RoadPoly { quad, color, tile: None });
             }
@@ -122,7 +112,6 @@ impl Track {
         Track { points, road_polys, tile_poly, border, failed_attempts }
     }
 }
-
 
 /// One attempt: 24 draws, the tracing loop, lap extraction and the closure test.
 fn attempt(rng: &mut Pcg64) -> Option<Vec<TrackPoint>> {
@@ -218,9 +207,7 @@ fn attempt(rng: &mut Pcg64) -> Option<Vec<TrackPoint>> {
     let track: Vec<TrackPoint> = traced[i1..i2 - 1].to_vec();
     let (first, last) = (track.first()?, track.last()?);
     let first_beta = first.beta;
-    let well_glued = ((first_beta.cos() * (first.x - last.x)).powi(2)
-        + (first_beta.sin() * (first.y - last.y)).powi(2))
-    .sqrt();
+    let well_glued = ((first_beta.cos() * (first.x - last.x)).powi(2) + (first_beta.sin() * (first.y - last.y)).powi(2)).sqrt();
     if well_glued > TRACK_DETAIL_STEP {
         return None;
     }

@@ -7,11 +7,9 @@ use re_sdk::blueprint::{BarChartView, Blueprint, Horizontal, Spatial2DView, Tabs
 
 /// `policy`: a policy drives, so its probabilities are the tab shown first (else the balance).
 pub fn blueprint(policy: bool) -> Blueprint {
-    let left = Vertical::new([
-        Spatial2DView::new("observation").with_origin(paths::CAMERA_OBS).into(),
-        Spatial2DView::new("world").with_origin("world").into(),
-    ])
-    .with_row_shares([1.0, 1.4]);
+    let left =
+        Vertical::new([Spatial2DView::new("observation").with_origin(paths::CAMERA_OBS).into(), Spatial2DView::new("world").with_origin("world").into()])
+            .with_row_shares([1.0, 1.4]);
     let middle = Vertical::new([
         TimeSeriesView::new("sensors").with_origin(paths::SENSORS).into(),
         TimeSeriesView::new("action").with_origin(paths::ACTION).into(),
@@ -24,7 +22,11 @@ pub fn blueprint(policy: bool) -> Blueprint {
                 BarChartView::new("balance: balanced").with_origin(paths::BALANCE_BALANCED).into(),
             ];
             let probs = BarChartView::new("policy").with_origin(paths::POLICY_PROBS).into();
-            if policy { tabs.insert(0, probs) } else { tabs.push(probs) }
+            if policy {
+                tabs.insert(0, probs)
+            } else {
+                tabs.push(probs)
+            }
             tabs
         })
         .into(),

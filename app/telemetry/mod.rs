@@ -202,7 +202,11 @@ impl Streams {
         };
         if gone {
             live.warned = true;
-            eprintln!("rerun: no viewer answers at {} — driving goes on without it{}", live.url, if self.file.is_some() { " (the .rrd file is still written)" } else { "" });
+            eprintln!(
+                "rerun: no viewer answers at {} — driving goes on without it{}",
+                live.url,
+                if self.file.is_some() { " (the .rrd file is still written)" } else { "" }
+            );
         }
     }
 

@@ -1,7 +1,7 @@
 //! `Telemetry`: the drive loop's Rerun sink.
 
-use super::scene::{self, Picture};
 use super::Streams;
+use super::scene::{self, Picture};
 use crate::data::codec::{ActionClass, ClassHistogram};
 use crate::data::stats;
 use crate::drive::session::{Ending, EpisodeEnd, EpisodeStart, Frame, Sink};
@@ -55,14 +55,17 @@ impl Telemetry {
         self.rec = None;
         self.streams.finish()
     }
-
 }
 
 impl Sink for Telemetry {
     fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()> {
         let k = self.next_episode;
         self.next_episode += 1;
-        let rec = self.streams.recording(&format!("{}/episode_{k}", self.name), &format!("{} episode {k} (seed {})", self.name, start.seed), start.source == crate::drive::Source::Autopilot)?;
+        let rec = self.streams.recording(
+            &format!("{}/episode_{k}", self.name),
+            &format!("{} episode {k} (seed {})", self.name, start.seed),
+            start.source == crate::drive::Source::Autopilot,
+        )?;
         scene::set_time(&rec, 0);
         scene::log_event(&rec, &format!("episode {k} starts: seed {}, {} driving", start.seed, start.source.name()), false)?;
         scene::log_balance(&rec, &self.balance)?;
@@ -133,7 +136,11 @@ impl Sink for Telemetry {
             Ending::Saved => "saved by the driver",
             Ending::Discarded => "discarded",
         };
-        scene::log_event(&rec, &format!("episode ends ({what}): score {:.1}, {} frames, {}/{} tiles", end.score, end.frames, end.tiles, end.tiles_total), end.ending == Ending::OffPlayfield)?;
+        scene::log_event(
+            &rec,
+            &format!("episode ends ({what}): score {:.1}, {} frames, {}/{} tiles", end.score, end.frames, end.tiles, end.tiles_total),
+            end.ending == Ending::OffPlayfield,
+        )?;
         if end.ending.keep() {
             let kept = self.open_classes.len().saturating_sub(self.erase_at_end as usize);
             let saved = stats::histogram(self.open_classes[..kept].iter().copied());

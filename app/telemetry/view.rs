@@ -59,7 +59,11 @@ pub fn view(dataset: &Dataset, episode: Option<i64>, streams: &Streams) -> anyho
             if let Some((sim, expected)) = env.as_mut() {
                 // The replay holds while the world is where the recording says it was.
                 if expected.map(|v| v as f32) != f.state {
-                    scene::log_event(&rec, &format!("the world replay stops at frame {i}: the recorded state differs here (frames erased while driving?)"), true)?;
+                    scene::log_event(
+                        &rec,
+                        &format!("the world replay stops at frame {i}: the recorded state differs here (frames erased while driving?)"),
+                        true,
+                    )?;
                     diverged = true;
                 } else if let Some(world) = sim.world() {
                     scene::log_car(&rec, world)?;

@@ -183,7 +183,13 @@ impl App {
         let dataset = DatasetPanel::open(&recordings, &dataset, &mut notices)?;
         let teleop = Teleop::new(Input::Cockpit(cockpit.clone()), config.assists);
         let seeds = seed.map_or(Seeds::Random, Seeds::From);
-        let session = Session::new(new_env(EnvConfig::default(), obs), Box::new(teleop), vec![Box::new(SharedSink(board.clone()))], crate::drive::session::Pacing::AsFastAsPossible, seeds);
+        let session = Session::new(
+            new_env(EnvConfig::default(), obs),
+            Box::new(teleop),
+            vec![Box::new(SharedSink(board.clone()))],
+            crate::drive::session::Pacing::AsFastAsPossible,
+            seeds,
+        );
         let mut app = App {
             session,
             board,
@@ -272,7 +278,12 @@ impl App {
         let path = PathBuf::from(self.model_path.trim());
         match crate::learn::policy::load_policy(Some(&path)) {
             Ok(policy) => {
-                self.notice(format!("autopilot: {} ({:?}, {})", path.display(), policy.meta.spec.arch, if policy.meta.spec.sensors { "with sensors" } else { "image only" }));
+                self.notice(format!(
+                    "autopilot: {} ({:?}, {})",
+                    path.display(),
+                    policy.meta.spec.arch,
+                    if policy.meta.spec.sensors { "with sensors" } else { "image only" }
+                ));
                 self.policy = Some(Arc::new(policy));
                 self.rebuild_autopilot();
             }

@@ -42,7 +42,14 @@ impl DatasetPanel {
             anyhow::bail!("{name:?} is not a dataset name: use a plain folder name inside {}", recordings.display());
         }
         let root = recordings.join(name);
-        let mut panel = DatasetPanel { recordings: recordings.to_path_buf(), root: root.clone(), name: name.to_string(), episodes: Vec::new(), raw: [0; ActionClass::COUNT], reports: None };
+        let mut panel = DatasetPanel {
+            recordings: recordings.to_path_buf(),
+            root: root.clone(),
+            name: name.to_string(),
+            episodes: Vec::new(),
+            raw: [0; ActionClass::COUNT],
+            reports: None,
+        };
         let unfinished = journal::journal_path(&root).exists();
         if !root.join("meta/info.json").exists() && !unfinished && !root.join(".pitlane").is_dir() {
             return Ok(panel);
@@ -105,10 +112,26 @@ impl DatasetPanel {
                     for (total, n) in self.raw.iter_mut().zip(saved.classes) {
                         *total += n;
                     }
-                    notices.push(Notice { text: format!("saved episode {} of {} (seed {}, {} frames, score {:.1})", saved.index, self.name, saved.seed, saved.frames, saved.score), error: false });
-                    self.episodes.push(EpisodeSummary { index: saved.index, seed: saved.seed, frames: saved.frames as i64, score: saved.score, ending: saved.ending, driver: saved.driver });
+                    notices.push(Notice {
+                        text: format!(
+                            "saved episode {} of {} (seed {}, {} frames, score {:.1})",
+                            saved.index, self.name, saved.seed, saved.frames, saved.score
+                        ),
+                        error: false,
+                    });
+                    self.episodes.push(EpisodeSummary {
+                        index: saved.index,
+                        seed: saved.seed,
+                        frames: saved.frames as i64,
+                        score: saved.score,
+                        ending: saved.ending,
+                        driver: saved.driver,
+                    });
                 }
-                Report::Failed(why) => notices.push(Notice { text: format!("recording failed: {why}; run `pitlane dataset recover {}` to keep what was journaled", self.root.display()), error: true }),
+                Report::Failed(why) => notices.push(Notice {
+                    text: format!("recording failed: {why}; run `pitlane dataset recover {}` to keep what was journaled", self.root.display()),
+                    error: true,
+                }),
             }
         }
     }
@@ -119,7 +142,15 @@ impl DatasetPanel {
 }
 
 /// One bar per action class, short class names under the bars.
-pub fn class_chart(ui: &mut Ui, id: &str, title: &str, values: [f64; ActionClass::COUNT], color: impl Fn(ActionClass) -> egui::Color32, height: f32, y_max: f64) {
+pub fn class_chart(
+    ui: &mut Ui,
+    id: &str,
+    title: &str,
+    values: [f64; ActionClass::COUNT],
+    color: impl Fn(ActionClass) -> egui::Color32,
+    height: f32,
+    y_max: f64,
+) {
     let bars = ActionClass::ALL.iter().map(|&c| Bar::new(c.index() as f64, values[c.index()]).name(c.name()).fill(color(c)).width(0.7)).collect();
     Plot::new(id)
         .height(height)

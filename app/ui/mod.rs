@@ -64,7 +64,13 @@ pub struct HeadlessReport {
 /// Runs the window offscreen for `frames` frames, one 50 Hz step each, pressing the keys of
 /// `keys` (a key script: its steps are frames) as key events, and writes a screenshot of the
 /// whole window.
-pub fn run_headless(mut options: Options, frames: u32, keys: Option<&crate::drive::teleop::KeyScript>, screenshot: Option<&Path>, size: [f32; 2]) -> anyhow::Result<HeadlessReport> {
+pub fn run_headless(
+    mut options: Options,
+    frames: u32,
+    keys: Option<&crate::drive::teleop::KeyScript>,
+    screenshot: Option<&Path>,
+    size: [f32; 2],
+) -> anyhow::Result<HeadlessReport> {
     options.clock = Clock::Fixed(1);
     let app = App::new(options)?;
     let saved_before = app.dataset.episodes.len();
@@ -77,7 +83,9 @@ pub fn run_headless(mut options: Options, frames: u32, keys: Option<&crate::driv
         harness.step();
     }
     if let Some(path) = screenshot {
-        let image = harness.render().map_err(|err| anyhow::anyhow!("cannot render the window offscreen: {err} (a Vulkan driver is needed; on Debian install mesa-vulkan-drivers)"))?;
+        let image = harness
+            .render()
+            .map_err(|err| anyhow::anyhow!("cannot render the window offscreen: {err} (a Vulkan driver is needed; on Debian install mesa-vulkan-drivers)"))?;
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         }

@@ -8,7 +8,7 @@
 
 use crate::render::scene::{self, Camera, CarShapes, Fill, Scene};
 use crate::sim::World;
-use crate::sim::consts::{WINDOW_H, WINDOW_W, ZOOM, SCALE};
+use crate::sim::consts::{SCALE, WINDOW_H, WINDOW_W, ZOOM};
 use egui::{Color32, Pos2, Sense, Shape, Stroke, Ui, Vec2};
 
 /// How the world view follows the car.

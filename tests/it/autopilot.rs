@@ -119,7 +119,8 @@ fn autopilot_with_keys(name: &str, keys: &str, extra: &[&str]) -> (Dataset, Vec<
     let script = dir.join("keys.txt");
     std::fs::write(&script, keys).unwrap();
     let out = dir.join("ds");
-    let mut args = vec!["record", "--driver", "autopilot", "--keys", script.to_str().unwrap(), "--max-steps", "60", "--no-realtime", "--out", out.to_str().unwrap()];
+    let mut args =
+        vec!["record", "--driver", "autopilot", "--keys", script.to_str().unwrap(), "--max-steps", "60", "--no-realtime", "--out", out.to_str().unwrap()];
     args.extend_from_slice(extra);
     ok(&args);
     let ds = Dataset::open(&out).unwrap();
@@ -207,8 +208,25 @@ fn dagger_aggregates_expert_labelled_rollouts_and_reports_each_iteration() {
     let dir = scratch("dagger");
     let out = dir.join("run");
     let stdout = ok(&[
-        "dagger", "--iterations", "1", "--initial-episodes", "2", "--episodes", "1", "--epochs", "1", "--iteration-epochs", "1",
-        "--augment", "1", "--lr", "1e-3", "--eval-seeds", "0..2", "--out", out.to_str().unwrap(),
+        "dagger",
+        "--iterations",
+        "1",
+        "--initial-episodes",
+        "2",
+        "--episodes",
+        "1",
+        "--epochs",
+        "1",
+        "--iteration-epochs",
+        "1",
+        "--augment",
+        "1",
+        "--lr",
+        "1e-3",
+        "--eval-seeds",
+        "0..2",
+        "--out",
+        out.to_str().unwrap(),
     ]);
     assert!(stdout.contains("iteration 0:") && stdout.contains("iteration 1:"), "{stdout}");
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("dagger.json")).unwrap()).unwrap();

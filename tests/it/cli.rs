@@ -45,7 +45,21 @@ fn parity_prints_a_table_and_a_summary() {
 fn render_writes_a_png_of_the_requested_size() {
     let dir = std::env::temp_dir().join(format!("pitlane-render-{}", std::process::id()));
     let out = dir.join("frame.png");
-    let o = pitlane(&["render", "--seed", "1", "--actions", "[[30,[0,1,0]]]", "--steps", "30", "--out", out.to_str().unwrap(), "--render", "fast", "--size", "320x240"]);
+    let o = pitlane(&[
+        "render",
+        "--seed",
+        "1",
+        "--actions",
+        "[[30,[0,1,0]]]",
+        "--steps",
+        "30",
+        "--out",
+        out.to_str().unwrap(),
+        "--render",
+        "fast",
+        "--size",
+        "320x240",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(image::open(&out).unwrap().to_rgb8().dimensions(), (320, 240));
     let o = pitlane(&["render", "--seed", "1", "--out", out.to_str().unwrap()]);

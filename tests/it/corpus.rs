@@ -100,23 +100,35 @@ fn the_checker_judges_every_case_of_the_corpus() {
     // (name, whether lerobot reads it right, the damage)
     let cases: Vec<(&str, bool, Damage)> = vec![
         ("good", true, Box::new(|_| {})),
-        ("foreign_template", true, Box::new(|r| {
-            std::fs::remove_dir_all(r).unwrap();
-            std::fs::create_dir_all(r).unwrap();
-            copy_dir(&crate::reference("lerobot-v3-template/minimal"), r);
-        })),
+        (
+            "foreign_template",
+            true,
+            Box::new(|r| {
+                std::fs::remove_dir_all(r).unwrap();
+                std::fs::create_dir_all(r).unwrap();
+                copy_dir(&crate::reference("lerobot-v3-template/minimal"), r);
+            }),
+        ),
         ("stats_missing", true, Box::new(|r| std::fs::remove_file(r.join("meta/stats.json")).unwrap())),
-        ("timestamp_float64", true, Box::new(move |r| {
-            let ts = column(&data1(r), "timestamp");
-            let ts: Vec<f64> = ts.as_any().downcast_ref::<Float32Array>().unwrap().values().iter().map(|&v| f64::from(v)).collect();
-            set_column(&data1(r), "timestamp", Some(Arc::new(Float64Array::from(ts))));
-        })),
-        ("class_float64", true, Box::new(move |r| {
-            for file in ["data/chunk-000/file-000.parquet", DATA1] {
-                let class: Vec<f64> = int64s(&r.join(file), "action.class").iter().map(|&c| c as f64).collect();
-                set_column(&r.join(file), "action.class", Some(Arc::new(Float64Array::from(class))));
-            }
-        })),
+        (
+            "timestamp_float64",
+            true,
+            Box::new(move |r| {
+                let ts = column(&data1(r), "timestamp");
+                let ts: Vec<f64> = ts.as_any().downcast_ref::<Float32Array>().unwrap().values().iter().map(|&v| f64::from(v)).collect();
+                set_column(&data1(r), "timestamp", Some(Arc::new(Float64Array::from(ts))));
+            }),
+        ),
+        (
+            "class_float64",
+            true,
+            Box::new(move |r| {
+                for file in ["data/chunk-000/file-000.parquet", DATA1] {
+                    let class: Vec<f64> = int64s(&r.join(file), "action.class").iter().map(|&c| c as f64).collect();
+                    set_column(&r.join(file), "action.class", Some(Arc::new(Float64Array::from(class))));
+                }
+            }),
+        ),
         ("fps_zero", false, Box::new(|r| edit_info(r, |i| i["fps"] = 0.into()))),
         ("fps_30", false, Box::new(|r| edit_info(r, |i| i["fps"] = 30.into()))),
         ("fps_string", false, Box::new(|r| edit_info(r, |i| i["fps"] = "50".into()))),
@@ -126,34 +138,58 @@ fn the_checker_judges_every_case_of_the_corpus() {
         ("state_shape_6", false, Box::new(|r| edit_info(r, |i| i["features"]["observation.state"]["shape"] = serde_json::json!([6])))),
         ("missing_column", false, Box::new(move |r| set_column(&data1(r), "next.reward", None))),
         ("extra_column", false, Box::new(move |r| set_column(&data1(r), "lap", Some(Arc::new(Int64Array::from(vec![1i64; 8])))))),
-        ("index_gap", false, Box::new(move |r| {
-            let index: Vec<i64> = int64s(&data1(r), "index").iter().map(|i| i + 1).collect();
-            set_column(&data1(r), "index", Some(Arc::new(Int64Array::from(index))));
-        })),
-        ("frame_index_wrong", false, Box::new(move |r| {
-            let frames: Vec<i64> = (0..8).map(|i| if i == 5 { 7 } else { i }).collect();
-            set_column(&data1(r), "frame_index", Some(Arc::new(Int64Array::from(frames))));
-        })),
-        ("from_index_wrong", false, Box::new(|r| {
-            let path = r.join(INDEX);
-            set_column(&path, "dataset_from_index", Some(Arc::new(Int64Array::from(vec![0i64, 11]))));
-            set_column(&path, "dataset_to_index", Some(Arc::new(Int64Array::from(vec![12i64, 19]))));
-        })),
+        (
+            "index_gap",
+            false,
+            Box::new(move |r| {
+                let index: Vec<i64> = int64s(&data1(r), "index").iter().map(|i| i + 1).collect();
+                set_column(&data1(r), "index", Some(Arc::new(Int64Array::from(index))));
+            }),
+        ),
+        (
+            "frame_index_wrong",
+            false,
+            Box::new(move |r| {
+                let frames: Vec<i64> = (0..8).map(|i| if i == 5 { 7 } else { i }).collect();
+                set_column(&data1(r), "frame_index", Some(Arc::new(Int64Array::from(frames))));
+            }),
+        ),
+        (
+            "from_index_wrong",
+            false,
+            Box::new(|r| {
+                let path = r.join(INDEX);
+                set_column(&path, "dataset_from_index", Some(Arc::new(Int64Array::from(vec![0i64, 11]))));
+                set_column(&path, "dataset_to_index", Some(Arc::new(Int64Array::from(vec![12i64, 19]))));
+            }),
+        ),
         ("tasks_missing", false, Box::new(|r| std::fs::remove_file(r.join("meta/tasks.parquet")).unwrap())),
         ("task_index_out_of_range", false, Box::new(move |r| set_column(&data1(r), "task_index", Some(Arc::new(Int64Array::from(vec![3i64; 8])))))),
-        ("orphan_data_file", false, Box::new(|r| {
-            std::fs::copy(r.join(DATA1), r.join("data/chunk-000/file-002.parquet")).unwrap();
-        })),
+        (
+            "orphan_data_file",
+            false,
+            Box::new(|r| {
+                std::fs::copy(r.join(DATA1), r.join("data/chunk-000/file-002.parquet")).unwrap();
+            }),
+        ),
         ("rgba_image", false, Box::new(|r| set_first_image(r, png_of(image::DynamicImage::ImageRgba8(image::RgbaImage::new(96, 96)))))),
         ("small_image", false, Box::new(|r| set_first_image(r, png_of(image::DynamicImage::ImageRgb8(image::RgbImage::new(64, 64)))))),
-        ("nan_reward", false, Box::new(move |r| {
-            let reward: Vec<f32> = (0..8).map(|i| if i == 2 { f32::NAN } else { 1.0 }).collect();
-            set_column(&data1(r), "next.reward", Some(Arc::new(Float32Array::from(reward))));
-        })),
-        ("truncated_data_file", false, Box::new(move |r| {
-            let bytes = std::fs::read(data1(r)).unwrap();
-            std::fs::write(data1(r), &bytes[..bytes.len() / 2]).unwrap();
-        })),
+        (
+            "nan_reward",
+            false,
+            Box::new(move |r| {
+                let reward: Vec<f32> = (0..8).map(|i| if i == 2 { f32::NAN } else { 1.0 }).collect();
+                set_column(&data1(r), "next.reward", Some(Arc::new(Float32Array::from(reward))));
+            }),
+        ),
+        (
+            "truncated_data_file",
+            false,
+            Box::new(move |r| {
+                let bytes = std::fs::read(data1(r)).unwrap();
+                std::fs::write(data1(r), &bytes[..bytes.len() / 2]).unwrap();
+            }),
+        ),
     ];
     let mut listed = Vec::new();
     for (name, readable, damage) in &cases {

@@ -27,7 +27,15 @@ pub fn frame(i: usize) -> FrameRecord {
 }
 
 pub fn meta(seed: u64) -> EpisodeMeta {
-    EpisodeMeta { seed, env: lerobot::ENV_NAME.into(), driver: "expert".into(), settings: "{}".into(), score: 12.5, ending: "saved".into(), ..EpisodeMeta::default() }
+    EpisodeMeta {
+        seed,
+        env: lerobot::ENV_NAME.into(),
+        driver: "expert".into(),
+        settings: "{}".into(),
+        score: 12.5,
+        ending: "saved".into(),
+        ..EpisodeMeta::default()
+    }
 }
 
 pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) {

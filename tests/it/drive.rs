@@ -1,7 +1,7 @@
 //! The drive loop, the scripted expert and evaluation.
 
-use pitlane::drive::eval;
 use pitlane::data::codec::ActionClass;
+use pitlane::drive::eval;
 use pitlane::drive::expert::{ClassExpert, Expert, ExpertConfig};
 use pitlane::drive::session::{Ending, EpisodeEnd, EpisodeStart, Frame, Pacing, Seeds, Session, Sink, Tick};
 use pitlane::drive::{Control, Driver, Source, View};
@@ -164,7 +164,13 @@ fn the_class_expert_drives_laps_with_the_seven_classes_only() {
     // Every action it sends is one of the codec's seven.
     let env = new_env(EnvConfig::default(), ObsMode::Off);
     let log = Arc::new(Mutex::new(Vec::new()));
-    let mut s = Session::new(env, Box::new(ClassExpert(Expert::new(ExpertConfig::default()))), vec![Box::new(Actions(log.clone()))], Pacing::AsFastAsPossible, Seeds::From(5000));
+    let mut s = Session::new(
+        env,
+        Box::new(ClassExpert(Expert::new(ExpertConfig::default()))),
+        vec![Box::new(Actions(log.clone()))],
+        Pacing::AsFastAsPossible,
+        Seeds::From(5000),
+    );
     s.max_steps = 300;
     s.run(1, |_, _| {}).unwrap();
     let actions = log.lock().unwrap();

@@ -96,7 +96,13 @@ fn the_im2col_convolution_matches_candles_conv2d_forward_and_backward() {
         let cropped = Var::from_tensor(&input.narrow(2, 0, hc).unwrap().narrow(3, 0, wc).unwrap()).unwrap();
 
         let ours = layer.forward(&input).unwrap();
-        let theirs = cropped.conv2d(layer.weight(), shape.padding, shape.stride, 1, 1).unwrap().broadcast_add(&layer.bias().reshape((1, cout, 1, 1)).unwrap()).unwrap().relu().unwrap();
+        let theirs = cropped
+            .conv2d(layer.weight(), shape.padding, shape.stride, 1, 1)
+            .unwrap()
+            .broadcast_add(&layer.bias().reshape((1, cout, 1, 1)).unwrap())
+            .unwrap()
+            .relu()
+            .unwrap();
         assert!(max_diff(&ours, &theirs) < 1e-4, "forward {shape:?}");
 
         let r = Tensor::randn(0f32, 1f32, ours.dims(), &dev).unwrap();
@@ -262,7 +268,12 @@ fn mynets_written_out_step_computes_what_candles_autograd_does() {
             let s = Tensor::rand(-1f32, 1f32, (n, 7), &dev).unwrap();
             let labels: Vec<u32> = (0..n as u32).map(|i| (i * 3) % 7).collect();
             let out = step
-                .run(ours_mynet, &images.flatten_all().unwrap().to_vec1::<f32>().unwrap(), sensors.then(|| s.flatten_all().unwrap().to_vec1::<f32>().unwrap()).as_deref(), &labels)
+                .run(
+                    ours_mynet,
+                    &images.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                    sensors.then(|| s.flatten_all().unwrap().to_vec1::<f32>().unwrap()).as_deref(),
+                    &labels,
+                )
                 .unwrap();
             let logits = theirs.forward(&images, sensors.then_some(&s), true).unwrap();
             let loss = candle_nn::loss::cross_entropy(&logits, &Tensor::new(labels.as_slice(), &dev).unwrap()).unwrap();
@@ -290,7 +301,8 @@ fn mynets_written_out_step_computes_what_candles_autograd_does() {
             for (name, var) in ours_vars.data().lock().unwrap().iter() {
                 let a = var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
                 let b = theirs_data[name].as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-                let off: Vec<(usize, f32, f32)> = a.iter().zip(&b).enumerate().filter(|(_, (x, y))| (*x - *y).abs() >= 1e-5).map(|(i, (x, y))| (i, *x, *y)).collect();
+                let off: Vec<(usize, f32, f32)> =
+                    a.iter().zip(&b).enumerate().filter(|(_, (x, y))| (*x - *y).abs() >= 1e-5).map(|(i, (x, y))| (i, *x, *y)).collect();
                 let (few, small) = (off.len() <= 1 + a.len() / 2_000, off.iter().all(|(_, x, y)| (x - y).abs() <= 2.0 * 1e-3));
                 assert!(few && small, "{context}: {name}: {} of {} off, e.g. {:?}", off.len(), a.len(), &off[..off.len().min(5)]);
                 // The next step starts both nets from the same weights, so that its loss and

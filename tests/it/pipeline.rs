@@ -61,7 +61,7 @@ fn augmentation_makes_copies_and_flips_swap_labels() {
     assert!(plan.train.iter().all(|x| x.shift.0.abs() <= 4 && x.shift.1.abs() <= 4));
     let h = plan.histograms.augmented;
     let turns = |h: &[u64; 7]| h[ActionClass::Left.index()] + h[ActionClass::Right.index()];
-    assert_eq!(turns(&h), 4 * turns(&plan.histograms.balanced) , "flipping moves turns between Left and Right, never out of them");
+    assert_eq!(turns(&h), 4 * turns(&plan.histograms.balanced), "flipping moves turns between Left and Right, never out of them");
 
     let flipped = plan.train.iter().find(|x| x.flip && matches!(data.episodes[x.episode][x.frame].class, ActionClass::Left | ActionClass::Right)).unwrap();
     let original = Sample { flip: false, ..*flipped };

@@ -1,10 +1,10 @@
 //! `pitlane record`, `eval` and `dataset` as a user runs them, including a SIGKILL mid-episode.
 
 use crate::dataset::scratch;
+use crate::{fails, ok, pitlane};
 use pitlane::data::journal;
 use pitlane::data::lerobot::{self, Dataset};
 use std::path::Path;
-use crate::{fails, ok, pitlane};
 use std::process::Command;
 
 fn s(p: &Path) -> &str {
@@ -57,7 +57,24 @@ fn keyboard_scripts_drive_through_the_assists() {
     let config = dir.join("pitlane.toml");
     std::fs::write(&config, "[assists.throttle]\nrate = 5.0\n[assists.gas_cut]\nsteer_threshold = 0.3\n").unwrap();
     let out = dir.join("ds");
-    ok(&["record", "--driver", "keyboard", "--keys", s(&keys), "--config", s(&config), "--no-realtime", "--episodes", "1", "--seed", "2", "--max-steps", "70", "--out", s(&out)]);
+    ok(&[
+        "record",
+        "--driver",
+        "keyboard",
+        "--keys",
+        s(&keys),
+        "--config",
+        s(&config),
+        "--no-realtime",
+        "--episodes",
+        "1",
+        "--seed",
+        "2",
+        "--max-steps",
+        "70",
+        "--out",
+        s(&out),
+    ]);
     let ds = Dataset::open(&out).unwrap();
     let frames = ds.read_episode(&ds.episodes[0]).unwrap();
     assert!(frames.iter().all(|f| f.source == 0), "a person drove");

@@ -47,7 +47,15 @@ fn record_with_fault(root: &Path, seed: u64, frames: &[FrameRecord], fault: Opti
     for f in frames {
         recorder.push(f.clone()).unwrap();
     }
-    let end = EpisodeEnd { seed, ending: Ending::Saved, frames: frames.len() as u32, score: 1.0, tiles: 3, tiles_total: 300, driver_settings: serde_json::Value::Null };
+    let end = EpisodeEnd {
+        seed,
+        ending: Ending::Saved,
+        frames: frames.len() as u32,
+        score: 1.0,
+        tiles: 3,
+        tiles_total: 300,
+        driver_settings: serde_json::Value::Null,
+    };
     files::inject(fault);
     let saved = recorder.episode_end(&end);
     files::inject(None);
@@ -89,7 +97,15 @@ fn operations_of_a_save(base: Option<&Path>, name: &str, frames: &[FrameRecord])
         recorder.push(f.clone()).unwrap();
     }
     files::inject(None);
-    let end = EpisodeEnd { seed: 1, ending: Ending::Saved, frames: frames.len() as u32, score: 1.0, tiles: 3, tiles_total: 300, driver_settings: serde_json::Value::Null };
+    let end = EpisodeEnd {
+        seed: 1,
+        ending: Ending::Saved,
+        frames: frames.len() as u32,
+        score: 1.0,
+        tiles: 3,
+        tiles_total: 300,
+        driver_settings: serde_json::Value::Null,
+    };
     recorder.episode_end(&end).unwrap();
     files::operations()
 }
@@ -119,7 +135,9 @@ fn a_save_interrupted_at_any_operation_stores_the_episode_exactly_once() {
                 match (&saved, kind) {
                     (Ok(()), FaultKind::Kill) => panic!("{what}: a killed save cannot report success"),
                     (Ok(()), _) => {}
-                    (Err(err), _) if kind == FaultKind::NoSpace => assert!(format!("{err:#}").contains("disk is full"), "{what}: the message says what to free: {err:#}"),
+                    (Err(err), _) if kind == FaultKind::NoSpace => {
+                        assert!(format!("{err:#}").contains("disk is full"), "{what}: the message says what to free: {err:#}")
+                    }
                     (Err(_), _) => {}
                 }
                 if not_saved && kind == FaultKind::NoSpace {
@@ -133,7 +151,9 @@ fn a_save_interrupted_at_any_operation_stores_the_episode_exactly_once() {
                 match recovery {
                     Some(Recovery::Kept { frames: n, .. }) => assert_eq!(n, frames.len(), "{what}"),
                     // (A killed process reports nothing: only a live one's "not saved" must hold.)
-                    Some(Recovery::AlreadySaved { .. }) | None => assert!(!(not_saved && kind == FaultKind::NoSpace), "{what}: a save that says it failed did not commit"),
+                    Some(Recovery::AlreadySaved { .. }) | None => {
+                        assert!(!(not_saved && kind == FaultKind::NoSpace), "{what}: a save that says it failed did not commit")
+                    }
                     other => panic!("{what}: the journal was {other:?}"),
                 }
                 assert_exactly_once(&root, episodes_before, 42, &frames, &what);
@@ -361,7 +381,8 @@ fn seeds_near_u64_max_drive_and_evaluate() {
     assert_eq!(seeds, [u64::MAX, 0], "the seed plan wraps round");
     let r: serde_json::Value = serde_json::from_str(&ok(&["eval", "--driver", "expert", "--seeds", &max, "--steps", "5", "--json"])).unwrap();
     assert_eq!(r["episodes"][0]["seed"].as_u64(), Some(u64::MAX));
-    let r: serde_json::Value = serde_json::from_str(&ok(&["eval", "--driver", "expert", "--seeds", &format!("18446744073709551614..{max}"), "--steps", "5", "--json"])).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&ok(&["eval", "--driver", "expert", "--seeds", &format!("18446744073709551614..{max}"), "--steps", "5", "--json"])).unwrap();
     assert_eq!(r["episodes"].as_array().unwrap().len(), 1);
     let err = fails(&["eval", "--driver", "expert", "--seeds", "0..18446744073709551615", "--steps", "5"]);
     assert!(err.contains("--episodes"), "a range too large to list says how to pick from it: {err}");

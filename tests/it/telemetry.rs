@@ -1,11 +1,11 @@
 //! Rerun: what `record --rerun` and `view` write, read back with Rerun's own decoder.
 
 use crate::dataset::scratch;
+use crate::pitlane;
 use pitlane::data::lerobot::Dataset;
 use re_sdk::log::{Chunk, LogMsg};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
-use crate::pitlane;
 use std::process::Command;
 
 fn ok(args: &[&str]) -> String {
@@ -55,7 +55,19 @@ fn a_recorded_episode_streams_every_entity_of_the_map() {
     let dir = scratch("rerun-record");
     let rrd_path = dir.join("demo.rrd");
     let out = dir.join("demo");
-    let log = ok(&["record", "--episodes", "2", "--seed", "4", "--max-steps", "60", "--out", out.to_str().unwrap(), "--rerun", &format!("save={}", rrd_path.display())]);
+    let log = ok(&[
+        "record",
+        "--episodes",
+        "2",
+        "--seed",
+        "4",
+        "--max-steps",
+        "60",
+        "--out",
+        out.to_str().unwrap(),
+        "--rerun",
+        &format!("save={}", rrd_path.display()),
+    ]);
     assert!(log.contains("demo.rrd"), "{log}");
     let rrd = read_rrd(&rrd_path);
     assert_eq!(rrd.recordings.keys().collect::<Vec<_>>(), vec!["demo/episode_0", "demo/episode_1"], "one recording per episode");
@@ -64,7 +76,19 @@ fn a_recorded_episode_streams_every_entity_of_the_map() {
     let has = |path: &str, archetype: &str| e.get(path).is_some_and(|(a, _, _)| a.contains(archetype));
     assert!(has("camera/obs", "Image"), "{e:?}");
     assert_eq!(e["camera/obs"].1, 60, "one observation per step");
-    for path in ["sensors/speed", "sensors/abs/0", "sensors/abs/3", "sensors/steering", "sensors/gyro", "action/steer", "action/gas", "action/brake", "action/class", "reward/step", "reward/total"] {
+    for path in [
+        "sensors/speed",
+        "sensors/abs/0",
+        "sensors/abs/3",
+        "sensors/steering",
+        "sensors/gyro",
+        "action/steer",
+        "action/gas",
+        "action/brake",
+        "action/class",
+        "reward/step",
+        "reward/total",
+    ] {
         assert!(has(path, "Scalars"), "{path}");
         assert_eq!(e[path].1, 60, "{path}");
         assert!(has(path, "SeriesLines") && e[path].2 >= 1, "{path} is named");
@@ -88,7 +112,19 @@ fn a_viewer_that_is_not_there_does_not_stop_recording() {
     // Port 9 (discard) on loopback: nothing listens there. Enough frames to fill every queue
     // between the drive loop and the (never answering) viewer.
     let mut child = Command::new(env!("CARGO_BIN_EXE_pitlane"))
-        .args(["record", "--episodes", "3", "--seed", "1", "--max-steps", "300", "--out", out.to_str().unwrap(), "--rerun", "connect=rerun+http://127.0.0.1:9/proxy"])
+        .args([
+            "record",
+            "--episodes",
+            "3",
+            "--seed",
+            "1",
+            "--max-steps",
+            "300",
+            "--out",
+            out.to_str().unwrap(),
+            "--rerun",
+            "connect=rerun+http://127.0.0.1:9/proxy",
+        ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()

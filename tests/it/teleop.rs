@@ -1,7 +1,7 @@
+use pitlane::drive::Control;
 use pitlane::drive::assists::{AssistSettings, Assists, RawCommand};
 use pitlane::drive::config::Config;
 use pitlane::drive::teleop::{GamepadSettings, Gamepads, Key, KeyScript, Keyboard, PadButton, PadInput};
-use pitlane::drive::Control;
 
 const DT: f64 = 0.02;
 

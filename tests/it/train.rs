@@ -1,10 +1,10 @@
 //! Training and checkpoints on a tiny recorded dataset (a few epochs, never a full run).
 
+use candle_core::Device;
 use pitlane::data::pipeline::{self, Loaded, PipelineSettings};
 use pitlane::learn::checkpoint;
 use pitlane::learn::nets::{Arch, InputMode, NetSpec};
 use pitlane::learn::train::{self, TrainSettings};
-use candle_core::Device;
 
 const SPEC: NetSpec = NetSpec { arch: Arch::Mynet, input: InputMode::Gray, sensors: true };
 
@@ -96,7 +96,25 @@ fn pitlane_train_writes_a_checkpoint_and_curves_to_rerun() {
     let data = crate::pipeline::dataset();
     let (ckpt, rrd) = (dir.join("m.safetensors"), dir.join("train.rrd"));
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_pitlane"))
-        .args(["train", "--data", data.to_str().unwrap(), "--arch", "mynet", "--input", "gray", "--epochs", "2", "--batch", "64", "--lr", "1e-3", "--augment", "1", "--validation", "0.25"])
+        .args([
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--arch",
+            "mynet",
+            "--input",
+            "gray",
+            "--epochs",
+            "2",
+            "--batch",
+            "64",
+            "--lr",
+            "1e-3",
+            "--augment",
+            "1",
+            "--validation",
+            "0.25",
+        ])
         .args(["--out", ckpt.to_str().unwrap(), "--rerun", &format!("save={}", rrd.display())])
         .output()
         .unwrap();

@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 const SIZE: [f32; 2] = [1500.0, 900.0];
 
 fn app(recordings: &Path, mode: Mode, seed: u64) -> App {
-    App::new(Options { recordings: recordings.to_path_buf(), dataset: "kt".into(), seed: Some(seed), mode, clock: Clock::Fixed(1), ..Options::default() }).unwrap()
+    App::new(Options { recordings: recordings.to_path_buf(), dataset: "kt".into(), seed: Some(seed), mode, clock: Clock::Fixed(1), ..Options::default() })
+        .unwrap()
 }
 
 fn frames(h: &mut Harness<'_, App>, n: usize) {
@@ -285,7 +286,23 @@ fn pitlane_run_headless_replays_a_key_script_through_the_window_and_saves_what_i
     std::fs::write(&keys, "1 +c\n2 -c\n3 +up\n60 +left\n70 -left\n120 +enter\n121 -enter\n").unwrap();
     let shot = dir.join("manual.png");
     let dir_s = dir.display().to_string();
-    let out = crate::ok(&["run", "--headless", "--seed", "4", "--frames", "160", "--recordings", &dir_s, "--dataset", "keys", "--keys", &keys.display().to_string(), "--screenshot", &shot.display().to_string(), "--json"]);
+    let out = crate::ok(&[
+        "run",
+        "--headless",
+        "--seed",
+        "4",
+        "--frames",
+        "160",
+        "--recordings",
+        &dir_s,
+        "--dataset",
+        "keys",
+        "--keys",
+        &keys.display().to_string(),
+        "--screenshot",
+        &shot.display().to_string(),
+        "--json",
+    ]);
     let report: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     // The episode saved at frame 120, and the one still open when the run ended.
     assert_eq!(report["episodes_saved"], 2, "{report}");

@@ -63,14 +63,19 @@ fn check_info(dataset: &Dataset, path: &Path, report: &mut CheckReport) -> Optio
     let positive_int = |key: &str| info.get(key).and_then(Value::as_u64).filter(|&v| v > 0);
     let fps = positive_int("fps");
     if fps.is_none() {
-        report.error(path, format!("fps is {}: it must be a whole number of frames per second above 0 (lerobot refuses or misreads anything else)", show(info.get("fps"))));
+        report.error(
+            path,
+            format!("fps is {}: it must be a whole number of frames per second above 0 (lerobot refuses or misreads anything else)", show(info.get("fps"))),
+        );
     }
     if positive_int("chunks_size").is_none() {
         report.error(path, format!("chunks_size is {}: it must be a whole number above 0 (Rerun needs it)", show(info.get("chunks_size"))));
     }
     match info.get("data_path").and_then(Value::as_str) {
         Some(template) if template.contains("{chunk_index") && template.contains("{file_index") => {}
-        other => report.error(path, format!("data_path is {}: Rerun needs the template {:?}", show(other.map(Value::from).as_ref()), schema::DATA_PATH_TEMPLATE)),
+        other => {
+            report.error(path, format!("data_path is {}: Rerun needs the template {:?}", show(other.map(Value::from).as_ref()), schema::DATA_PATH_TEMPLATE))
+        }
     }
     let features = info.get("features").and_then(Value::as_object).cloned().unwrap_or_default();
     for key in ["timestamp", "frame_index", "episode_index", "index", "task_index"] {
@@ -122,7 +127,13 @@ fn check_index(dataset: &Dataset, report: &mut CheckReport) {
             report.error(&path, format!("row {k} has episode_index {} (expected {k})", e.index));
         }
         if e.from != expected_from || e.to - e.from != e.length || e.length <= 0 {
-            report.error(&path, format!("episode {}: dataset_from_index {}, dataset_to_index {}, length {} are not contiguous (expected to start at {expected_from})", e.index, e.from, e.to, e.length));
+            report.error(
+                &path,
+                format!(
+                    "episode {}: dataset_from_index {}, dataset_to_index {}, length {} are not contiguous (expected to start at {expected_from})",
+                    e.index, e.from, e.to, e.length
+                ),
+            );
         }
         if e.chunk < 0 || e.file < 0 || e.file as u64 >= dataset.info.get("chunks_size").and_then(Value::as_u64).unwrap_or(schema::CHUNKS_SIZE).max(1) {
             report.error(&path, format!("episode {}: data/chunk_index {} and data/file_index {} do not name a data file", e.index, e.chunk, e.file));
@@ -149,7 +160,8 @@ fn check_tasks(root: &Path, report: &mut CheckReport) -> Option<usize> {
     if schema.index_of("task_index").is_err() || schema.index_of("task").is_err() {
         report.error(&path, "needs the columns task_index and task");
     }
-    let has_pandas = builder.metadata().file_metadata().key_value_metadata().is_some_and(|kv| kv.iter().any(|k| k.key == "pandas")) || schema.metadata().contains_key("pandas");
+    let has_pandas = builder.metadata().file_metadata().key_value_metadata().is_some_and(|kv| kv.iter().any(|k| k.key == "pandas"))
+        || schema.metadata().contains_key("pandas");
     if !has_pandas {
         report.warnings.push(format!("{}: no pandas metadata: lerobot returns the task as 0 instead of its text", path.display()));
     }
@@ -169,7 +181,13 @@ fn check_data(dataset: &Dataset, fps: Option<f64>, tasks: Option<usize>, report:
     // lerobot reads every data/*/*.parquet, referenced or not.
     for path in data_files_on_disk(&dataset.root) {
         if !files.iter().any(|&(c, f)| super::data_path(&dataset.root, c, f) == path) {
-            report.error(&path, format!("no episode refers to this data file, but lerobot would load its rows; if a save was interrupted, `pitlane dataset recover {}` removes it", dataset.root.display()));
+            report.error(
+                &path,
+                format!(
+                    "no episode refers to this data file, but lerobot would load its rows; if a save was interrupted, `pitlane dataset recover {}` removes it",
+                    dataset.root.display()
+                ),
+            );
         }
     }
     let mut position = 0i64;
@@ -248,7 +266,8 @@ fn check_data(dataset: &Dataset, fps: Option<f64>, tasks: Option<usize>, report:
 /// otherwise) and, for Pitlane's features, the type Pitlane reads.
 fn check_columns(path: &Path, features: &[String]) -> Result<(), String> {
     let file = std::fs::File::open(path).map_err(|e| format!("cannot be read ({e})"))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| format!("not a readable parquet file ({e}); the file may be truncated or not parquet"))?;
+    let builder =
+        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| format!("not a readable parquet file ({e}); the file may be truncated or not parquet"))?;
     let schema = builder.schema();
     let columns: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
     let missing: Vec<&String> = features.iter().filter(|f| !columns.contains(&f.as_str())).collect();

@@ -83,15 +83,14 @@ pub(super) fn as_f64_rows(column: &dyn Array, dim: usize) -> std::result::Result
 /// Every frame of a data file, with its `(episode_index, index)`.
 pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
     use arrow_array::cast::AsArray;
-    let names = ["observation.image", "observation.state", "action", "action.class", "next.reward", "next.done", "source", "intervention", "episode_index", "index"];
+    let names =
+        ["observation.image", "observation.state", "action", "action.class", "next.reward", "next.done", "source", "intervention", "episode_index", "index"];
     let columns = read_columns(path, &names)?;
     let col = |name: &str| columns.get(name).ok_or_else(|| invalid(path, format!("has no column {name:?}")));
     let image = col("observation.image")?;
     let image = image.as_struct_opt().ok_or_else(|| invalid(path, "observation.image is not a struct<bytes, path>"))?;
-    let bytes = image
-        .column_by_name("bytes")
-        .and_then(|b| b.as_binary_opt::<i32>())
-        .ok_or_else(|| invalid(path, "observation.image has no binary `bytes` field"))?;
+    let bytes =
+        image.column_by_name("bytes").and_then(|b| b.as_binary_opt::<i32>()).ok_or_else(|| invalid(path, "observation.image has no binary `bytes` field"))?;
     let rows = |name: &str, dim: usize| -> Result<Vec<f64>> {
         let values = as_f64_rows(col(name)?.as_ref(), dim).map_err(|what| invalid(path, format!("column {name:?}: {what}")))?;
         if values.len() != bytes.len() * dim {
@@ -143,7 +142,6 @@ pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
     Ok(out)
 }
 
-
 /// The episode index, with Pitlane's columns where they are there.
 pub(super) fn read_episodes(path: &Path) -> Result<Vec<EpisodeRow>> {
     use arrow_array::cast::AsArray;
@@ -152,8 +150,24 @@ pub(super) fn read_episodes(path: &Path) -> Result<Vec<EpisodeRow>> {
         return Err(invalid(path, "missing: the episode index of the dataset is not there"));
     }
     let mut names: Vec<String> = [
-        "episode_index", "length", "data/chunk_index", "data/file_index", "dataset_from_index", "dataset_to_index", "seed", "env", "driver", "settings", "score",
-        "ending", "tiles", "tiles_total", "recovered", "erased_frames", EPISODE_ID, IMAGE_HISTOGRAM,
+        "episode_index",
+        "length",
+        "data/chunk_index",
+        "data/file_index",
+        "dataset_from_index",
+        "dataset_to_index",
+        "seed",
+        "env",
+        "driver",
+        "settings",
+        "score",
+        "ending",
+        "tiles",
+        "tiles_total",
+        "recovered",
+        "erased_frames",
+        EPISODE_ID,
+        IMAGE_HISTOGRAM,
     ]
     .map(String::from)
     .to_vec();
@@ -181,7 +195,11 @@ pub(super) fn read_episodes(path: &Path) -> Result<Vec<EpisodeRow>> {
     // Seeds are u64; datasets written before they were stored as such hold the same bits as i64.
     let seed = |i: usize| {
         let column = columns.get("seed").filter(|c| valid(c, i));
-        column.and_then(|c| c.as_primitive_opt::<UInt64Type>()).map(|c| c.value(i)).or_else(|| column.and_then(|c| c.as_primitive_opt::<Int64Type>()).map(|c| c.value(i) as u64)).unwrap_or(0)
+        column
+            .and_then(|c| c.as_primitive_opt::<UInt64Type>())
+            .map(|c| c.value(i))
+            .or_else(|| column.and_then(|c| c.as_primitive_opt::<Int64Type>()).map(|c| c.value(i) as u64))
+            .unwrap_or(0)
     };
     let list_f64 = |name: &str, i: usize| -> Option<Vec<f64>> {
         let list = columns.get(name).filter(|c| valid(c, i))?.as_list_opt::<i32>()?;

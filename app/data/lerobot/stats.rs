@@ -186,14 +186,18 @@ fn aggregate_feature(stats: &[&FeatureStats]) -> Option<FeatureStats> {
     }
     let count: u64 = stats.iter().map(|s| s.count).sum();
     let n = count as f64;
-    let weighted = |f: &dyn Fn(&FeatureStats, usize) -> f64| (0..dim).map(|d| stats.iter().map(|s| f(s, d) * s.count as f64).sum::<f64>() / n).collect::<Vec<f64>>();
+    let weighted =
+        |f: &dyn Fn(&FeatureStats, usize) -> f64| (0..dim).map(|d| stats.iter().map(|s| f(s, d) * s.count as f64).sum::<f64>() / n).collect::<Vec<f64>>();
     let mean = weighted(&|s, d| s.mean[d]);
     // The parallel algorithm: each episode's variance plus its mean's distance from the total.
     let std = weighted(&|s, d| s.std[d].powi(2) + (s.mean[d] - mean[d]).powi(2)).into_iter().map(f64::sqrt).collect();
-    let extreme = |f: &dyn Fn(&FeatureStats, usize) -> f64, pick: fn(f64, f64) -> f64| (0..dim).map(|d| stats.iter().map(|s| f(s, d)).fold(f(first, d), pick)).collect::<Vec<f64>>();
-    let quantiles = stats.iter().all(|s| s.quantiles.as_ref().is_some_and(|q| q.iter().all(|v| v.len() == dim))).then(|| {
-        std::array::from_fn(|q| weighted(&|s, d| s.quantiles.as_ref().map_or(0.0, |qs| qs[q][d])))
-    });
+    let extreme = |f: &dyn Fn(&FeatureStats, usize) -> f64, pick: fn(f64, f64) -> f64| {
+        (0..dim).map(|d| stats.iter().map(|s| f(s, d)).fold(f(first, d), pick)).collect::<Vec<f64>>()
+    };
+    let quantiles = stats
+        .iter()
+        .all(|s| s.quantiles.as_ref().is_some_and(|q| q.iter().all(|v| v.len() == dim)))
+        .then(|| std::array::from_fn(|q| weighted(&|s, d| s.quantiles.as_ref().map_or(0.0, |qs| qs[q][d]))));
     Some(FeatureStats { min: extreme(&|s, d| s.min[d], f64::min), max: extreme(&|s, d| s.max[d], f64::max), mean, std, count, quantiles })
 }
 

@@ -97,7 +97,16 @@ impl Writer {
         let mut expected_from = 0;
         for (k, e) in episodes.iter().enumerate() {
             if e.index != k as i64 || e.from != expected_from || e.to - e.from != e.length || e.length <= 0 {
-                return Err(invalid(&index, format!("row {k} (episode {}, frames {}..{}) does not follow on from the rows before it: the episode index is damaged; `pitlane dataset check {}` says more", e.index, e.from, e.to, root.display())));
+                return Err(invalid(
+                    &index,
+                    format!(
+                        "row {k} (episode {}, frames {}..{}) does not follow on from the rows before it: the episode index is damaged; `pitlane dataset check {}` says more",
+                        e.index,
+                        e.from,
+                        e.to,
+                        root.display()
+                    ),
+                ));
             }
             expected_from = e.to;
         }
@@ -327,7 +336,10 @@ fn check_appendable(path: &Path, info: &Value) -> Result<()> {
     }
     let extra: Vec<&String> = features.into_iter().flat_map(|f| f.keys()).filter(|k| schema::feature_named(k).is_none()).collect();
     if !extra.is_empty() {
-        return Err(invalid(path, format!("has features Pitlane does not record ({extra:?}): episodes appended here would lack those columns; record into a new directory instead")));
+        return Err(invalid(
+            path,
+            format!("has features Pitlane does not record ({extra:?}): episodes appended here would lack those columns; record into a new directory instead"),
+        ));
     }
     Ok(())
 }
@@ -366,12 +378,17 @@ impl std::fmt::Display for Recovery {
             Recovery::Kept { index, frames, seed, dropped_bytes } => {
                 write!(f, "recovered the unfinished episode of an earlier run (seed {seed}, {frames} frames) as episode {index}")?;
                 if *dropped_bytes > 0 {
-                    write!(f, "; the last {dropped_bytes} bytes of its journal were torn or damaged and were dropped, the {frames} frames before them are kept")?;
+                    write!(
+                        f,
+                        "; the last {dropped_bytes} bytes of its journal were torn or damaged and were dropped, the {frames} frames before them are kept"
+                    )?;
                 }
                 Ok(())
             }
             Recovery::Discarded { frames, seed } => write!(f, "discarded the unfinished episode of an earlier run (seed {seed}, {frames} frames)"),
-            Recovery::AlreadySaved { index, seed } => write!(f, "the episode of an earlier run (seed {seed}) had been saved as episode {index} before it stopped; removed its journal"),
+            Recovery::AlreadySaved { index, seed } => {
+                write!(f, "the episode of an earlier run (seed {seed}) had been saved as episode {index} before it stopped; removed its journal")
+            }
         }
     }
 }
