@@ -7,7 +7,7 @@ REFERENCE ?= ../shared/reference/reference-dev.json
 # GPU, which is how the tests draw the window offscreen.
 SYSTEM_PACKAGES ?= pkg-config libudev-dev libxkbcommon-x11-0 mesa-vulkan-drivers
 
-.PHONY: deps run demo parity test bench bench-venvs
+.PHONY: deps run demo parity lint test bench bench-venvs
 
 deps:
 	@command -v cargo >/dev/null || { echo "cargo is missing: install Rust with rustup (https://rustup.rs)"; exit 1; }
@@ -29,8 +29,13 @@ demo: deps
 parity: deps
 	cargo run --release -- parity --reference $(REFERENCE)
 
-# The Rust tests, then the datasets they wrote through lerobot 0.6.1 and Rerun 0.36.3.
-test: deps
+# Formatting and lints: rustfmt as rustfmt.toml says, clippy with every warning an error.
+lint:
+	cargo fmt --check
+	cargo clippy --all-targets -q -- -D warnings
+
+# The lints, the Rust tests, then the datasets they wrote through lerobot 0.6.1 and Rerun 0.36.3.
+test: deps lint
 	cargo test
 	tests/compat.sh
 

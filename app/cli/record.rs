@@ -160,10 +160,10 @@ fn make_driver(
         }
         DriverKind::Gamepad => {
             let input = Input::gamepad(config.gamepad, config.record.erase_seconds)?;
-            if let Input::Gamepad { pads, .. } = &input {
-                if pads.connected() == 0 {
-                    eprintln!("no gamepad is connected yet: plug one in (pads are picked up while recording)");
-                }
+            if let Input::Gamepad { pads, .. } = &input
+                && pads.connected() == 0
+            {
+                eprintln!("no gamepad is connected yet: plug one in (pads are picked up while recording)");
             }
             eprintln!(
                 "gamepad: left stick/d-pad steer, RT gas, LT brake; A save, B discard, Y re-record, X erase last seconds, Start pause/resume. Ctrl-C stops: the open episode stays in the journal."

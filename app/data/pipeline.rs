@@ -386,9 +386,9 @@ pub fn flip_rgb(rgb: &[u8]) -> Vec<u8> {
     let px = |row: usize, col: usize| (row * SIDE + col) * 3;
     for row in 0..SIDE {
         let mirror = |col: usize| -> usize {
-            if row < BAR_ROW {
-                SIDE - 1 - col
-            } else if STEER_COLUMNS.contains(&col) {
+            // The road above the bar, and the steering bar (drawn about the centre column), mirror
+            // about the image's centre; the gyro bar about its own.
+            if row < BAR_ROW || STEER_COLUMNS.contains(&col) {
                 SIDE - 1 - col
             } else if GYRO_COLUMNS.contains(&col) {
                 143 - col

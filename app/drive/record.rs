@@ -208,10 +208,11 @@ impl BackgroundRecorder {
                     Job::End(end) => {
                         let before = recorder.saved.len();
                         let done = recorder.episode_end(&end);
-                        if done.is_ok() && recorder.saved.len() > before {
-                            if let Some(saved) = recorder.saved.last() {
-                                let _ = reports.send(Report::Saved(saved.clone()));
-                            }
+                        if done.is_ok()
+                            && recorder.saved.len() > before
+                            && let Some(saved) = recorder.saved.last()
+                        {
+                            let _ = reports.send(Report::Saved(saved.clone()));
                         }
                         done
                     }

@@ -384,10 +384,10 @@ impl Session {
         while kept.len() < episodes {
             let tick = self.tick()?;
             progress(self, &tick);
-            if let Tick::Ended(end) = tick {
-                if end.ending.keep() {
-                    kept.push(end);
-                }
+            if let Tick::Ended(end) = tick
+                && end.ending.keep()
+            {
+                kept.push(end);
             }
         }
         Ok(kept)

@@ -356,8 +356,8 @@ pub enum Input {
     Cockpit(std::rc::Rc<std::cell::RefCell<Cockpit>>),
     /// A key script replayed step by step (headless keyboard driving, tests).
     KeyScript { keyboard: Keyboard, script: KeyScript, step: u64 },
-    /// Gamepads through gilrs.
-    Gamepad { gilrs: gilrs::Gilrs, pads: Gamepads },
+    /// Gamepads through gilrs (boxed: gilrs' state is ten times the other inputs').
+    Gamepad { gilrs: Box<gilrs::Gilrs>, pads: Gamepads },
 }
 
 impl Input {
@@ -366,7 +366,7 @@ impl Input {
         let gilrs = gilrs::Gilrs::new()
             .map_err(|err| anyhow::anyhow!("cannot read gamepads ({err}); check that /dev/input is readable, or drive with --driver keyboard"))?;
         let pads = Gamepads::from_gilrs(&gilrs, settings, erase_seconds);
-        Ok(Input::Gamepad { gilrs, pads })
+        Ok(Input::Gamepad { gilrs: Box::new(gilrs), pads })
     }
 
     /// Controls pressed since the last poll, without stepping a key script (a paused session

@@ -110,10 +110,10 @@ pub fn read_meta(path: &Path) -> Result<(CheckpointMeta, Vec<u8>), CheckpointErr
 /// `expected`, a checkpoint of another architecture or input is refused.
 pub fn load(path: &Path, expected: Option<NetSpec>) -> Result<(Net, VarMap, CheckpointMeta), CheckpointError> {
     let (meta, bytes) = read_meta(path)?;
-    if let Some(want) = expected {
-        if want != meta.spec {
-            return Err(invalid(path, format!("holds {:?} but {:?} was asked for", meta.spec, want)));
-        }
+    if let Some(want) = expected
+        && want != meta.spec
+    {
+        return Err(invalid(path, format!("holds {:?} but {:?} was asked for", meta.spec, want)));
     }
     let vars = VarMap::new();
     let net = Net::new(meta.spec, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu)).map_err(|e| invalid(path, e.to_string()))?;

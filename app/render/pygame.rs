@@ -366,7 +366,7 @@ pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], 
             }
             if (y >= y1 && y < y2) || (y == maxy && y2 == maxy) {
                 let q = ((y - y1).wrapping_mul(x2 - x1)) as f32 / (y2 - y1) as f32;
-                let q = if ints.len() % 2 == 0 { q.floor() } else { q.ceil() };
+                let q = if ints.len().is_multiple_of(2) { q.floor() } else { q.ceil() };
                 ints.push(q as i32 + x1);
             }
         }

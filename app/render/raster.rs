@@ -264,8 +264,8 @@ impl Canvas {
     pub fn blit_patch(&mut self, patch: &[(usize, f32, f32)]) {
         for &(i, vf, f) in patch {
             let px = &mut self.pixels[i];
-            for k in 0..3 {
-                px[k] = px[k] * (1.0 - f) + vf;
+            for channel in px.iter_mut() {
+                *channel = *channel * (1.0 - f) + vf;
             }
         }
     }

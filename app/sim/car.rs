@@ -211,11 +211,11 @@ impl Car {
             let body = &mut self.world.bodies[body_handle];
             body.reset_forces(false);
             body.add_force(vec2(fx, fy), false);
-            if let Some(joint) = self.world.impulse_joints.get_mut(joint_handle, false) {
-                if let Some(rev) = joint.data.as_revolute_mut() {
-                    rev.set_motor_velocity(motor_speed as f32, 1.0e9);
-                    rev.set_limits(box2d_limit_window(joint_angle as f32));
-                }
+            if let Some(joint) = self.world.impulse_joints.get_mut(joint_handle, false)
+                && let Some(rev) = joint.data.as_revolute_mut()
+            {
+                rev.set_motor_velocity(motor_speed as f32, 1.0e9);
+                rev.set_limits(box2d_limit_window(joint_angle as f32));
             }
         }
     }

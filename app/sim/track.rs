@@ -157,7 +157,7 @@ fn attempt(rng: &mut Pcg64) -> Option<Vec<TrackPoint>> {
                     break;
                 }
                 dest_i += 1;
-                if dest_i % n_ck == 0 {
+                if dest_i.is_multiple_of(n_ck) {
                     break;
                 }
             }

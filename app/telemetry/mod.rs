@@ -219,7 +219,8 @@ impl Streams {
             let connected = matches!(live.sink.status(), re_sdk::sink::GrpcSinkConnectionState::Connected);
             drop(live.forwarder);
             let drained = connected && live.drained.recv_timeout(Duration::from_secs(5)).is_ok();
-            if !(drained && live.sink.flush_blocking(Duration::from_secs(2)).is_ok()) && !live.warned {
+            let flushed = drained && live.sink.flush_blocking(Duration::from_secs(2)).is_ok();
+            if !flushed && !live.warned {
                 eprintln!("rerun: the viewer at {} did not take all data before the end", live.url);
             }
         }

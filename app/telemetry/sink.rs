@@ -101,7 +101,7 @@ impl Sink for Telemetry {
         }
         self.intervening = frame.intervention;
         self.trail.push(scene::trail_point(frame.world));
-        if frame.index % scene::TRAIL_EVERY == 0 || frame.done {
+        if frame.index.is_multiple_of(scene::TRAIL_EVERY) || frame.done {
             scene::log_trail(rec, &self.trail)?;
         }
         let off = frame.world.car.wheels.iter().all(|w| w.tiles.is_empty());
@@ -110,7 +110,7 @@ impl Sink for Telemetry {
             self.off_track = off;
         }
         self.open_classes.push(frame.class);
-        if frame.index % 50 == 0 {
+        if frame.index.is_multiple_of(50) {
             self.streams.check_viewer();
         }
         Ok(())

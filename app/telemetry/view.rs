@@ -68,7 +68,7 @@ pub fn view(dataset: &Dataset, episode: Option<i64>, streams: &Streams) -> anyho
                 } else if let Some(world) = sim.world() {
                     scene::log_car(&rec, world)?;
                     trail.push(scene::trail_point(world));
-                    if i as u32 % scene::TRAIL_EVERY == 0 || i + 1 == frames.len() {
+                    if (i as u32).is_multiple_of(scene::TRAIL_EVERY) || i + 1 == frames.len() {
                         scene::log_trail(&rec, &trail)?;
                     }
                     replayed += 1;

@@ -250,10 +250,10 @@ impl App {
     /// Switches mode; the open episode goes on with the new driver (review pauses it).
     pub fn set_mode(&mut self, mode: Mode) {
         if mode == Mode::Review {
-            if self.review.is_none() {
-                if let Some(last) = self.dataset.episodes.last().map(|e| e.index) {
-                    self.open_review(last);
-                }
+            if self.review.is_none()
+                && let Some(last) = self.dataset.episodes.last().map(|e| e.index)
+            {
+                self.open_review(last);
             }
             self.mode = Mode::Review;
             return;

@@ -107,18 +107,18 @@ impl Plugboard {
 
     /// Calls `f(sink, open, is_recorder)` for each plugged sink, unplugging those that fail.
     fn each(&mut self, what: &str, mut f: impl FnMut(&mut dyn Sink, &mut bool, bool) -> anyhow::Result<()>) {
-        if let Some(plug) = &mut self.recorder {
-            if let Err(err) = f(&mut plug.sink, &mut plug.open, true) {
-                self.errors.push(format!("recording stopped ({what}): {err:#}"));
-                self.recorder = None;
-                self.armed = false;
-            }
+        if let Some(plug) = &mut self.recorder
+            && let Err(err) = f(&mut plug.sink, &mut plug.open, true)
+        {
+            self.errors.push(format!("recording stopped ({what}): {err:#}"));
+            self.recorder = None;
+            self.armed = false;
         }
-        if let Some(plug) = &mut self.rerun {
-            if let Err(err) = f(&mut plug.sink, &mut plug.open, false) {
-                self.errors.push(format!("Rerun stream stopped ({what}): {err:#}"));
-                self.rerun = None;
-            }
+        if let Some(plug) = &mut self.rerun
+            && let Err(err) = f(&mut plug.sink, &mut plug.open, false)
+        {
+            self.errors.push(format!("Rerun stream stopped ({what}): {err:#}"));
+            self.rerun = None;
         }
     }
 }

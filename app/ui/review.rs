@@ -43,10 +43,10 @@ impl Review {
     }
 
     fn texture(&mut self, ctx: &egui::Context) -> Option<egui::TextureHandle> {
-        if let Some((shown, texture)) = &self.texture {
-            if *shown == self.cursor {
-                return Some(texture.clone());
-            }
+        if let Some((shown, texture)) = &self.texture
+            && *shown == self.cursor
+        {
+            return Some(texture.clone());
         }
         let rgb = lerobot::decode_png(&self.frames.get(self.cursor)?.image_png).ok()?;
         let image = egui::ColorImage::from_rgb([96, 96], &rgb);

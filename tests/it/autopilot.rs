@@ -148,7 +148,8 @@ fn a_person_takes_over_and_those_frames_are_interventions() {
 }
 
 /// Every frame: the action sent, its label and the learner's decision.
-struct Log(Arc<Mutex<Vec<([f64; 3], ActionClass, Option<Decision>)>>>);
+type Logged = ([f64; 3], ActionClass, Option<Decision>);
+struct Log(Arc<Mutex<Vec<Logged>>>);
 
 impl Sink for Log {
     fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
@@ -174,8 +175,8 @@ fn dagger_frames(beta: f64) -> Vec<([f64; 3], ActionClass, Option<Decision>)> {
     let mut s = Session::new(new_env(EnvConfig::default(), ObsMode::Fast), driver, vec![Box::new(Log(log.clone()))], Pacing::AsFastAsPossible, Seeds::From(9));
     s.max_steps = 200;
     s.run(1, |_, _| {}).unwrap();
-    let frames = log.lock().unwrap().clone();
-    frames
+
+    log.lock().unwrap().clone()
 }
 
 #[test]

@@ -181,7 +181,8 @@ fn the_class_expert_drives_laps_with_the_seven_classes_only() {
 }
 
 /// Every frame's action and label.
-struct Actions(Arc<Mutex<Vec<([f64; 3], ActionClass)>>>);
+type Labelled = ([f64; 3], ActionClass);
+struct Actions(Arc<Mutex<Vec<Labelled>>>);
 
 impl Sink for Actions {
     fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {

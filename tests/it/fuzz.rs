@@ -151,7 +151,15 @@ fn run_one(target: Target, seed: &Path, work: &Path, input: &[u8]) -> Option<Str
     }
     std::fs::write(work.join(target.file()), input).unwrap();
     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| exercise(target, work)));
-    outcome.err().map(|e| e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default())
+    outcome.err().map(|e| {
+        let message = e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+        format!("{message} (at {})", PANICKED_AT.with(|p| p.borrow().clone()))
+    })
+}
+
+thread_local! {
+    /// Where the last panic on this thread happened (the hook records it).
+    static PANICKED_AT: std::cell::RefCell<String> = const { std::cell::RefCell::new(String::new()) };
 }
 
 fn copy_dir_into(from: &Path, to: &Path) {
@@ -176,6 +184,8 @@ fn the_readers_survive_damaged_files() {
         // Only this test's panics are silenced: the other tests run beside it.
         if !std::thread::current().name().is_some_and(|n| n.contains("readers_survive_damaged_files")) {
             others(info);
+        } else if let Some(at) = info.location() {
+            PANICKED_AT.with(|p| *p.borrow_mut() = format!("{}:{}", at.file(), at.line()));
         }
     }));
     let mut failures = Vec::new();

@@ -31,7 +31,7 @@ fn car_masses_are_box2d_s() {
     env.reset(Some(0));
     let (hull, wheel) = env.world().unwrap().car.masses();
     // The values Box2D gives (fact sheet §5).
-    assert_eq!(hull.mass, 7.059999942779541);
+    assert_eq!(hull.mass, 7.06);
     assert!((hull.local_center[1] + 0.0825309).abs() < 1e-6, "{:?}", hull.local_center);
     let inertia_at_origin = hull.inertia + hull.mass * hull.local_center[1] * hull.local_center[1];
     assert!((inertia_at_origin - 18.260364).abs() < 1e-4, "{inertia_at_origin}");

@@ -145,7 +145,7 @@ fn a_killed_recording_loses_at_most_the_last_second() {
     while std::time::Instant::now() < deadline {
         if Dataset::open(&out).is_ok_and(|d| d.episodes.len() == 1) {
             before = journaled(&out);
-            if before >= 40 && before < 55 {
+            if (40..55).contains(&before) {
                 break;
             }
         }

@@ -14,11 +14,14 @@ fn ok(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
 }
 
-/// Per recording id: entity path → (archetypes logged there, rows logged on the `step` timeline,
-/// static rows). Plus the number of blueprint stores.
+/// An entity's archetypes, rows logged on the `step` timeline, and static rows.
+type EntityRows = (BTreeSet<String>, usize, usize);
+
+/// Per recording id: entity path → its [`EntityRows`]. Plus the number of blueprint stores.
+
 #[derive(Default, Debug)]
 pub struct Rrd {
-    pub recordings: BTreeMap<String, BTreeMap<String, (BTreeSet<String>, usize, usize)>>,
+    pub recordings: BTreeMap<String, BTreeMap<String, EntityRows>>,
     blueprints: usize,
 }
 

@@ -10,7 +10,7 @@ const SPEC: NetSpec = NetSpec { arch: Arch::Mynet, input: InputMode::Gray, senso
 
 fn settings(out: std::path::PathBuf) -> (Loaded, pipeline::Plan, TrainSettings) {
     let data = crate::pipeline::dataset().clone();
-    let loaded = Loaded::read(&[data.clone()], &|_| {}).unwrap();
+    let loaded = Loaded::read(std::slice::from_ref(&data), &|_| {}).unwrap();
     let p = PipelineSettings { augment_copies: 1, grayscale: true, validation_fraction: 0.25, ..PipelineSettings::default() };
     let plan = pipeline::plan(&loaded, &p);
     let t = TrainSettings {
@@ -22,7 +22,7 @@ fn settings(out: std::path::PathBuf) -> (Loaded, pipeline::Plan, TrainSettings) 
         pipeline: p,
         resume: None,
         out,
-        dataset_fingerprint: train::fingerprint(&[data.clone()]).unwrap(),
+        dataset_fingerprint: train::fingerprint(std::slice::from_ref(&data)).unwrap(),
         datasets: vec![data.display().to_string()],
         time_budget: None,
     };
@@ -43,7 +43,7 @@ fn training_lowers_the_loss_and_keeps_the_best_checkpoint() {
     assert_eq!(reports.len(), 4);
     assert_eq!(batches, 4 * plan.train.len().div_ceil(32));
     assert!(reports[3].train_loss < reports[0].train_loss, "{:?}", reports.iter().map(|r| r.train_loss).collect::<Vec<_>>());
-    let best = reports.iter().filter(|r| r.saved).last().unwrap();
+    let best = reports.iter().rfind(|r| r.saved).unwrap();
 
     // The checkpoint alone is enough: it rebuilds the net, which scores what training reported.
     let (net, _, meta) = checkpoint::load(&t.out, Some(SPEC)).unwrap();
@@ -53,7 +53,7 @@ fn training_lowers_the_loss_and_keeps_the_best_checkpoint() {
     assert_eq!(meta.dataset_fingerprint, t.dataset_fingerprint);
     let (loss, accuracy, confusion) = train::evaluate(&net, SPEC, &loaded, &plan.validation, &t.pipeline, 32).unwrap();
     assert_eq!(Some(accuracy), meta.validation_accuracy);
-    assert!((Some(loss).unwrap() - meta.validation_loss.unwrap()).abs() < 1e-6);
+    assert!((loss - meta.validation_loss.unwrap()).abs() < 1e-6);
     assert_eq!(confusion, best.confusion);
     let (again, _, _) = checkpoint::load(&t.out, None).unwrap();
     let (images, sensors, _) = train::batch(&loaded, &plan.validation[..4], &t.pipeline, &Device::Cpu).unwrap();

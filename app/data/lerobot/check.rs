@@ -98,10 +98,10 @@ fn check_info(dataset: &Dataset, path: &Path, report: &mut CheckReport) -> Optio
             if dtype.is_some_and(|d| d != ours.dtype.name()) && !(ours.dtype == schema::Dtype::Float32 && dtype == Some("float64")) {
                 report.error(path, format!("feature {name:?} is declared {} but Pitlane's {name} is {}", show(spec.get("dtype")), ours.dtype.name()));
             }
-            if let Some(s) = &shape {
-                if s.iter().map(|&v| v as usize).collect::<Vec<_>>() != ours.shape {
-                    report.error(path, format!("feature {name:?} has shape {s:?}, expected {:?}", ours.shape));
-                }
+            if let Some(s) = &shape
+                && s.iter().map(|&v| v as usize).collect::<Vec<_>>() != ours.shape
+            {
+                report.error(path, format!("feature {name:?} has shape {s:?}, expected {:?}", ours.shape));
             }
         }
     }
@@ -144,6 +144,16 @@ fn check_index(dataset: &Dataset, report: &mut CheckReport) {
 
 /// The number of tasks, if tasks.parquet is readable.
 fn check_tasks(root: &Path, report: &mut CheckReport) -> Option<usize> {
+    match read::survive(|| check_tasks_unguarded(root, report)) {
+        Ok(tasks) => tasks,
+        Err(why) => {
+            report.errors.push(read::malformed(&root.join(TASKS_PATH), &why).to_string());
+            None
+        }
+    }
+}
+
+fn check_tasks_unguarded(root: &Path, report: &mut CheckReport) -> Option<usize> {
     let path = root.join(TASKS_PATH);
     let builder = match std::fs::File::open(&path).map(ParquetRecordBatchReaderBuilder::try_new) {
         Err(_) => {
@@ -231,11 +241,11 @@ fn check_data(dataset: &Dataset, fps: Option<f64>, tasks: Option<usize>, report:
                 report.error(&path, format!("row {row}: frame_index is {frame_index}, expected {frame_in_episode} (0, 1, … within each episode)"));
                 break;
             }
-            if let Some(fps) = fps {
-                if (timestamp - frame_index as f64 / fps).abs() > TIMESTAMP_TOLERANCE {
-                    report.error(&path, format!("row {row}: timestamp {timestamp} is not frame_index / fps = {frame_index} / {fps}: fps does not match the data (lerobot's time windows would be wrong)"));
-                    break;
-                }
+            if let Some(fps) = fps
+                && (timestamp - frame_index as f64 / fps).abs() > TIMESTAMP_TOLERANCE
+            {
+                report.error(&path, format!("row {row}: timestamp {timestamp} is not frame_index / fps = {frame_index} / {fps}: fps does not match the data (lerobot's time windows would be wrong)"));
+                break;
             }
             if task < 0 || tasks.is_some_and(|n| task as usize >= n) {
                 report.error(&path, format!("row {row}: task_index {task} is not a row of meta/tasks.parquet"));
@@ -265,6 +275,11 @@ fn check_data(dataset: &Dataset, fps: Option<f64>, tasks: Option<usize>, report:
 /// Each data file's columns against `info.json`'s features: the same set (lerobot's CastError
 /// otherwise) and, for Pitlane's features, the type Pitlane reads.
 fn check_columns(path: &Path, features: &[String]) -> Result<(), String> {
+    read::survive(|| check_columns_unguarded(path, features))
+        .unwrap_or_else(|why| Err(format!("not a readable parquet file (the reader failed: {why}); the file is damaged")))
+}
+
+fn check_columns_unguarded(path: &Path, features: &[String]) -> Result<(), String> {
     let file = std::fs::File::open(path).map_err(|e| format!("cannot be read ({e})"))?;
     let builder =
         ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| format!("not a readable parquet file ({e}); the file may be truncated or not parquet"))?;

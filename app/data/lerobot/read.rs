@@ -15,6 +15,38 @@ pub(super) const IMAGE_HISTOGRAM: &str = "pitlane/image_histogram";
 
 /// Named columns of a parquet file (all row groups concatenated).
 pub(super) fn read_columns(path: &Path, names: &[&str]) -> Result<HashMap<String, ArrayRef>> {
+    survive(|| read_columns_unguarded(path, names)).unwrap_or_else(|why| Err(malformed(path, &why)))
+}
+
+/// An error for a file the parquet reader gave up on by panicking.
+pub(super) fn malformed(path: &Path, why: &str) -> DatasetError {
+    invalid(path, format!("not a readable parquet file (the reader failed: {why}); the file is damaged"))
+}
+
+thread_local! {
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs a decoder over bytes from a file. The parquet and arrow crates panic on some damaged
+/// files (`tests/it/fuzz.rs` found several, all in the crates' own code): such a panic comes
+/// back as an error (its message) and is not printed, and the program goes on.
+pub(super) fn survive<T>(decode: impl FnOnce() -> T) -> std::result::Result<T, String> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.get() {
+                previous(info);
+            }
+        }));
+    });
+    let was = QUIET.replace(true);
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(decode));
+    QUIET.set(was);
+    outcome.map_err(|e| e.downcast_ref::<String>().cloned().or_else(|| e.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_else(|| "a panic".into()))
+}
+
+fn read_columns_unguarded(path: &Path, names: &[&str]) -> Result<HashMap<String, ArrayRef>> {
     let file = std::fs::File::open(path).map_err(io(path))?;
     let parquet = |error| DatasetError::Parquet { path: path.to_path_buf(), error };
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(parquet)?;

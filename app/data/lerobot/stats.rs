@@ -34,7 +34,7 @@ pub type EpisodeStats = BTreeMap<String, FeatureStats>;
 impl FeatureStats {
     /// Of `rows` rows of `dim` values (row-major).
     pub fn of(values: &[f64], dim: usize) -> FeatureStats {
-        let rows = if dim == 0 { 0 } else { values.len() / dim };
+        let rows = values.len().checked_div(dim).unwrap_or(0);
         let mut per_dim: Vec<Vec<f64>> = (0..dim).map(|d| (0..rows).map(|r| values[r * dim + d]).collect()).collect();
         for v in &mut per_dim {
             v.sort_by(f64::total_cmp);

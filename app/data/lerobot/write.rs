@@ -145,12 +145,13 @@ impl Writer {
             let dir = root.join("data").join(&chunk);
             for name in list_dir(&dir)? {
                 // An uncommitted save's file sits where the next episode's would: past the last one.
-                if let Some(f) = parse_numbered(&name, "file-", ".parquet") {
-                    if !referenced.contains(&(c, f)) && last.is_none_or(|last| (c, f) > last) {
-                        let path = dir.join(&name);
-                        files::remove_file(&path)?;
-                        repair.removed.push(path);
-                    }
+                if let Some(f) = parse_numbered(&name, "file-", ".parquet")
+                    && !referenced.contains(&(c, f))
+                    && last.is_none_or(|last| (c, f) > last)
+                {
+                    let path = dir.join(&name);
+                    files::remove_file(&path)?;
+                    repair.removed.push(path);
                 }
             }
             dirs.push(dir);
