@@ -153,7 +153,7 @@ fn make_driver(
         DriverKind::Keyboard => {
             let Some(keys) = keys else {
                 bail!(
-                    "--driver keyboard needs key-up events, which a terminal cannot give: pass --keys FILE (a key script, see README) or drive in the window app"
+                    "--driver keyboard needs key-up events, which a terminal cannot give: pass --keys FILE (a key script, see docs/recording.md) or drive in the window app"
                 );
             };
             Box::new(key_script_teleop(keys, config, assists)?)

@@ -1,7 +1,7 @@
 //! The paper's driving assists, applied between a person's input and the env: stronger brakes,
 //! gas cut while turning, and rate-limited steering and throttle (keyboard keys are all-or-
 //! nothing; ramping them makes the car drivable). Each assist can be switched off and tuned in
-//! `pitlane.toml` (see `README.md`); the settings in force are stored with every episode.
+//! `pitlane.toml` (see `docs/recording.md`); the settings in force are stored with every episode.
 
 use serde::{Deserialize, Serialize};
 

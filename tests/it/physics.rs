@@ -6,7 +6,7 @@ use pitlane::render::ObsMode;
 #[test]
 fn open_loop_scripts_end_where_gymnasium_does() {
     let dev = parity_report(&crate::reference_file("reference-dev.json"), ObsMode::Off).unwrap();
-    // Reached with rapier2d (see README "Parity"): step 100 median 0.0012 m, max 0.668 m.
+    // Reached with rapier2d (see docs/simulator.md, "Parity"): step 100 median 0.0012 m, max 0.668 m.
     assert!(dev.pos_error_100_median <= 0.002, "median error at step 100: {}", dev.pos_error_100_median);
     assert!(dev.pos_error_100_max <= 0.7, "max error at step 100: {}", dev.pos_error_100_max);
     assert!(dev.pos_error_50_median <= 0.0005, "median error at step 50: {}", dev.pos_error_50_median);
