@@ -2,8 +2,9 @@
 //! the learner drives (mixed with the expert by `beta`), the expert labels every visited state,
 //! the data is aggregated and the learner retrained — with the learner's score per iteration.
 
-use super::learn::{fit, load};
-use super::record::{bundled_model, open_for_recording, parse_seeds};
+use super::eval::parse_seeds;
+use super::record::open_for_recording;
+use super::train::{fit, load};
 use crate::data::lerobot::Dataset;
 use crate::data::pipeline::PipelineSettings;
 use crate::drive::Driver;
@@ -14,8 +15,9 @@ use crate::drive::eval::{self, EvalReport};
 use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::record::Recorder;
 use crate::drive::session::{Pacing, Seeds, Session, Sink};
-use crate::learn::nets::{Arch, InputMode, NetSpec};
+use crate::learn::nets::{InputMode, NetSpec};
 use crate::learn::policy::Policy;
+use crate::learn::policy::bundled_model;
 use crate::learn::train::{self, TrainSettings};
 use crate::render::{ObsMode, new_env};
 use crate::sim::EnvConfig;
@@ -31,24 +33,52 @@ pub enum Teacher {
     Scripted,
 }
 
-pub struct DaggerOptions {
+// The arguments of `pitlane dagger`.
+#[derive(clap::Args)]
+pub struct DaggerArgs {
+    /// Who labels the learner's states.
+    #[arg(long, value_enum, default_value_t = Teacher::Scripted)]
     pub expert: Teacher,
+    /// DAgger iterations after the behaviour-cloning start.
+    #[arg(long, default_value_t = 4)]
     pub iterations: usize,
+    /// Directory for the datasets, one checkpoint per iteration, dagger.md/json and best.safetensors.
+    #[arg(long)]
     pub out: PathBuf,
-    /// Expert data to start from (recorded with the class expert when empty).
+    /// Expert datasets to start from (default: record --initial-episodes with the class expert).
+    #[arg(long)]
     pub data: Vec<PathBuf>,
+    #[arg(long, default_value_t = 40)]
     pub initial_episodes: usize,
+    /// Rollout episodes per iteration.
+    #[arg(long, default_value_t = 10)]
     pub episodes: usize,
+    /// The expert drives a step with probability beta^iteration (1: always; 0: the learner alone).
+    #[arg(long, default_value_t = 0.5)]
     pub beta: f64,
+    /// Epochs of the behaviour-cloning start.
+    #[arg(long, default_value_t = 6)]
     pub epochs: usize,
+    /// Epochs of each retraining (from the previous weights, on all the data).
+    #[arg(long, default_value_t = 2)]
     pub iteration_epochs: usize,
+    #[arg(long, default_value_t = 3e-4)]
     pub lr: f64,
+    #[arg(long, default_value_t = 64)]
     pub batch: usize,
+    /// Training copies per sample (flip + shift).
+    #[arg(long, default_value_t = 2)]
     pub augment: usize,
-    pub arch: Arch,
-    pub input: InputMode,
+    #[arg(long, value_enum, default_value_t = crate::learn::nets::Arch::Mynet)]
+    pub arch: crate::learn::nets::Arch,
+    #[arg(long, value_enum, default_value_t = crate::learn::nets::InputMode::Rgb)]
+    pub input: crate::learn::nets::InputMode,
+    /// Seeds the learner is scored on after each iteration (Gymnasium protocol).
+    #[arg(long, default_value = "2000..2100")]
     pub eval_seeds: String,
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    #[arg(long)]
     pub config: Option<PathBuf>,
 }
 
@@ -103,7 +133,7 @@ fn record_rollouts(driver: Box<dyn Driver>, name: &str, dataset: &Path, episodes
     Ok(())
 }
 
-pub fn dagger(o: DaggerOptions) -> anyhow::Result<()> {
+pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
     let Teacher::Scripted = o.expert;
     if o.episodes == 0 || o.epochs == 0 || o.iteration_epochs == 0 {
         bail!("--episodes, --epochs and --iteration-epochs must be at least 1");

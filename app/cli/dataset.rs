@@ -3,7 +3,7 @@
 use crate::data::codec::ActionClass;
 use crate::data::journal;
 use crate::data::lerobot::{self, Dataset};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub fn info(root: &Path, json: bool) -> anyhow::Result<()> {
     let dataset = Dataset::open(root).map_err(|err| {
@@ -113,70 +113,51 @@ pub fn recover(root: &Path, keep: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `pitlane bench save`: how long a save takes as the dataset grows.
-pub fn bench_save(episodes: usize, frames: usize, out: &Path, keep: bool) -> anyhow::Result<()> {
-    use crate::data::lerobot::{EpisodeMeta, FrameRecord};
-    use std::time::Instant;
-    if episodes == 0 || frames == 0 || frames > 100_000 {
-        anyhow::bail!("--episodes must be at least 1 and --frames within 1..=100000");
-    }
-    if out.exists() {
-        anyhow::bail!("{} exists: the benchmark builds its dataset in a new folder", out.display());
-    }
-    // One episode of real observations (random driving), saved again and again.
-    let mut env = crate::render::new_env(crate::sim::EnvConfig::default(), crate::render::ObsMode::Fast);
-    let mut rng = crate::sim::rng::Pcg64::from_seed(7);
-    env.reset(Some(7));
-    let mut records = Vec::with_capacity(frames);
-    for _ in 0..frames {
-        let action = [rng.uniform(-1.0, 1.0), rng.uniform(0.0, 1.0), 0.0];
-        let step = env.step(crate::sim::env::Action::Continuous(action))?;
-        let class = crate::data::codec::ActionClass::of(action);
-        records.push(FrameRecord {
-            image_png: lerobot::encode_png(&step.obs).map_err(anyhow::Error::msg)?,
-            state: step.sensors.map(|v| v as f32),
-            action: action.map(|v| v as f32),
-            class: class.index() as i64,
-            reward: step.reward as f32,
-            done: false,
-            source: 1,
-            intervention: false,
-        });
-    }
-    let (mut writer, _) = lerobot::Writer::open(out)?;
-    let bar = indicatif::ProgressBar::new(episodes as u64);
-    let mut times = Vec::with_capacity(episodes);
-    for i in 0..episodes {
-        let started = Instant::now();
-        writer.append(EpisodeMeta { seed: i as u64, driver: "bench".into(), ..EpisodeMeta::default() }, &records)?;
-        times.push(started.elapsed().as_secs_f64() * 1e3);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    let started = Instant::now();
-    writer.dataset().compute_stats_from_frames()?;
-    let reread = started.elapsed().as_secs_f64() * 1e3;
-    let bytes: u64 = walk_size(out);
-    println!("saving {episodes} episodes of {frames} frames ({:.0} MB in all):", bytes as f64 / 1e6);
-    for k in [1, 2, 10, 100, 250, 500, 1000, episodes].into_iter().filter(|&k| k <= episodes).collect::<std::collections::BTreeSet<_>>() {
-        let around = &times[k.saturating_sub(3).max(1) - 1..(k + 2).min(episodes)];
-        let mut sorted = around.to_vec();
-        sorted.sort_by(f64::total_cmp);
-        println!("  save #{k:<5} {:7.1} ms (median of saves {}..={})", sorted[sorted.len() / 2], k.saturating_sub(3).max(1), (k + 2).min(episodes));
-    }
-    println!("re-reading every data file for stats.json at episode {episodes} (each save before statistics were kept per episode): {reread:.1} ms");
-    if !keep {
-        drop(writer);
-        std::fs::remove_dir_all(out)?;
-    }
-    Ok(())
+/// `pitlane dataset …`.
+#[derive(clap::Subcommand)]
+pub enum DatasetCommand {
+    /// Episodes, frames, action-class histogram and score per episode.
+    Info(InfoArgs),
+    /// Validate a dataset written by anyone against what lerobot 0.6.1 and Rerun need; exits 1 if it has errors.
+    Check(CheckArgs),
+    /// Complete an interrupted save, then keep (--keep) or delete (--discard) the unfinished episode of a crashed recording.
+    Recover(RecoverArgs),
 }
 
-fn walk_size(dir: &Path) -> u64 {
-    std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| if e.path().is_dir() { walk_size(&e.path()) } else { e.metadata().map_or(0, |m| m.len()) })
-        .sum()
+#[derive(clap::Args)]
+pub struct InfoArgs {
+    pub dir: PathBuf,
+    /// Keys `episodes`, `frames`, `class_histogram`, `scores`, `episode_list`.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct CheckArgs {
+    pub dir: PathBuf,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct RecoverArgs {
+    pub dir: PathBuf,
+    #[arg(long, conflicts_with = "discard", required_unless_present = "discard")]
+    pub keep: bool,
+    #[arg(long)]
+    pub discard: bool,
+}
+
+pub fn run(command: DatasetCommand) -> anyhow::Result<()> {
+    match command {
+        DatasetCommand::Info(a) => info(&a.dir, a.json),
+        DatasetCommand::Check(a) => {
+            if check(&a.dir, a.json)? {
+                Ok(())
+            } else {
+                anyhow::bail!("{} is not a valid dataset (problems listed above)", a.dir.display())
+            }
+        }
+        DatasetCommand::Recover(a) => recover(&a.dir, a.keep),
+    }
 }

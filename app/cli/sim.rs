@@ -11,7 +11,7 @@ use crate::sim::{Action, Env, EnvConfig};
 use anyhow::{Context, bail};
 use rayon::prelude::*;
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Parses `[[repeat, [steer, gas, brake]], …]`.
@@ -63,7 +63,7 @@ pub fn track_report(seed: u64, domain_randomize: bool) -> TrackReport {
     }
 }
 
-pub fn track(seed: u64, json: bool, domain_randomize: bool) -> anyhow::Result<()> {
+pub fn track(TrackArgs { seed, json, domain_randomize }: TrackArgs) -> anyhow::Result<()> {
     let report = track_report(seed, domain_randomize);
     if json {
         println!("{}", serde_json::to_string(&report)?);
@@ -82,8 +82,9 @@ pub fn track(seed: u64, json: bool, domain_randomize: bool) -> anyhow::Result<()
     Ok(())
 }
 
-pub fn rollout(seed: u64, script: &Script, mode: ObsMode, json: bool) -> anyhow::Result<()> {
-    let r = parity::rollout(seed, script, mode, EnvConfig::default())?;
+pub fn rollout(RolloutArgs { seed, actions, render: mode, json }: RolloutArgs) -> anyhow::Result<()> {
+    let script = parse_script(&actions)?;
+    let r = parity::rollout(seed, &script, mode, EnvConfig::default())?;
     if json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
@@ -215,7 +216,8 @@ fn compare_script(seed: u64, name: &str, mine: &Rollout, r: &parity::ScriptRefer
     }
 }
 
-pub fn parity(path: &Path, mode: ObsMode, json: bool) -> anyhow::Result<()> {
+pub fn parity(ParityArgs { reference, render: mode, json }: ParityArgs) -> anyhow::Result<()> {
+    let path = reference.as_path();
     let reference = parity::load_reference(path)?;
     let report = parity_report(&reference, mode)?;
     if json {
@@ -267,7 +269,10 @@ fn play(env: &mut Env, seed: u64, script: &Script, steps: u32) -> anyhow::Result
     Ok(())
 }
 
-pub fn render(seed: u64, script: &Script, steps: u32, out: &Path, (w, h): (usize, usize), mode: ObsMode) -> anyhow::Result<()> {
+pub fn render(RenderArgs { seed, actions, steps, out, size, render: mode }: RenderArgs) -> anyhow::Result<()> {
+    let script = &parse_script(&actions)?;
+    let (w, h) = super::parse_size(&size)?;
+    let out = out.as_path();
     let mut env = Env::new(EnvConfig::default(), Box::new(NoObservation));
     play(&mut env, seed, script, steps)?;
     let world = env.world().context("the env has a world after reset")?;
@@ -356,7 +361,10 @@ pub fn bench_env_run(steps: u32, resets: u32, mode: ObsMode) -> anyhow::Result<E
     })
 }
 
-pub fn bench_env(steps: u32, resets: u32, mode: ObsMode, json: bool) -> anyhow::Result<()> {
+pub fn bench_env(BenchEnvArgs { steps, render: mode, resets, json }: BenchEnvArgs) -> anyhow::Result<()> {
+    if steps == 0 {
+        bail!("--steps must be at least 1");
+    }
     let b = bench_env_run(steps, resets, mode)?;
     if json {
         println!("{}", serde_json::to_string(&b)?);
@@ -365,4 +373,79 @@ pub fn bench_env(steps: u32, resets: u32, mode: ObsMode, json: bool) -> anyhow::
         println!("reset: median {:.3} ms, mean {:.3} ms, max {:.3} ms ({:.0} resets/s)", b.reset_ms_median, b.reset_ms_mean, b.reset_ms_max, b.resets_per_s);
     }
     Ok(())
+}
+
+// The arguments of `pitlane track`.
+#[derive(clap::Args)]
+pub struct TrackArgs {
+    #[arg(long)]
+    pub seed: u64,
+    /// Print one JSON object with the keys of a per-seed object of reference-dev.json.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw the colours as CarRacing(domain_randomize=True) does.
+    #[arg(long)]
+    pub domain_randomize: bool,
+}
+
+// The arguments of `pitlane rollout`.
+#[derive(clap::Args)]
+pub struct RolloutArgs {
+    #[arg(long)]
+    pub seed: u64,
+    /// JSON list of [repeat, [steer, gas, brake]], e.g. '[[100,[0,1,0]],[50,[-0.5,1,0]]]'.
+    #[arg(long)]
+    pub actions: String,
+    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Exact)]
+    pub render: crate::render::ObsMode,
+    /// Print the result as JSON (keys of `scripts.NAME` in the reference files).
+    #[arg(long)]
+    pub json: bool,
+}
+
+// The arguments of `pitlane parity`.
+#[derive(clap::Args)]
+pub struct ParityArgs {
+    /// A file written by shared/tools/gymnasium/dump_reference.py.
+    #[arg(long)]
+    pub reference: PathBuf,
+    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Exact)]
+    pub render: crate::render::ObsMode,
+    /// Print the report as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+// The arguments of `pitlane render`.
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    #[arg(long)]
+    pub seed: u64,
+    /// JSON list of [repeat, [steer, gas, brake]]; the last action repeats if K is larger.
+    #[arg(long, default_value = "[[1,[0,0,0]]]")]
+    pub actions: String,
+    /// Steps to play before taking the picture (0 = the observation returned by reset).
+    #[arg(long, default_value_t = 0)]
+    pub steps: u32,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Picture size WxH. 96x96 is the observation; `exact` also renders 1000x800 (the
+    /// reference's drawing surface); `fast` renders any size.
+    #[arg(long, default_value = "96x96")]
+    pub size: String,
+    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Exact)]
+    pub render: crate::render::ObsMode,
+}
+
+// The arguments of `pitlane bench env`.
+#[derive(clap::Args)]
+pub struct BenchEnvArgs {
+    #[arg(long, default_value_t = 20_000)]
+    pub steps: u32,
+    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Fast)]
+    pub render: crate::render::ObsMode,
+    #[arg(long, default_value_t = 50)]
+    pub resets: u32,
+    #[arg(long)]
+    pub json: bool,
 }

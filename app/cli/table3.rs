@@ -1,8 +1,8 @@
 //! `pitlane table3`: the paper's Table 3 again — VGG16, AlexNet and MyNet trained on RGB and on
 //! grayscale with the same pipeline, each evaluated, beside the paper's scores.
 
-use super::learn::{fit, load};
-use super::record::{Protocol, eval_plan};
+use super::eval::eval_plan;
+use super::train::{fit, load};
 use crate::data::pipeline::PipelineSettings;
 use crate::drive::autopilot::Autopilot;
 use crate::drive::eval;
@@ -26,17 +26,32 @@ pub const PAPER: [(Arch, InputMode, f64); 6] = [
     (Arch::Mynet, InputMode::Gray, 558.3),
 ];
 
-pub struct Table3Options {
+// The arguments of `pitlane table3`.
+#[derive(clap::Args)]
+pub struct Table3Args {
+    /// A dataset directory (repeat for several).
+    #[arg(long, required = true)]
     pub data: Vec<PathBuf>,
+    /// Where the six checkpoints and the table go.
+    #[arg(long, default_value = "recordings/table3")]
     pub out: PathBuf,
+    /// Epochs per net (the paper: 100).
+    #[arg(long, default_value_t = 100)]
     pub epochs: usize,
+    /// Training time per net in minutes (VGG16 takes days at 100 epochs on a CPU).
+    #[arg(long)]
     pub minutes: Option<f64>,
+    #[arg(long, default_value_t = 1e-5)]
     pub lr: f64,
+    #[arg(long, default_value_t = 64)]
     pub batch: usize,
-    pub protocol: Protocol,
+    #[arg(long, value_enum, default_value_t = super::eval::Protocol::Paper)]
+    pub protocol: super::eval::Protocol,
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Only these nets (default all three).
-    pub arch: Vec<Arch>,
+    /// Only these nets (repeat; default all three).
+    #[arg(long, value_enum)]
+    pub arch: Vec<crate::learn::nets::Arch>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -73,7 +88,7 @@ fn name(arch: Arch) -> &'static str {
     }
 }
 
-pub fn table3(o: Table3Options) -> anyhow::Result<()> {
+pub fn table3(o: Table3Args) -> anyhow::Result<()> {
     if o.data.is_empty() {
         bail!("give at least one --data DIR (a dataset recorded with `pitlane record`)");
     }

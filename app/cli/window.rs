@@ -1,29 +1,60 @@
 //! `pitlane run`: the window, or the same window offscreen (`--headless`).
 
 use crate::drive::config::Config;
-use crate::render::ObsMode;
-use crate::ui::{self, Mode, Options};
+use crate::ui::{self, Options};
 use std::path::PathBuf;
 
-pub struct RunOptions {
+// The arguments of `pitlane run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// No window: run the app offscreen for --frames frames (one 50 Hz step each).
+    #[arg(long)]
     pub headless: bool,
-    pub mode: Mode,
+    /// The mode to start in.
+    #[arg(long, visible_alias = "driver", value_enum, default_value_t = crate::ui::Mode::Manual)]
+    pub mode: crate::ui::Mode,
+    /// Frames of an offscreen run.
+    #[arg(long, default_value_t = 300)]
     pub frames: u32,
+    /// Write the offscreen window to this PNG at the end (with --headless).
+    #[arg(long)]
     pub screenshot: Option<PathBuf>,
+    /// Key script for the offscreen window (with --headless): lines `FRAME +KEY` / `FRAME -KEY`,
+    /// pressed as real key events (keys as in `record --keys`; `c` records, `m` switches mode).
+    #[arg(long)]
     pub keys: Option<PathBuf>,
+    /// Where datasets live.
+    #[arg(long, default_value = "recordings")]
     pub recordings: PathBuf,
+    /// The dataset to record into (a folder of --recordings).
+    #[arg(long, default_value = "window")]
     pub dataset: String,
+    /// The autopilot's checkpoint (default: the bundled assets/models/mynet.safetensors).
+    #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The first episode's seed (default: random).
+    #[arg(long)]
     pub seed: Option<u64>,
+    /// Start recording right away.
+    #[arg(long)]
     pub record: bool,
+    /// The episode to open in review mode (default: the last).
+    #[arg(long)]
     pub episode: Option<i64>,
+    /// Settings file (default: ./pitlane.toml if it exists).
+    #[arg(long)]
     pub config: Option<PathBuf>,
-    pub render: ObsMode,
-    pub size: (usize, usize),
+    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Fast)]
+    pub render: crate::render::ObsMode,
+    /// Size of the offscreen window, WxH points.
+    #[arg(long, default_value = "1600x950")]
+    pub size: String,
+    /// Print the offscreen run's report as JSON.
+    #[arg(long)]
     pub json: bool,
 }
 
-pub fn run(o: RunOptions) -> anyhow::Result<()> {
+pub fn run(o: RunArgs) -> anyhow::Result<()> {
     let (config, _) = Config::load(o.config.as_deref())?;
     let options = Options {
         recordings: o.recordings,
@@ -50,7 +81,8 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let size = [o.size.0 as f32, o.size.1 as f32];
+    let (w, h) = super::parse_size(&o.size)?;
+    let size = [w as f32, h as f32];
     let report = ui::run_headless(options, o.frames, keys.as_ref(), o.screenshot.as_deref(), size)?;
     if o.json {
         println!("{}", serde_json::to_string(&report)?);

@@ -19,7 +19,7 @@ use crate::sim::env::World;
 use serde::{Deserialize, Serialize};
 
 /// Who produced a frame's action (the per-frame `source` of a dataset).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Source {
     Human = 0,

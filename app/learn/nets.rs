@@ -27,7 +27,7 @@ pub const SENSOR_FEATURES: usize = 16;
 /// Width of AlexNet's and VGG16's fully connected layers.
 pub const HEAD: usize = 4096;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Arch {
     Mynet,
@@ -35,7 +35,7 @@ pub enum Arch {
     Vgg16,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum InputMode {
     Rgb,

@@ -9,7 +9,7 @@ use crate::sim::consts::{STATE_H, STATE_W};
 use crate::sim::env::{Env, EnvConfig, NoObservation, Observer};
 
 /// How the env renders its observation.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ObsMode {
     /// Gymnasium's 1000x800 pygame pipeline, byte for byte.

@@ -604,12 +604,20 @@ pub fn spread_channels(p: u32) -> u64 {
     (p & 0xFF) | ((p & 0xFF00) << 13) | ((p & 0xFF_0000) << 26)
 }
 
-/// [`spread_channels`] as BMI2's `pdep` (the caller checks that the CPU has BMI2).
+/// [`spread_channels`] as BMI2's `pdep`, or `None` on a CPU without BMI2 (the test that holds
+/// the two equal calls it).
 #[doc(hidden)]
 #[cfg(target_arch = "x86_64")]
+pub fn spread_channels_pdep(p: u32) -> Option<u64> {
+    std::arch::is_x86_feature_detected!("bmi2").then(|| spread_channels_bmi2(p))
+}
+
+/// [`spread_channels`] as BMI2's `pdep`. Private: reached only from `Shrink::x_pass_bmi2` and
+/// [`spread_channels_pdep`], both after BMI2 was detected.
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub fn spread_channels_bmi2(p: u32) -> u64 {
-    // SAFETY: only reached through `Shrink::x_pass_bmi2` (or a test) after BMI2 was detected.
+fn spread_channels_bmi2(p: u32) -> u64 {
+    // SAFETY: the CPU has BMI2 (see above).
     unsafe { std::arch::x86_64::_pdep_u64(u64::from(p), SPREAD) }
 }
 

@@ -29,7 +29,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// What the window is doing.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
     /// A person drives (keyboard, gamepad) through the assists.
     Manual,

@@ -2,7 +2,7 @@
 
 use crate::dataset::scratch;
 use crate::{fails, ok};
-use pitlane::cli::record::{PAPER_SEEDS, PAPER_STEPS, Protocol, bundled_model, eval_plan};
+use pitlane::cli::eval::{PAPER_SEEDS, PAPER_STEPS, Protocol, eval_plan};
 use pitlane::data::codec::ActionClass;
 use pitlane::data::lerobot::Dataset;
 use pitlane::drive::autopilot::Autopilot;
@@ -13,6 +13,7 @@ use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Pacing, Seeds, Se
 use pitlane::drive::{Decision, Driver};
 use pitlane::learn::nets::{Arch, InputMode, NetSpec};
 use pitlane::learn::policy::Policy;
+use pitlane::learn::policy::bundled_model;
 use pitlane::render::{ObsMode, new_env};
 use pitlane::sim::EnvConfig;
 use std::sync::{Arc, Mutex, OnceLock};

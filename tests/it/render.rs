@@ -115,7 +115,7 @@ fn smoothscale_spreads_every_colour_alike_with_and_without_bmi2() {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("bmi2") {
         for p in 0..1u32 << 24 {
-            assert_eq!(pitlane::render::pygame::spread_channels_bmi2(p), spread_channels(p), "{p:06x}");
+            assert_eq!(pitlane::render::pygame::spread_channels_pdep(p), Some(spread_channels(p)), "{p:06x}");
         }
     }
 }

@@ -2,28 +2,56 @@
 
 use crate::data::codec::ActionClass;
 use crate::data::pipeline::{self, Loaded, PipelineSettings};
-use crate::learn::nets::{Arch, InputMode, NetSpec};
+use crate::learn::nets::{InputMode, NetSpec};
 use crate::learn::train::{self, Progress, TrainSettings};
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
-pub struct TrainOptions {
+// The arguments of `pitlane train`.
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// A dataset directory (repeat for several).
+    #[arg(long, required = true)]
     pub data: Vec<PathBuf>,
-    pub arch: Arch,
-    pub input: InputMode,
+    #[arg(long, value_enum, default_value_t = crate::learn::nets::Arch::Mynet)]
+    pub arch: crate::learn::nets::Arch,
+    #[arg(long, value_enum, default_value_t = crate::learn::nets::InputMode::Rgb)]
+    pub input: crate::learn::nets::InputMode,
+    /// Image only (the ablation): no sensor branch.
+    #[arg(long)]
     pub no_sensors: bool,
+    #[arg(long, default_value_t = 100)]
     pub epochs: usize,
+    #[arg(long, default_value_t = 64)]
     pub batch: usize,
+    #[arg(long, default_value_t = 1e-5)]
     pub lr: f64,
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Checkpoint to write (the best epoch is kept).
+    #[arg(long)]
     pub out: PathBuf,
+    /// Start from this checkpoint's weights.
+    #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Training copies per sample (1 = no augmentation).
+    #[arg(long, default_value_t = 4)]
     pub augment: usize,
+    /// Share of Accelerate samples dropped.
+    #[arg(long, default_value_t = 0.5)]
     pub accelerate_drop: f64,
+    /// Frames skipped at the start of each episode (the zoom-in).
+    #[arg(long, default_value_t = 50)]
     pub skip_first: usize,
+    /// Share of episodes held out for validation.
+    #[arg(long, default_value_t = 0.1)]
     pub validation: f64,
+    /// Training curves to Rerun: `spawn`, `connect[=URL]`, `save=FILE.rrd`.
+    #[arg(long, value_name = "TARGET")]
     pub rerun: Vec<crate::telemetry::RerunTarget>,
+    /// Print each epoch's report as JSON.
+    #[arg(long)]
     pub json: bool,
 }
 
@@ -168,7 +196,7 @@ pub fn check_out(out: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn train(o: TrainOptions) -> anyhow::Result<()> {
+pub fn train(o: TrainArgs) -> anyhow::Result<()> {
     if o.data.is_empty() {
         bail!("give at least one --data DIR (a dataset recorded with `pitlane record`)");
     }
