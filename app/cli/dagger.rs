@@ -193,7 +193,7 @@ pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
         let best = epochs.iter().rfind(|r| r.saved);
         let frames_total = data.iter().map(|d| Dataset::open(d).map(|ds| ds.total_frames() as usize)).sum::<Result<usize, _>>()?;
         let policy = Arc::new(Policy::load(&out)?);
-        let report = eval::evaluate(&eval_seeds, 1000, ObsMode::Fast, || Box::new(Autopilot::new(policy.clone())), &|| {})?;
+        let report = eval::evaluate(&eval_seeds, crate::sim::consts::MAX_EPISODE_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(policy.clone())), &|| {})?;
         let it = IterationReport {
             iteration: i,
             beta,
@@ -228,7 +228,10 @@ pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
 fn write_report(out: &Path, reports: &[IterationReport], eval_seeds: &str) -> anyhow::Result<()> {
     let json = out.join("dagger.json");
     crate::data::files::write_atomic(&json, serde_json::to_string_pretty(reports)?.as_bytes())?;
-    let mut md = format!("# DAgger\n\nScore of the learner after each iteration, Gymnasium protocol (1000 steps) on seeds {eval_seeds}.\n\n");
+    let mut md = format!(
+        "# DAgger\n\nScore of the learner after each iteration, Gymnasium protocol ({} steps) on seeds {eval_seeds}.\n\n",
+        crate::sim::consts::MAX_EPISODE_STEPS
+    );
     md.push_str("| iteration | expert share β | frames | validation accuracy | score | laps |\n|---:|---:|---:|---:|---:|---:|\n");
     for r in reports {
         md.push_str(&format!(

@@ -110,7 +110,7 @@ pub fn eval_plan(protocol: Protocol, episodes: Option<usize>, seeds: Option<&str
         bail!("--episodes {n} needs {n} seeds but there are {}", all.len());
     }
     let steps = steps.unwrap_or(match protocol {
-        Protocol::Gymnasium => 1000,
+        Protocol::Gymnasium => crate::sim::consts::MAX_EPISODE_STEPS,
         Protocol::Paper => PAPER_STEPS,
     });
     if steps == 0 {

@@ -123,7 +123,8 @@ pub fn record(o: RecordArgs) -> anyhow::Result<()> {
     // A person with a pad starts when ready, not 1000 idle frames later.
     session.paused = o.driver == DriverKind::Gamepad;
 
-    let bar = ProgressBar::new(o.episodes as u64 * 1000);
+    let limit = u64::from(o.max_steps.unwrap_or(crate::sim::consts::MAX_EPISODE_STEPS).min(crate::sim::consts::MAX_EPISODE_STEPS));
+    let bar = ProgressBar::new(o.episodes as u64 * limit);
     bar.set_style(
         ProgressStyle::with_template("{spinner} episode {msg} [{bar:30}] {pos}/{len} frames, {per_sec}, eta {eta}")
             .map_or_else(|_| ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
@@ -138,8 +139,8 @@ pub fn record(o: RecordArgs) -> anyhow::Result<()> {
         if let Tick::Ended(end) = tick {
             if end.ending.keep() {
                 kept += 1;
-                // An episode shorter than 1000 frames gives its unused frames back.
-                bar.set_length(bar.length().unwrap_or(0).saturating_sub(1000 - u64::from(end.frames.min(1000))));
+                // An episode shorter than the step limit gives its unused frames back.
+                bar.set_length(bar.length().unwrap_or(0).saturating_sub(limit - u64::from(end.frames).min(limit)));
             }
             let line = format!("seed {}: {:?}, {} frames, score {:.1}", end.seed, end.ending, end.frames, end.score);
             if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }

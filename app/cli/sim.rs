@@ -279,13 +279,13 @@ pub fn render(RenderArgs { seed, actions, steps, out, size, render: mode }: Rend
     let mut scene = Scene::default();
     scene::build(world, &CarShapes::default(), &mut scene);
     let rgb: Vec<u8> = match (mode, w, h) {
-        (ObsMode::Exact, 96, 96) => {
+        (ObsMode::Exact, crate::sim::consts::STATE_W, crate::sim::consts::STATE_H) => {
             let mut r = ExactRenderer::default();
             let mut obs = Vec::new();
             crate::sim::env::Observer::observe(&mut r, world, &mut obs);
             obs
         }
-        (ObsMode::Exact, 1000, 800) => {
+        (ObsMode::Exact, crate::sim::consts::WINDOW_W, crate::sim::consts::WINDOW_H) => {
             let mut r = ExactRenderer::default();
             r.draw_surface(&scene);
             r.surface().rgb()

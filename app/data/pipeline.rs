@@ -17,7 +17,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-pub const SIDE: usize = 96;
+/// The observation's side (square).
+pub use crate::sim::consts::STATE_W as SIDE;
 /// First row of the indicator bar (the bottom 12 rows).
 pub const BAR_ROW: usize = 84;
 /// Columns of the steering bar (mirrored about x = 48) and of the gyro bar (about x = 72).

@@ -53,8 +53,9 @@ impl Default for ExpertConfig {
 
 /// Front-wheel joint limit (rad) and the joint motor's top speed (rad/s), as in Gymnasium's
 /// car_dynamics.
-const MAX_WHEEL: f64 = 0.4;
-const WHEEL_RATE: f64 = 3.0;
+/// The front wheels' steering range, rad, and how fast the joint motor turns them, rad/s.
+const MAX_WHEEL: f64 = crate::sim::consts::STEER_RANGE;
+const WHEEL_RATE: f64 = crate::sim::consts::STEER_MOTOR_SPEED;
 
 /// Below this speed (units/s) the class expert alternates turning with gas.
 const CRAWL: f64 = 10.0;

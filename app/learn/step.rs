@@ -15,6 +15,7 @@ use super::conv::{Geometry, Mat, Scratch, matmul, matmul_parallel, through_relu}
 use super::dropout::Mask;
 use super::f32_elements;
 use super::nets::{CLASSES, MyNet};
+use crate::sim::consts::{STATE_H, STATE_W};
 use candle_core::{Result, Storage, Tensor, TensorId, bail};
 use rayon::prelude::*;
 use std::borrow::Cow;
@@ -199,7 +200,7 @@ impl MyNetStep {
     /// Logits `(N, 7)` of `net` without dropout (evaluation, the autopilot): the forward half
     /// of [`MyNetStep::run`], with no candle op per layer.
     pub fn infer(&mut self, net: &MyNet, images: &[f32], sensors: Option<&[f32]>) -> Result<Vec<f32>> {
-        let n = images.len() / (net.channels * 96 * 96).max(1);
+        let n = images.len() / (net.channels * STATE_H * STATE_W).max(1);
         let weights = net.weights();
         let held: Vec<Held> = weights.iter().map(Held::new).collect();
         let w: Vec<&[f32]> = held.iter().map(Held::slice).collect::<Result<_>>()?;
@@ -277,11 +278,11 @@ impl<'a> Bound<'a> {
     /// `w`: the slices of [`MyNet::weights`].
     fn new(net: &MyNet, w: &[&'a [f32]], images: &[f32], sensors: Option<&[f32]>, n: usize) -> Result<Bound<'a>> {
         let c = net.channels;
-        if n == 0 || images.len() != n * c * 96 * 96 {
+        if n == 0 || images.len() != n * c * STATE_H * STATE_W {
             bail!("MyNet step: {} image values for {n} samples of {c}x96x96", images.len());
         }
         let [k1, b1, k2, b2, dw, db, ow, ob] = w[..8] else { bail!("MyNet step: the net has too few weights") };
-        let conv1 = ConvWeights { geometry: Geometry::new(&[1, c, 96, 96], net.conv1.weight().dims(), net.conv1.shape())?, kernel: k1, bias: b1 };
+        let conv1 = ConvWeights { geometry: Geometry::new(&[1, c, STATE_H, STATE_W], net.conv1.weight().dims(), net.conv1.shape())?, kernel: k1, bias: b1 };
         let g1 = conv1.geometry;
         let conv2 = ConvWeights { geometry: Geometry::new(&[1, g1.cout, g1.ho, g1.wo], net.conv2.weight().dims(), net.conv2.shape())?, kernel: k2, bias: b2 };
         let flat = conv2.geometry.cout * conv2.geometry.positions();

@@ -7,6 +7,7 @@ use super::checkpoint::{self, CheckpointMeta};
 use super::nets::{CLASSES, Net, NetSpec};
 use super::step::MyNetStep;
 use crate::data::pipeline::{self, Loaded, PipelineSettings, Plan, Sample};
+use crate::sim::consts::{STATE_H, STATE_W};
 use crate::sim::rng::Pcg64;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
@@ -309,7 +310,7 @@ pub fn bench(spec: NetSpec, batch_size: usize, seconds: f64, latency_calls: usiz
     let mut opt = Adam::new(vars.all_vars(), 1e-5);
     let mut backprop = if autograd { Backprop::Autograd } else { Backprop::for_net(&net) };
     let c = spec.input.channels();
-    let images = Tensor::rand(0f32, 1f32, (batch_size, c, 96, 96), &device)?;
+    let images = Tensor::rand(0f32, 1f32, (batch_size, c, STATE_H, STATE_W), &device)?;
     let sensors = Tensor::rand(-1f32, 1f32, (batch_size, 7), &device)?;
     let data = Batch {
         channels: c,

@@ -482,12 +482,20 @@ impl Font {
     }
 }
 
+/// Where the reward text's box is centred on the 1000x800 surface (`text_rect.center` in
+/// car_racing.py).
+pub const REWARD_TEXT_CENTRE: (i32, i32) = (60, 750);
+
+/// The top-left corner of a `w`×`h` text box centred at [`REWARD_TEXT_CENTRE`], as pygame rounds it.
+pub fn reward_text_origin(w: usize, h: usize) -> (i32, i32) {
+    (REWARD_TEXT_CENTRE.0 - (w as i32).div_euclid(2), REWARD_TEXT_CENTRE.1 - (h as i32).div_euclid(2))
+}
+
 /// Blits the reward text, as [`Font::render`] rendered it (`(width, height, grey)`), centred at
-/// (60, 750) as an opaque grey-on-black box.
+/// [`REWARD_TEXT_CENTRE`] as an opaque grey-on-black box.
 pub fn blit_rendered(surf: &mut Surface, (w, h, grey): &(usize, usize, Vec<u8>)) {
     let (w, h) = (*w, *h);
-    let x0 = 60 - (w as i32).div_euclid(2);
-    let y0 = 750 - (h as i32).div_euclid(2);
+    let (x0, y0) = reward_text_origin(w, h);
     if !surf.touches(y0, y0 + h as i32) {
         return;
     }

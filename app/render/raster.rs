@@ -541,8 +541,7 @@ impl FastRenderer {
         // The text changes only when the rounded reward does: keep its patch.
         if self.text.0 != scene.reward_text {
             let (w, th, grey) = self.font.render(&scene.reward_text);
-            let x0 = 60 - (w as i32).div_euclid(2);
-            let y0 = 750 - (th as i32).div_euclid(2);
+            let (x0, y0) = super::pygame::reward_text_origin(w, th);
             let origin = [x0 as f32 * sx, y0 as f32 * sy];
             self.text = (scene.reward_text.clone(), area_patch(&grey, w, th, origin, [sx, sy], (c.width, c.height)));
         }

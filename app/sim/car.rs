@@ -169,7 +169,7 @@ impl Car {
             let w = &mut self.wheels[i];
             let body = &self.world.bodies[w.body];
             let err = w.steer - joint_angle;
-            let motor_speed = sign(err) * (50.0 * err.abs()).min(3.0);
+            let motor_speed = sign(err) * (STEER_MOTOR_GAIN * err.abs()).min(STEER_MOTOR_SPEED);
 
             let friction_limit =
                 if w.tiles.is_empty() { FRICTION_LIMIT * GRASS_FRICTION_FACTOR } else { (FRICTION_LIMIT * GRASS_FRICTION_FACTOR).max(FRICTION_LIMIT) };

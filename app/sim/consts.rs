@@ -50,8 +50,14 @@ pub const HULL_POLY3: [(f64, f64); 8] =
 pub const HULL_POLY4: [(f64, f64); 4] = [(-50.0, -120.0), (50.0, -120.0), (50.0, -90.0), (-50.0, -90.0)];
 pub const SLIP_FORCE_GAIN: f64 = 205_000.0 * SIZE * SIZE;
 pub const STEER_MOTOR_MAX_TORQUE: f64 = 180.0 * 900.0 * SIZE * SIZE;
-/// Box2D stores the ±0.4 joint limits as float32.
-pub const STEER_LIMIT: f32 = 0.4;
+/// The steering joint's limits, ±rad (car_dynamics.py).
+pub const STEER_RANGE: f64 = 0.4;
+/// Box2D stores the joint limits as float32.
+pub const STEER_LIMIT: f32 = STEER_RANGE as f32;
+/// The steering joint motor's speed limit, rad/s (`min(50·err, 3)` in car_dynamics.py).
+pub const STEER_MOTOR_SPEED: f64 = 3.0;
+/// The steering motor's gain on the angle error, 1/s.
+pub const STEER_MOTOR_GAIN: f64 = 50.0;
 pub const BRAKE_RATE: f64 = 15.0;
 pub const GRASS_FRICTION_FACTOR: f64 = 0.6;
 pub const HULL_DENSITY: f64 = 1.0;

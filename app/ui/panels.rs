@@ -7,6 +7,7 @@ use super::world_view;
 use crate::data::codec::ActionClass;
 use crate::drive::Control;
 use crate::drive::autopilot::Split;
+use crate::sim::consts::{STATE_H, STATE_W};
 use crate::telemetry::RerunTarget;
 use crate::telemetry::sink::Telemetry;
 use egui::{Color32, RichText, Ui};
@@ -303,9 +304,9 @@ pub fn central(app: &mut App, ui: &mut Ui) {
         let mut luma = Vec::new();
         crate::data::pipeline::planes(&step.obs, true, &mut luma);
         let grey: Vec<u8> = luma.iter().map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8).collect();
-        egui::ColorImage::from_gray([96, 96], &grey)
+        egui::ColorImage::from_gray([STATE_W, STATE_H], &grey)
     } else {
-        egui::ColorImage::from_rgb([96, 96], &step.obs)
+        egui::ColorImage::from_rgb([STATE_W, STATE_H], &step.obs)
     };
     match &mut app.obs_texture {
         Some(texture) => texture.set(image, egui::TextureOptions::NEAREST),

@@ -49,7 +49,7 @@ impl Review {
             return Some(texture.clone());
         }
         let rgb = lerobot::decode_png(&self.frames.get(self.cursor)?.image_png).ok()?;
-        let image = egui::ColorImage::from_rgb([96, 96], &rgb);
+        let image = egui::ColorImage::from_rgb([crate::sim::consts::STATE_W, crate::sim::consts::STATE_H], &rgb);
         let texture = match self.texture.take() {
             Some((_, mut texture)) => {
                 texture.set(image, egui::TextureOptions::NEAREST);

@@ -9,9 +9,8 @@ pub const TASK: &str = "Drive a lap of the CarRacing-v3 track";
 pub const ENV_NAME: &str = concat!("CarRacing-v3 (Gymnasium 1.4.0 semantics, pitlane ", env!("CARGO_PKG_VERSION"), ")");
 pub const STATE_NAMES: [&str; 7] = crate::sim::env::SENSOR_NAMES;
 pub const ACTION_NAMES: [&str; 3] = ["steer", "gas", "brake"];
-/// The observation's side in pixels (height = width).
-pub const IMAGE_SIDE: usize = 96;
-pub const IMAGE_SHAPE: [usize; 3] = [IMAGE_SIDE, IMAGE_SIDE, 3];
+/// `observation.image`: the env's observation, height × width × RGB.
+pub const IMAGE_SHAPE: [usize; 3] = [crate::sim::consts::STATE_H, crate::sim::consts::STATE_W, 3];
 pub const INFO_PATH: &str = "meta/info.json";
 pub const STATS_PATH: &str = "meta/stats.json";
 pub const TASKS_PATH: &str = "meta/tasks.parquet";
