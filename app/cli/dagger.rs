@@ -4,7 +4,7 @@
 
 use super::eval::parse_seeds;
 use super::record::open_for_recording;
-use super::train::{fit, load};
+use super::train::{Verbosity, fit, load};
 use crate::data::lerobot::Dataset;
 use crate::data::pipeline::PipelineSettings;
 use crate::drive::Driver;
@@ -123,7 +123,7 @@ pub fn autopilot_pipeline(augment: usize, seed: u64) -> PipelineSettings {
 }
 
 fn record_rollouts(driver: Box<dyn Driver>, name: &str, dataset: &Path, episodes: usize, first_seed: u64) -> anyhow::Result<()> {
-    let writer = open_for_recording(dataset, false)?;
+    let writer = open_for_recording(dataset, crate::data::lerobot::Unfinished::Keep)?;
     let recorder = Recorder::new(writer, Some(name), 0.0)?;
     let env = new_env(EnvConfig::default(), ObsMode::Fast);
     let sinks: Vec<Box<dyn Sink>> = vec![Box::new(recorder)];
@@ -189,7 +189,7 @@ pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
             datasets: data.iter().map(|d| d.display().to_string()).collect(),
             time_budget: None,
         };
-        let epochs = fit(&load(&data)?, &t, &[], false, false)?;
+        let epochs = fit(&load(&data)?, &t, &[], Verbosity::Quiet)?;
         let best = epochs.iter().rfind(|r| r.saved);
         let frames_total = data.iter().map(|d| Dataset::open(d).map(|ds| ds.total_frames() as usize)).sum::<Result<usize, _>>()?;
         let policy = Arc::new(Policy::load(&out)?);

@@ -105,7 +105,7 @@ pub fn recover(root: &Path, keep: bool) -> anyhow::Result<()> {
     if !repair.is_empty() {
         println!("{}: {repair}", root.display());
     }
-    match lerobot::recover_journal(&mut writer, keep)? {
+    match lerobot::recover_journal(&mut writer, if keep { lerobot::Unfinished::Keep } else { lerobot::Unfinished::Discard })? {
         Some(recovery) => println!("{recovery}"),
         None if repair.is_empty() => println!("{} has no unfinished episode; nothing to do", root.display()),
         None => {}

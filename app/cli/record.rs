@@ -1,6 +1,6 @@
 //! `pitlane record`: the drive loop, headless, into a dataset.
 
-use crate::data::lerobot::{Dataset, Writer, recover_journal};
+use crate::data::lerobot::{Dataset, Unfinished, Writer, recover_journal};
 use crate::drive::config::Config;
 use crate::drive::record::Recorder;
 use crate::drive::session::{Pacing, Seeds, Session, SharedSink, Sink, Tick};
@@ -69,13 +69,13 @@ pub struct RecordArgs {
 }
 
 /// Opens `out` for recording (one writer at a time): repairs what an interrupted save left, then
-/// recovers (or, with `discard`, deletes) an unfinished episode, and says what it did.
-pub fn open_for_recording(out: &Path, discard: bool) -> anyhow::Result<Writer> {
+/// saves or deletes an unfinished episode, and says what it did.
+pub fn open_for_recording(out: &Path, unfinished: Unfinished) -> anyhow::Result<Writer> {
     let (mut writer, repair) = Writer::open(out)?;
     if !repair.is_empty() {
         eprintln!("{}: {repair}", out.display());
     }
-    if let Some(recovery) = recover_journal(&mut writer, !discard)? {
+    if let Some(recovery) = recover_journal(&mut writer, unfinished)? {
         eprintln!("{recovery}");
     }
     Ok(writer)
@@ -92,7 +92,7 @@ pub fn record(o: RecordArgs) -> anyhow::Result<()> {
     let assists = o.assists.apply(config.assists)?;
     let driver = make_driver(o.driver, &config, assists, o.keys.as_deref(), o.model.as_deref(), o.split)?;
 
-    let writer = open_for_recording(&o.out, o.discard_unfinished)?;
+    let writer = open_for_recording(&o.out, if o.discard_unfinished { Unfinished::Discard } else { Unfinished::Keep })?;
     let dataset = writer.dataset();
     let episodes_before = dataset.episodes.len();
     let streams = crate::telemetry::Streams::open(&o.rerun)?;

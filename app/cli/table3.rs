@@ -2,7 +2,7 @@
 //! grayscale with the same pipeline, each evaluated, beside the paper's scores.
 
 use super::eval::eval_plan;
-use super::train::{fit, load};
+use super::train::{Verbosity, fit, load};
 use crate::data::pipeline::PipelineSettings;
 use crate::drive::autopilot::Autopilot;
 use crate::drive::eval;
@@ -137,7 +137,7 @@ pub fn table3(o: Table3Args) -> anyhow::Result<()> {
             time_budget: o.minutes.map(|m| Duration::from_secs_f64(m * 60.0)),
         };
         let started = Instant::now();
-        let epochs = fit(&loaded, &t, &[], false, false)?;
+        let epochs = fit(&loaded, &t, &[], Verbosity::Quiet)?;
         let train_seconds = started.elapsed().as_secs_f64(); // training and its validation passes
         let best = epochs.iter().rfind(|r| r.saved);
         eprintln!("{} {input:?}: evaluating ({protocol})", name(arch));

@@ -55,7 +55,20 @@ pub struct TrainArgs {
     pub json: bool,
 }
 
-fn report(bar: &ProgressBar, t: &TrainSettings, json: bool, verbose: bool, p: Progress<'_>) {
+/// What a training run prints besides its progress bar.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verbosity {
+    /// Nothing (DAgger and Table 3 print their own summaries).
+    Quiet,
+    /// The dataset summary, every epoch and the final confusion matrix; epochs as JSON lines with `json`.
+    Epochs { json: bool },
+}
+
+fn report(bar: &ProgressBar, t: &TrainSettings, verbosity: Verbosity, p: Progress<'_>) {
+    let (verbose, json) = match verbosity {
+        Verbosity::Quiet => (false, false),
+        Verbosity::Epochs { json } => (true, json),
+    };
     match p {
         Progress::Batch { epoch, done, total, loss, accuracy, samples_per_second } => {
             bar.set_length(total as u64);
@@ -121,9 +134,10 @@ pub fn load(data: &[PathBuf]) -> anyhow::Result<Loaded> {
     Ok(loaded)
 }
 
-/// Trains `t` on `loaded` with a progress bar (and curves to `rerun`); `verbose` prints the
+/// Trains `t` on `loaded` with a progress bar (and curves to `rerun`); [`Verbosity::Epochs`] prints the
 /// dataset summary, every epoch and the final confusion matrix.
-pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunTarget], json: bool, verbose: bool) -> anyhow::Result<Vec<train::EpochReport>> {
+pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunTarget], verbosity: Verbosity) -> anyhow::Result<Vec<train::EpochReport>> {
+    let verbose = verbosity != Verbosity::Quiet;
     pipeline::check_memory(loaded.frames(), &t.pipeline).map_err(anyhow::Error::msg)?;
     let plan = pipeline::plan(loaded, &t.pipeline);
     let say = |line: String| {
@@ -164,7 +178,7 @@ pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunT
                 curves = None;
             }
         }
-        report(&bar, t, json, verbose, p)
+        report(&bar, t, verbosity, p)
     })?;
     drop(curves);
     if let Some(rrd) = streams.finish()? {
@@ -231,7 +245,7 @@ pub fn train(o: TrainArgs) -> anyhow::Result<()> {
         time_budget: None,
     };
     check_out(&o.out)?;
-    let reports = fit(&load(&o.data)?, &t, &o.rerun, o.json, true)?;
+    let reports = fit(&load(&o.data)?, &t, &o.rerun, Verbosity::Epochs { json: o.json })?;
     let best = reports.iter().rfind(|r| r.saved);
     println!(
         "wrote {} (epoch {}, validation accuracy {})",

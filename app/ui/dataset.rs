@@ -3,7 +3,7 @@
 
 use super::app::{App, Mode, Notice};
 use crate::data::codec::{ActionClass, ClassHistogram};
-use crate::data::lerobot::{Recovery, Writer, recover_journal};
+use crate::data::lerobot::{Recovery, Unfinished, Writer, recover_journal};
 use crate::data::{journal, stats};
 use crate::drive::record::{BackgroundRecorder, Recorder, Report};
 use egui::Ui;
@@ -62,7 +62,7 @@ impl DatasetPanel {
                     notices.push(Notice { text: format!("{}: {repair}", root.display()), error: false });
                 }
                 // (An empty journal is removed without a word, as before any frame was driven.)
-                if let Some(recovery @ (Recovery::Kept { .. } | Recovery::AlreadySaved { .. })) = recover_journal(&mut writer, true)? {
+                if let Some(recovery @ (Recovery::Kept { .. } | Recovery::AlreadySaved { .. })) = recover_journal(&mut writer, Unfinished::Keep)? {
                     notices.push(Notice { text: recovery.to_string(), error: false });
                 }
                 Some(writer)

@@ -1,7 +1,7 @@
 //! The LeRobot v3.0 writer/reader, the journal and the dataset checker (library level).
 
 use pitlane::data::journal::{self, Journal};
-use pitlane::data::lerobot::{self, Dataset, EpisodeMeta, FrameRecord, Recovery, Writer, recover_journal};
+use pitlane::data::lerobot::{self, Dataset, EpisodeMeta, FrameRecord, Recovery, Unfinished, Writer, recover_journal};
 use std::path::PathBuf;
 
 /// An empty directory under cargo's target/tmp for one test.
@@ -178,13 +178,13 @@ fn a_torn_journal_gives_back_every_whole_frame() {
     assert_eq!(found.frames, want, "8 frames, 2 erased, then frame 10");
     assert!(Journal::create(&root, &meta(10)).is_err(), "one journal at a time");
 
-    assert_eq!(recover_journal(&mut ds, true).unwrap(), Some(Recovery::Kept { index: 0, frames: 9, seed: 9, dropped_bytes: 7 }));
+    assert_eq!(recover_journal(&mut ds, Unfinished::Keep).unwrap(), Some(Recovery::Kept { index: 0, frames: 9, seed: 9, dropped_bytes: 7 }));
     assert!(!path.exists());
     let read = Dataset::open(&root).unwrap();
     let m = read.episodes[0].meta.as_ref().unwrap();
     assert!(m.recovered && m.ending == "interrupted");
     assert_eq!(read.read_episode(&read.episodes[0]).unwrap(), want);
-    assert_eq!(recover_journal(&mut ds, true).unwrap(), None, "recovery is idempotent");
+    assert_eq!(recover_journal(&mut ds, Unfinished::Keep).unwrap(), None, "recovery is idempotent");
 }
 
 #[test]
@@ -195,6 +195,6 @@ fn discarding_a_journal_keeps_the_dataset_as_it_was() {
     journal.frame(&frame(0)).unwrap();
     drop(journal);
     assert!(lerobot::check(&root).warnings.iter().any(|w| w.contains("unfinished")));
-    assert_eq!(recover_journal(&mut ds, false).unwrap(), Some(Recovery::Discarded { frames: 1, seed: 11 }));
+    assert_eq!(recover_journal(&mut ds, Unfinished::Discard).unwrap(), Some(Recovery::Discarded { frames: 1, seed: 11 }));
     assert_eq!(Dataset::open(&root).unwrap().total_frames(), 20);
 }

@@ -9,7 +9,7 @@
 
 use crate::dataset::{copy_dir, frame, meta, scratch, written};
 use pitlane::data::journal::Journal;
-use pitlane::data::lerobot::{self, Dataset, Writer, recover_journal};
+use pitlane::data::lerobot::{self, Dataset, Unfinished, Writer, recover_journal};
 use pitlane::sim::rng::Pcg64;
 use std::path::{Path, PathBuf};
 
@@ -52,7 +52,7 @@ fn exercise(target: Target, root: &Path) {
         Target::Journal => {
             let _ = pitlane::data::journal::read(root);
             if let Ok((mut w, _)) = Writer::open(root) {
-                let _ = recover_journal(&mut w, true);
+                let _ = recover_journal(&mut w, Unfinished::Keep);
             }
             let _ = lerobot::check(root);
         }

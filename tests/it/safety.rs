@@ -6,7 +6,7 @@ use crate::dataset::{copy_dir, frame, meta, scratch, written};
 use crate::{fails, ok};
 use pitlane::data::files::{self, Fault, FaultKind};
 use pitlane::data::journal;
-use pitlane::data::lerobot::{self, Dataset, DatasetError, FrameRecord, Recovery, Writer, recover_journal};
+use pitlane::data::lerobot::{self, Dataset, DatasetError, FrameRecord, Recovery, Unfinished, Writer, recover_journal};
 use pitlane::drive::Source;
 use pitlane::drive::record::Recorder;
 use pitlane::drive::session::{Ending, EpisodeEnd, EpisodeStart, Sink};
@@ -67,7 +67,7 @@ fn record_with_fault(root: &Path, seed: u64, frames: &[FrameRecord], fault: Opti
 /// The next run: open (repairing), recover the journal if one is left, as `record` does first.
 fn next_run(root: &Path) -> (Option<Recovery>, lerobot::Repair) {
     let (mut writer, repair) = Writer::open(root).unwrap();
-    (recover_journal(&mut writer, true).unwrap(), repair)
+    (recover_journal(&mut writer, Unfinished::Keep).unwrap(), repair)
 }
 
 fn assert_exactly_once(root: &Path, before: usize, seed: u64, frames: &[FrameRecord], what: &str) {
@@ -355,7 +355,7 @@ fn a_damaged_journal_record_is_reported_with_the_frames_kept() {
     let found = journal::read(&root).unwrap().unwrap();
     assert!(found.damaged && found.dropped_bytes > 0 && found.frames.len() < 6, "{} frames, {} bytes dropped", found.frames.len(), found.dropped_bytes);
     let kept = found.frames.len();
-    let recovery = recover_journal(&mut w, true).unwrap().unwrap();
+    let recovery = recover_journal(&mut w, Unfinished::Keep).unwrap().unwrap();
     let text = recovery.to_string();
     assert!(text.contains(&format!("{kept} frames")) && text.contains("bytes of its journal"), "{text}");
 }

@@ -394,10 +394,19 @@ impl std::fmt::Display for Recovery {
     }
 }
 
-/// Saves (`keep`) or deletes the unfinished episode in the journal of the writer's dataset, if
-/// there is one. Idempotent: an episode the index already holds is never saved twice, and a
-/// journal without frames is simply removed.
-pub fn recover_journal(writer: &mut Writer, keep: bool) -> Result<Option<Recovery>> {
+/// What to do with the unfinished episode a journal holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Unfinished {
+    /// Save it as an episode marked `recovered`.
+    Keep,
+    /// Delete it.
+    Discard,
+}
+
+/// Saves or deletes the unfinished episode in the journal of the writer's dataset, if there is
+/// one. Idempotent: an episode the index already holds is never saved twice, and a journal
+/// without frames is simply removed.
+pub fn recover_journal(writer: &mut Writer, unfinished: Unfinished) -> Result<Option<Recovery>> {
     let root = writer.root().to_path_buf();
     let path = journal::journal_path(&root);
     let Some(found) = journal::read(&root).map_err(|what| invalid(&path, what))? else {
@@ -411,7 +420,7 @@ pub fn recover_journal(writer: &mut Writer, keep: bool) -> Result<Option<Recover
         journal::discard(&root)?;
         return Ok(Some(Recovery::AlreadySaved { index, seed }));
     }
-    if keep && frames > 0 {
+    if unfinished == Unfinished::Keep && frames > 0 {
         meta.recovered = true;
         meta.ending = "interrupted".into();
         meta.score = found.frames.iter().map(|f| f64::from(f.reward)).sum();
