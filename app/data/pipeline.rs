@@ -338,9 +338,9 @@ pub fn sensors(loaded: &Loaded, s: &Sample) -> [f32; 7] {
     if s.flip { flip_state(&st) } else { st }
 }
 
-/// `[speed, abs_fl, abs_fr, abs_rl, abs_rr, steering, gyro]` mirrored left to right.
+/// A stored `observation.state` mirrored left to right ([`crate::sim::Sensors::mirrored`]; exact in f32).
 pub fn flip_state(st: &[f32; 7]) -> [f32; 7] {
-    [st[0], st[2], st[1], st[4], st[3], -st[5], -st[6]]
+    crate::sim::Sensors::from_array(st.map(f64::from)).mirrored().to_array().map(|v| v as f32)
 }
 
 /// `[steer, gas, brake]` mirrored.

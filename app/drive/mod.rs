@@ -40,7 +40,7 @@ pub struct View<'a> {
     /// The observation the env returned last (96x96 RGB, row 0 at the top).
     pub obs: &'a [u8],
     /// The 7 sensors of that step.
-    pub sensors: &'a [f64; 7],
+    pub sensors: &'a crate::sim::Sensors,
     /// The whole world, for privileged drivers only (`None` for the others).
     pub world: Option<&'a World>,
 }

@@ -66,7 +66,7 @@ impl Recorder {
 pub fn record_of(frame: &Frame<'_>) -> anyhow::Result<FrameRecord> {
     Ok(FrameRecord {
         image_png: lerobot::encode_png(frame.obs).map_err(anyhow::Error::msg)?,
-        state: frame.sensors.map(|v| v as f32),
+        state: frame.sensors.to_array().map(|v| v as f32),
         action: frame.action.map(|v| v as f32),
         class: frame.class.index() as i64,
         reward: frame.reward as f32,

@@ -30,7 +30,7 @@ pub struct Frame<'a> {
     /// 0-based position in the episode.
     pub index: u32,
     pub obs: &'a [u8],
-    pub sensors: [f64; 7],
+    pub sensors: crate::sim::Sensors,
     pub action: [f64; 3],
     /// The label: the class of `action`, or the teacher's class where a driver has one (DAgger).
     pub class: ActionClass,

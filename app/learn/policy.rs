@@ -48,7 +48,7 @@ impl Policy {
     }
 
     /// Decisions for a batch of steps: 96x96 RGB observations and their raw sensors.
-    pub fn decide_batch(&self, observations: &[&[u8]], sensors: &[[f64; 7]]) -> anyhow::Result<Vec<Decision>> {
+    pub fn decide_batch(&self, observations: &[&[u8]], sensors: &[crate::sim::Sensors]) -> anyhow::Result<Vec<Decision>> {
         let n = observations.len();
         anyhow::ensure!(n == sensors.len(), "{n} observations but {} sensor rows", sensors.len());
         let grayscale = self.meta.pipeline.grayscale;
@@ -60,7 +60,7 @@ impl Policy {
             pipeline::planes(obs, grayscale, &mut buf);
             images.extend_from_slice(&buf);
         }
-        let states: Vec<f32> = sensors.iter().flat_map(|s| self.meta.normalisation.apply(&s.map(|v| v as f32))).collect();
+        let states: Vec<f32> = sensors.iter().flat_map(|s| self.meta.normalisation.apply(&s.to_array().map(|v| v as f32))).collect();
         let images = Tensor::from_vec(images, (n, c, SIDE, SIDE), &Device::Cpu)?;
         let states = Tensor::from_vec(states, (n, 7), &Device::Cpu)?;
         let logits = self.net.infer(&images, self.meta.spec.sensors.then_some(&states))?;
@@ -76,7 +76,7 @@ impl Policy {
             .collect())
     }
 
-    pub fn decide(&self, obs: &[u8], sensors: &[f64; 7]) -> anyhow::Result<Decision> {
+    pub fn decide(&self, obs: &[u8], sensors: &crate::sim::Sensors) -> anyhow::Result<Decision> {
         let mut decisions = self.decide_batch(&[obs], std::slice::from_ref(sensors))?;
         decisions.pop().ok_or_else(|| anyhow::anyhow!("the policy returned no decision"))
     }

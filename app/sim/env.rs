@@ -10,8 +10,40 @@ use super::track::{Palette, Track};
 /// Bytes of one observation: 96 × 96 RGB, row-major, row 0 at the top.
 pub const OBS_LEN: usize = STATE_W * STATE_H * 3;
 
-/// Names of the 7 sensors, in `Step::sensors` order.
+/// Names of the 7 sensors, in the order of [`Sensors::to_array`] (a dataset's `observation.state`).
 pub const SENSOR_NAMES: [&str; 7] = ["speed", "abs_fl", "abs_fr", "abs_rl", "abs_rr", "steering", "gyro"];
+
+/// What the indicator bar shows, as numbers: the 7 sensors after a step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sensors {
+    /// Hull speed, world units per second (the bar's "true speed").
+    pub speed: f64,
+    /// Wheel spin rates, rad/s: front-left, front-right, rear-left, rear-right (the ABS bars).
+    pub wheel_omega: [f64; 4],
+    /// The front-left wheel's steering joint angle, rad (positive: turned left).
+    pub steering: f64,
+    /// Hull angular velocity, rad/s (positive: counter-clockwise).
+    pub gyro: f64,
+}
+
+impl Sensors {
+    /// In [`SENSOR_NAMES`] order: the layout of a dataset's `observation.state` and of a net's input.
+    pub fn to_array(&self) -> [f64; 7] {
+        let [fl, fr, rl, rr] = self.wheel_omega;
+        [self.speed, fl, fr, rl, rr, self.steering, self.gyro]
+    }
+
+    pub fn from_array([speed, fl, fr, rl, rr, steering, gyro]: [f64; 7]) -> Sensors {
+        Sensors { speed, wheel_omega: [fl, fr, rl, rr], steering, gyro }
+    }
+
+    /// What the sensors of the world mirrored left to right read: left and right wheels swap,
+    /// steering and gyro change sign.
+    pub fn mirrored(&self) -> Sensors {
+        let [fl, fr, rl, rr] = self.wheel_omega;
+        Sensors { speed: self.speed, wheel_omega: [fr, fl, rr, rl], steering: -self.steering, gyro: -self.gyro }
+    }
+}
 
 /// Constructor options of `CarRacing-v3`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,9 +91,7 @@ pub struct StepInfo {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Step {
     pub obs: Vec<u8>,
-    /// `[speed, abs_fl, abs_fr, abs_rl, abs_rr, steering, gyro]`: hull speed (m/s), wheel spin
-    /// rates (rad/s), front-left steering angle (rad), hull angular velocity (rad/s).
-    pub sensors: [f64; 7],
+    pub sensors: Sensors,
     pub reward: f64,
     pub terminated: bool,
     pub truncated: bool,
@@ -257,11 +287,16 @@ pub enum StepError {
 }
 
 impl World {
-    pub fn sensors(&self) -> [f64; 7] {
+    pub fn sensors(&self) -> Sensors {
         let car = &self.car;
         let [vx, vy] = car.hull_linvel();
         let w = &car.wheels;
-        [(vx * vx + vy * vy).sqrt(), w[0].omega, w[1].omega, w[2].omega, w[3].omega, car.joint_angle(0), car.hull_angvel()]
+        Sensors {
+            speed: (vx * vx + vy * vy).sqrt(),
+            wheel_omega: [w[0].omega, w[1].omega, w[2].omega, w[3].omega],
+            steering: car.joint_angle(0),
+            gyro: car.hull_angvel(),
+        }
     }
 
     /// Box2D's narrow phase for the tile sensors: begin/end events from the poses the

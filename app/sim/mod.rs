@@ -9,7 +9,7 @@ pub mod env;
 pub mod rng;
 pub mod track;
 
-pub use env::{Action, Env, EnvConfig, Step, World};
+pub use env::{Action, Env, EnvConfig, Sensors, Step, World};
 
 /// The sign as the reference computes it (`np.sign`, `(v > 0) - (v < 0)`): 0 for 0.
 pub fn sign(v: f64) -> f64 {

@@ -138,15 +138,23 @@ pub enum Picture<'a> {
 }
 
 /// The observation, sensors, action, class and rewards of one frame.
-pub fn log_values(rec: &RecordingStream, obs: Picture<'_>, sensors: &[f64; 7], action: &[f64; 3], class: ActionClass, reward: f64, total: f64) -> Result {
+pub fn log_values(
+    rec: &RecordingStream,
+    obs: Picture<'_>,
+    sensors: &crate::sim::Sensors,
+    action: &[f64; 3],
+    class: ActionClass,
+    reward: f64,
+    total: f64,
+) -> Result {
     match obs {
         Picture::Rgb(rgb) => {
             rec.log(paths::CAMERA_OBS, &Image::from_rgb24(rgb.to_vec(), [crate::sim::consts::STATE_W as u32, crate::sim::consts::STATE_H as u32]))?
         }
         Picture::Png(png) => rec.log(paths::CAMERA_OBS, &EncodedImage::from_file_contents(png.to_vec()))?,
     }
-    for (path, v) in paths::SENSOR_PATHS.iter().zip(sensors) {
-        rec.log(*path, &Scalars::single(*v))?;
+    for (path, v) in paths::SENSOR_PATHS.iter().zip(sensors.to_array()) {
+        rec.log(*path, &Scalars::single(v))?;
     }
     for (path, v) in paths::ACTION_PATHS.iter().zip(action) {
         rec.log(*path, &Scalars::single(*v))?;

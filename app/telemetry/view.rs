@@ -50,7 +50,7 @@ pub fn view(dataset: &Dataset, episode: Option<i64>, streams: &Streams) -> anyho
         let mut replayed = 0;
         for (i, f) in frames.iter().enumerate() {
             scene::set_time(&rec, i as u32);
-            let sensors = f.state.map(f64::from);
+            let sensors = crate::sim::Sensors::from_array(f.state.map(f64::from));
             let action = f.action.map(f64::from);
             total += f64::from(f.reward);
             let class = ActionClass::from_index(f.class).unwrap_or(ActionClass::Keep);
@@ -58,7 +58,7 @@ pub fn view(dataset: &Dataset, episode: Option<i64>, streams: &Streams) -> anyho
             let mut diverged = false;
             if let Some((sim, expected)) = env.as_mut() {
                 // The replay holds while the world is where the recording says it was.
-                if expected.map(|v| v as f32) != f.state {
+                if expected.to_array().map(|v| v as f32) != f.state {
                     scene::log_event(
                         &rec,
                         &format!("the world replay stops at frame {i}: the recorded state differs here (frames erased while driving?)"),

@@ -281,8 +281,8 @@ pub fn grid_row(ui: &mut Ui, name: &str, value: String) {
 }
 
 /// The seven sensors as rows of a grid.
-pub fn sensor_rows(ui: &mut Ui, sensors: &[f64; 7]) {
-    let [speed, fl, fr, rl, rr, steering, gyro] = *sensors;
+pub fn sensor_rows(ui: &mut Ui, sensors: &crate::sim::Sensors) {
+    let crate::sim::Sensors { speed, wheel_omega: [fl, fr, rl, rr], steering, gyro } = *sensors;
     grid_row(ui, "speed", format!("{speed:6.1} m/s"));
     grid_row(ui, "ABS front", format!("{fl:6.1} {fr:6.1} rad/s"));
     grid_row(ui, "ABS rear", format!("{rl:6.1} {rr:6.1} rad/s"));

@@ -89,7 +89,7 @@ pub fn central(app: &mut App, ui: &mut Ui) {
                 row(ui, "class", class.to_string());
                 row(ui, "source", format!("{source}{}", if frame.intervention { " (took over from the autopilot)" } else { "" }));
                 row(ui, "reward", format!("{:+.2}", frame.reward));
-                super::panels::sensor_rows(ui, &frame.state.map(f64::from));
+                super::panels::sensor_rows(ui, &crate::sim::Sensors::from_array(frame.state.map(f64::from)));
             });
         });
     });

@@ -34,10 +34,10 @@ fn the_bundled_model_is_mynet_rgb_with_sensors_and_the_codecs_classes() {
     assert!(std::fs::metadata(bundled_model()).unwrap().len() < 4 << 20, "small enough to ship");
     // The probabilities are a distribution and the class is the most probable one.
     let obs = vec![100u8; 96 * 96 * 3];
-    let d = p.decide(&obs, &[10.0, 20.0, 20.0, 20.0, 20.0, 0.0, 0.0]).unwrap();
+    let d = p.decide(&obs, &pitlane::sim::Sensors { speed: 10.0, wheel_omega: [20.0; 4], steering: 0.0, gyro: 0.0 }).unwrap();
     assert!((d.probs.iter().sum::<f32>() - 1.0).abs() < 1e-4);
     assert!(d.probs.iter().all(|x| d.probs[d.class as usize] >= *x));
-    assert!(p.decide(&obs[..100], &[0.0; 7]).is_err(), "a cut observation is refused, not a panic");
+    assert!(p.decide(&obs[..100], &pitlane::sim::Sensors::default()).is_err(), "a cut observation is refused, not a panic");
 }
 
 #[test]

@@ -80,7 +80,7 @@ fn same_seed_and_actions_give_identical_episodes_fresh_or_reused() {
         for _ in 0..1000 {
             let a = [rng.uniform(-1.0, 1.0), rng.uniform(0.0, 1.0), rng.uniform(0.0, 0.3)];
             let s = e.step(Action::Continuous(a)).unwrap();
-            out.push((s.obs, s.reward.to_bits(), s.sensors.map(f64::to_bits)));
+            out.push((s.obs, s.reward.to_bits(), s.sensors.to_array().map(f64::to_bits)));
         }
         out
     };
@@ -122,7 +122,7 @@ fn bad_actions_are_rejected_with_a_clear_error() {
     // Out-of-range numbers behave as in the reference: gas is clipped, steer is bounded by
     // the joint limits, nothing fails.
     let s = e.step(Action::Continuous([5.0, 3.0, -1.0])).unwrap();
-    assert!(s.sensors.iter().all(|v| v.is_finite()));
+    assert!(s.sensors.to_array().iter().all(|v| v.is_finite()));
 }
 
 #[test]
@@ -152,7 +152,7 @@ fn random_driving_never_produces_nan_or_panics() {
         let a = [rng.uniform(-1.5, 1.5), rng.uniform(-0.5, 1.5), rng.uniform(-0.5, 1.5)];
         let s = e.step(Action::Continuous(a)).unwrap();
         assert_eq!(s.obs.len(), OBS_LEN);
-        assert!(s.sensors.iter().all(|v| v.is_finite()), "{:?}", s.sensors);
+        assert!(s.sensors.to_array().iter().all(|v| v.is_finite()), "{:?}", s.sensors);
         assert!(s.reward.is_finite());
         if s.terminated || s.truncated {
             e.reset(None);

@@ -54,7 +54,7 @@ fn a_person_drives_records_and_saves_and_the_balance_charts_count_the_frames() {
     assert_eq!(h.state().session.open_episode().map(|(seed, _)| seed), Some(3), "recording restarts the same seed");
     h.get_by_label_contains("REC");
     hold(&mut h, Key::ArrowUp, 80);
-    let speed = h.state().session.last_step().unwrap().sensors[0];
+    let speed = h.state().session.last_step().unwrap().sensors.speed;
     assert!(speed > 5.0, "the car accelerates under ArrowUp: {speed} m/s");
     hold(&mut h, Key::ArrowLeft, 20);
     // The frame on which Enter goes down is driven too.
@@ -139,7 +139,7 @@ fn the_model_steers_and_the_person_works_the_pedals_in_split_mode() {
     hold(&mut h, Key::ArrowUp, 60);
     let live = h.state().board.borrow().live.clone();
     assert!(!live.intervention, "pedals alone do not take over in split mode");
-    assert!(h.state().session.last_step().unwrap().sensors[0] > 3.0, "the person's gas moves the car");
+    assert!(h.state().session.last_step().unwrap().sensors.speed > 3.0, "the person's gas moves the car");
 }
 
 #[test]
