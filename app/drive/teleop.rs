@@ -33,24 +33,55 @@ pub enum Key {
     Record,
 }
 
+/// One key's bindings: what it does, its names in key scripts, the keyboard keys that press it
+/// (by their names in the window toolkit, egui), and the gamepad button.
+pub struct Binding {
+    pub key: Key,
+    pub what: &'static str,
+    /// Lower case; the first is the one help and error messages show.
+    pub script_names: &'static [&'static str],
+    /// egui's `Key::name`s; the first is what a replayed key script presses.
+    pub keyboard: &'static [&'static str],
+    pub pad: &'static str,
+}
+
+const fn bind(key: Key, what: &'static str, script_names: &'static [&'static str], keyboard: &'static [&'static str], pad: &'static str) -> Binding {
+    Binding { key, what, script_names, keyboard, pad }
+}
+
+/// The one key map: key scripts, the window's keyboard, replayed scripts and the help overlay
+/// are all read from it. (Not Tab in the window: egui moves the keyboard focus with it; key
+/// scripts still know it as `tab`.)
+pub const BINDINGS: [Binding; 11] = [
+    bind(Key::Left, "steer left", &["left", "a"], &["Left", "A"], "left stick or d-pad"),
+    bind(Key::Right, "steer right", &["right", "d"], &["Right", "D"], "left stick or d-pad"),
+    bind(Key::Up, "gas", &["up", "w"], &["Up", "W"], "RT"),
+    bind(Key::Down, "brake", &["down", "s"], &["Down", "S"], "LT"),
+    bind(Key::Record, "start / stop recording", &["c"], &["C"], "RB"),
+    bind(Key::Save, "save the episode", &["enter", "return"], &["Enter"], "A (South)"),
+    bind(Key::Discard, "discard the episode", &["backspace"], &["Backspace"], "B (East)"),
+    bind(Key::ReRecord, "re-record (same seed)", &["r"], &["R"], "Y (North)"),
+    bind(Key::Erase, "erase the last seconds", &["e"], &["E"], "X (West)"),
+    bind(Key::Pause, "pause / resume", &["space"], &["Space"], "Start"),
+    bind(Key::Mode, "next mode", &["m", "tab"], &["M"], "Select"),
+];
+
 impl Key {
-    /// The key of a name as written in key scripts and shown in help: arrows and WASD drive.
+    /// The key of a name as written in key scripts: arrows and WASD drive.
     pub fn parse(name: &str) -> Option<Key> {
-        Some(match name.to_ascii_lowercase().as_str() {
-            "left" | "a" => Key::Left,
-            "right" | "d" => Key::Right,
-            "up" | "w" => Key::Up,
-            "down" | "s" => Key::Down,
-            "enter" | "return" => Key::Save,
-            "backspace" => Key::Discard,
-            "r" => Key::ReRecord,
-            "e" => Key::Erase,
-            "space" => Key::Pause,
-            "tab" | "m" => Key::Mode,
-            "c" => Key::Record,
-            _ => return None,
-        })
+        let name = name.to_ascii_lowercase();
+        BINDINGS.iter().find(|b| b.script_names.contains(&name.as_str())).map(|b| b.key)
     }
+
+    pub fn binding(self) -> &'static Binding {
+        // Every key has its row (a test checks).
+        BINDINGS.iter().find(|b| b.key == self).unwrap_or(&BINDINGS[0])
+    }
+}
+
+/// Every name a key script knows, for error messages.
+pub fn script_key_names() -> String {
+    BINDINGS.iter().flat_map(|b| b.script_names.iter().copied()).collect::<Vec<_>>().join(" ")
 }
 
 /// Which driving keys are held, and the controls pressed since last asked.
@@ -414,12 +445,7 @@ impl KeyScript {
             if line.is_empty() {
                 continue;
             }
-            let bad = || {
-                anyhow::anyhow!(
-                    "key script line {}: {line:?} is not `STEP +KEY` or `STEP -KEY` (keys: up down left right w a s d enter backspace r e space tab m c)",
-                    n + 1
-                )
-            };
+            let bad = || anyhow::anyhow!("key script line {}: {line:?} is not `STEP +KEY` or `STEP -KEY` (keys: {})", n + 1, script_key_names());
             let (step, event) = line.split_once(char::is_whitespace).ok_or_else(bad)?;
             let step: u64 = step.parse().map_err(|_| bad())?;
             let event = event.trim();

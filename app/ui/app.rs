@@ -519,40 +519,12 @@ pub fn find_checkpoints(recordings: &std::path::Path) -> Vec<PathBuf> {
 
 /// The keys the drive loop listens to, in egui's terms (arrows or WASD drive).
 pub fn pitlane_key(key: egui::Key) -> Option<Key> {
-    use egui::Key as E;
-    Some(match key {
-        E::ArrowLeft | E::A => Key::Left,
-        E::ArrowRight | E::D => Key::Right,
-        E::ArrowUp | E::W => Key::Up,
-        E::ArrowDown | E::S => Key::Down,
-        E::Enter => Key::Save,
-        E::Backspace => Key::Discard,
-        E::R => Key::ReRecord,
-        E::E => Key::Erase,
-        E::Space => Key::Pause,
-        // Not Tab: egui moves the keyboard focus with it.
-        E::M => Key::Mode,
-        E::C => Key::Record,
-        _ => return None,
-    })
+    crate::drive::teleop::BINDINGS.iter().find(|b| b.keyboard.contains(&key.name())).map(|b| b.key)
 }
 
 /// The egui key that [`pitlane_key`] reads as `key` (key scripts replayed in the window).
 pub fn egui_key(key: Key) -> egui::Key {
-    use egui::Key as E;
-    match key {
-        Key::Left => E::ArrowLeft,
-        Key::Right => E::ArrowRight,
-        Key::Up => E::ArrowUp,
-        Key::Down => E::ArrowDown,
-        Key::Save => E::Enter,
-        Key::Discard => E::Backspace,
-        Key::ReRecord => E::R,
-        Key::Erase => E::E,
-        Key::Pause => E::Space,
-        Key::Mode => E::M,
-        Key::Record => E::C,
-    }
+    key.binding().keyboard.first().and_then(|name| egui::Key::from_name(name)).unwrap_or(egui::Key::Escape)
 }
 
 impl eframe::App for App {

@@ -369,21 +369,17 @@ pub fn help(app: &mut App, ctx: &egui::Context) {
     let mut open = app.show_help;
     egui::Window::new("Keys and buttons").open(&mut open).collapsible(false).resizable(false).anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0]).show(ctx, |ui| {
         egui::Grid::new("help").num_columns(3).striped(true).show(ui, |ui| {
-            for (what, key, pad) in [
-                ("steer, gas, brake", "arrows / WASD", "left stick or d-pad, RT, LT"),
-                ("start / stop recording", "C", "RB"),
-                ("save the episode", "Enter", "A (South)"),
-                ("discard the episode", "Backspace", "B (East)"),
-                ("re-record (same seed)", "R", "Y (North)"),
-                ("erase the last seconds", "E", "X (West)"),
-                ("pause / resume", "Space", "Start"),
-                ("next mode", "M", "Select"),
+            let bound = crate::drive::teleop::BINDINGS.iter().map(|b| (b.what.to_string(), b.keyboard.join(" / "), b.pad.to_string()));
+            // The window's own keys, which drive nothing.
+            let window = [
                 ("one step while paused", ".", ""),
                 ("new seed", "N", ""),
                 ("review: frame, second, ends", "Left Right, PgUp PgDn, Home End", ""),
                 ("this help", "F1 / H", ""),
                 ("quit (saves an open recording)", "Ctrl+Q", ""),
-            ] {
+            ]
+            .map(|(what, key, pad)| (what.to_string(), key.to_string(), pad.to_string()));
+            for (what, key, pad) in bound.chain(window) {
                 ui.label(what);
                 ui.monospace(key);
                 ui.label(pad);

@@ -324,6 +324,15 @@ fn egui_keys_and_pitlane_keys_map_both_ways() {
     use pitlane::drive::teleop::Key as P;
     for key in [P::Left, P::Right, P::Up, P::Down, P::Save, P::Discard, P::ReRecord, P::Erase, P::Pause, P::Mode, P::Record] {
         assert_eq!(pitlane::ui::app::pitlane_key(pitlane::ui::app::egui_key(key)), Some(key));
+        let binding = key.binding();
+        assert_eq!(binding.key, key, "every key has its row in the key map");
+        // Every keyboard key of the map is one egui knows, and each script name parses back.
+        for name in binding.keyboard {
+            assert_eq!(egui::Key::from_name(name).and_then(pitlane::ui::app::pitlane_key), Some(key), "{name}");
+        }
+        for name in binding.script_names {
+            assert_eq!(P::parse(name), Some(key), "{name}");
+        }
     }
 }
 
