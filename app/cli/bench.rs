@@ -95,7 +95,7 @@ fn bench_save(episodes: usize, frames: usize, out: &Path, keep: bool) -> anyhow:
         let step = env.step(crate::sim::env::Action::Continuous(action))?;
         let class = crate::data::codec::ActionClass::of(action);
         records.push(FrameRecord {
-            image_png: lerobot::encode_png(&step.obs).map_err(anyhow::Error::msg)?,
+            image_png: lerobot::encode_png(&step.obs)?,
             state: step.sensors.to_array().map(|v| v as f32),
             action: action.map(|v| v as f32),
             class: class.index() as i64,

@@ -74,7 +74,7 @@ impl Config {
     }
 
     /// Every numeric setting finite and within its range ([`check_setting`]), naming the key.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SettingError> {
         fn walk(prefix: &str, value: &serde_json::Value, out: &mut Vec<(String, Option<f64>)>) {
             match value {
                 serde_json::Value::Object(map) => {
@@ -89,12 +89,10 @@ impl Config {
             }
         }
         let mut numbers = Vec::new();
-        walk("", &serde_json::to_value(self).map_err(|e| e.to_string())?, &mut numbers);
+        // Plain numbers and booleans: serialising them cannot fail.
+        walk("", &serde_json::to_value(self).unwrap_or_default(), &mut numbers);
         for (key, value) in numbers {
-            match value {
-                Some(v) => check_setting(&key, v)?,
-                None => return Err(format!("{key} is not a finite number")),
-            }
+            check_setting(&key, value.unwrap_or(f64::NAN))?;
         }
         Ok(())
     }
@@ -133,16 +131,25 @@ const RANGES: [(&str, Range); 16] = [
     ("expert.gas_cut_steer", range(0.0, false, 1.0, "a steering magnitude")),
 ];
 
+/// A numeric setting out of its range.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SettingError {
+    #[error("{key} = {value}: must be a finite number")]
+    NotFinite { key: String, value: f64 },
+    #[error("{key} = {value}: must be within {range} ({what})")]
+    OutOfRange { key: String, value: f64, range: String, what: &'static str },
+}
+
 /// Checks one numeric setting, by its `pitlane.toml` key, whether it came from the file or a flag.
-pub fn check_setting(key: &str, value: f64) -> Result<(), String> {
+pub fn check_setting(key: &str, value: f64) -> Result<(), SettingError> {
     if !value.is_finite() {
-        return Err(format!("{key} = {value}: must be a finite number"));
+        return Err(SettingError::NotFinite { key: key.into(), value });
     }
     let Some((_, r)) = RANGES.iter().find(|(k, _)| *k == key) else { return Ok(()) };
     let low = if r.open_min { value <= r.min } else { value < r.min };
     if low || value > r.max {
         let open = if r.open_min { "(" } else { "[" };
-        return Err(format!("{key} = {value}: must be within {open}{}, {}] ({})", r.min, r.max, r.what));
+        return Err(SettingError::OutOfRange { key: key.into(), value, range: format!("{open}{}, {}]", r.min, r.max), what: r.what });
     }
     Ok(())
 }

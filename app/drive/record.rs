@@ -65,7 +65,7 @@ impl Recorder {
 /// A frame as the dataset stores it.
 pub fn record_of(frame: &Frame<'_>) -> anyhow::Result<FrameRecord> {
     Ok(FrameRecord {
-        image_png: lerobot::encode_png(frame.obs).map_err(anyhow::Error::msg)?,
+        image_png: lerobot::encode_png(frame.obs)?,
         state: frame.sensors.to_array().map(|v| v as f32),
         action: frame.action.map(|v| v as f32),
         class: frame.class.index() as i64,

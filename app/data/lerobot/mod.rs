@@ -22,7 +22,7 @@ mod write;
 
 pub use super::episode::{EpisodeMeta, FrameRecord};
 pub use check::{CheckReport, check};
-pub use image::{decode_png, encode_png};
+pub use image::{PngError, decode_png, encode_png};
 pub use schema::{ACTION_NAMES, CHUNKS_SIZE, ENV_NAME, FPS, STATE_NAMES, TASK};
 pub use stats::{EpisodeStats, FeatureStats};
 pub use write::{PITLANE_DIR, Recovery, Repair, Unfinished, Writer, recover_journal};
