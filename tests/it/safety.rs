@@ -120,6 +120,7 @@ fn a_save_interrupted_at_any_operation_stores_the_episode_exactly_once() {
     for (case, base) in [("first", None), ("append", Some(base.as_path()))] {
         let n = operations_of_a_save(base, &format!("fault-{case}-count"), &frames);
         assert!(n >= 15, "{case}: a save has {n} operations");
+        eprintln!("fault injection, {case}: a save has {n} filesystem operations");
         for kind in [FaultKind::NoSpace, FaultKind::Kill] {
             for at in 0..n {
                 let what = format!("{case}, {kind:?} at operation {at} of {n}");
