@@ -38,8 +38,9 @@ fn driven(n: usize) -> Vec<FrameRecord> {
 }
 
 /// Records one episode of `frames` through the recorder, as `pitlane record` does, with `fault`
-/// planned for its save (the operations of `episode_end`); what `episode_end` returned.
-fn record_with_fault(root: &Path, seed: u64, frames: &[FrameRecord], fault: Option<Fault>) -> anyhow::Result<()> {
+/// planned for its save (the operations of `episode_end`); what `episode_end` returned, and how
+/// many operations it ran.
+fn record_with_fault(root: &Path, seed: u64, frames: &[FrameRecord], fault: Option<Fault>) -> (anyhow::Result<()>, u64) {
     let (writer, repair) = Writer::open(root).unwrap();
     assert!(repair.is_empty(), "a clean dataset needs no repair: {repair}");
     let mut recorder = Recorder::new(writer, Some("expert"), 0.0).unwrap();
@@ -58,10 +59,11 @@ fn record_with_fault(root: &Path, seed: u64, frames: &[FrameRecord], fault: Opti
     };
     files::inject(fault);
     let saved = recorder.episode_end(&end);
+    let operations = files::operations();
     files::inject(None);
     // The process ends here (or was killed): its lock goes with it.
     drop(recorder);
-    saved
+    (saved, operations)
 }
 
 /// The next run: open (repairing), recover the journal if one is left, as `record` does first.
@@ -89,25 +91,9 @@ fn operations_of_a_save(base: Option<&Path>, name: &str, frames: &[FrameRecord])
     if let Some(base) = base {
         copy_dir(base, &root);
     }
-    files::inject(None);
-    let (writer, _) = Writer::open(&root).unwrap();
-    let mut recorder = Recorder::new(writer, Some("expert"), 0.0).unwrap();
-    recorder.episode_start(&EpisodeStart { seed: 1, source: Source::Expert, driver_settings: serde_json::json!({}) }).unwrap();
-    for f in frames {
-        recorder.push(f.clone()).unwrap();
-    }
-    files::inject(None);
-    let end = EpisodeEnd {
-        seed: 1,
-        ending: Ending::Saved,
-        frames: frames.len() as u32,
-        score: 1.0,
-        tiles: 3,
-        tiles_total: 300,
-        driver_settings: serde_json::Value::Null,
-    };
-    recorder.episode_end(&end).unwrap();
-    files::operations()
+    let (saved, operations) = record_with_fault(&root, 1, frames, None);
+    saved.unwrap();
+    operations
 }
 
 #[test]
@@ -130,7 +116,7 @@ fn a_save_interrupted_at_any_operation_stores_the_episode_exactly_once() {
                 }
                 let before = snapshot(&root);
                 let episodes_before = if base.is_some() { 2 } else { 0 };
-                let saved = record_with_fault(&root, 42, &frames, Some(Fault { kind, at }));
+                let (saved, _) = record_with_fault(&root, 42, &frames, Some(Fault { kind, at }));
                 // A full disk at a directory sync after the commit leaves a save that holds.
                 let not_saved = saved.as_ref().err().and_then(|e| e.downcast_ref::<DatasetError>()).is_some_and(|e| matches!(e, DatasetError::NotSaved { .. }));
                 match (&saved, kind) {
