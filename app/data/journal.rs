@@ -141,7 +141,11 @@ pub fn read(dataset: &Path) -> Result<Option<Recovered>, String> {
         at += 9 + len;
     }
     let Some(meta) = meta else {
-        return Err(format!("{}: the journal has no readable header; move it away to record into this dataset", path.display()));
+        return Err(format!(
+            "{}: the journal has no readable header (seed, driver), so its frames cannot be saved as an episode: `pitlane dataset recover {} --discard` deletes it (or move it away to keep the bytes)",
+            path.display(),
+            dataset.display()
+        ));
     };
     Ok(Some(Recovered { meta, frames, dropped_bytes: bytes.len() - at, damaged }))
 }

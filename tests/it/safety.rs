@@ -458,3 +458,19 @@ fn training_refuses_what_would_make_a_silently_wrong_model() {
     let err = fails(&["train", "--data", nan.to_str().unwrap(), "--out", o]);
     assert!(err.contains("non-finite"), "{err}");
 }
+
+#[test]
+fn a_journal_without_its_header_can_still_be_discarded() {
+    let root = written("journal-no-header");
+    std::fs::create_dir_all(root.join(".pitlane")).unwrap();
+    std::fs::write(journal::journal_path(&root), b"\x01garbage that is no record").unwrap();
+    let r = root.to_str().unwrap();
+    let err = fails(&["dataset", "recover", r, "--keep"]);
+    assert!(err.contains("no readable header") && err.contains("--discard"), "{err}");
+    let err = fails(&["record", "--episodes", "1", "--max-steps", "5", "--out", r]);
+    assert!(err.contains("--discard"), "record says how to get past it: {err}");
+    ok(&["dataset", "recover", r, "--discard"]);
+    assert!(!journal::journal_path(&root).exists());
+    ok(&["record", "--episodes", "1", "--max-steps", "5", "--out", r]);
+    assert_eq!(Dataset::open(&root).unwrap().episodes.len(), 3);
+}

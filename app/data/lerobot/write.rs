@@ -368,6 +368,8 @@ pub enum Recovery {
     Kept { index: i64, frames: usize, seed: u64, dropped_bytes: usize },
     /// Deleted, with the frames it held.
     Discarded { frames: usize, seed: u64 },
+    /// Deleted: its header was unreadable, so nothing in it could be saved.
+    DiscardedUnreadable,
     /// A save that was interrupted after its commit: the episode is already episode `index`, so
     /// only the journal was deleted.
     AlreadySaved { index: i64, seed: u64 },
@@ -387,6 +389,7 @@ impl std::fmt::Display for Recovery {
                 Ok(())
             }
             Recovery::Discarded { frames, seed } => write!(f, "discarded the unfinished episode of an earlier run (seed {seed}, {frames} frames)"),
+            Recovery::DiscardedUnreadable => write!(f, "discarded the journal of an earlier run, whose header was unreadable"),
             Recovery::AlreadySaved { index, seed } => {
                 write!(f, "the episode of an earlier run (seed {seed}) had been saved as episode {index} before it stopped; removed its journal")
             }
@@ -409,8 +412,15 @@ pub enum Unfinished {
 pub fn recover_journal(writer: &mut Writer, unfinished: Unfinished) -> Result<Option<Recovery>> {
     let root = writer.root().to_path_buf();
     let path = journal::journal_path(&root);
-    let Some(found) = journal::read(&root).map_err(|what| invalid(&path, what))? else {
-        return Ok(None);
+    let found = match journal::read(&root) {
+        Ok(Some(found)) => found,
+        Ok(None) => return Ok(None),
+        // A journal whose header is gone can still be deleted: nothing else can be done with it.
+        Err(_) if unfinished == Unfinished::Discard && path.exists() => {
+            journal::discard(&root)?;
+            return Ok(Some(Recovery::DiscardedUnreadable));
+        }
+        Err(what) => return Err(invalid(&path, what)),
     };
     let mut meta = found.meta;
     let frames = found.frames.len();
