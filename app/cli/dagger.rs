@@ -15,7 +15,7 @@ use crate::drive::eval::{self, EvalReport};
 use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::record::Recorder;
 use crate::drive::session::{Pacing, Seeds, Session, Sink};
-use crate::learn::nets::{InputMode, NetSpec};
+use crate::learn::nets::NetSpec;
 use crate::learn::policy::Policy;
 use crate::learn::policy::bundled_model;
 use crate::learn::train::{self, TrainSettings};
@@ -160,7 +160,7 @@ pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
     }
 
     let spec = NetSpec { arch: o.arch, input: o.input, sensors: true };
-    let pipeline = PipelineSettings { grayscale: o.input == InputMode::Gray, ..autopilot_pipeline(o.augment, o.seed) };
+    let pipeline = autopilot_pipeline(o.augment, o.seed);
     let mut reports: Vec<IterationReport> = Vec::new();
     let mut previous: Option<PathBuf> = None;
     for i in 0..=o.iterations {

@@ -120,7 +120,7 @@ pub fn table3(o: Table3Args) -> anyhow::Result<()> {
     let mut rows: Vec<Row> = earlier.into_iter().filter(|r| !(o.arch.is_empty() || o.arch.contains(&r.arch))).collect();
     for (arch, input, paper) in PAPER.iter().copied().filter(|(a, _, _)| o.arch.is_empty() || o.arch.contains(a)) {
         // The paper's pipeline for every net: the same data, the same steps.
-        let pipeline = PipelineSettings { grayscale: input == InputMode::Gray, seed: o.seed, ..PipelineSettings::default() };
+        let pipeline = PipelineSettings { seed: o.seed, ..PipelineSettings::default() };
         let out = o.out.join(format!("{}-{}.safetensors", name(arch).to_lowercase(), if input == InputMode::Rgb { "rgb" } else { "gray" }));
         eprintln!("{} {input:?}: training ({budget})", name(arch));
         let t = TrainSettings {

@@ -2,7 +2,7 @@
 
 use crate::data::codec::ActionClass;
 use crate::data::pipeline::{self, Loaded, PipelineSettings};
-use crate::learn::nets::{InputMode, NetSpec};
+use crate::learn::nets::NetSpec;
 use crate::learn::train::{self, Progress, TrainSettings};
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -224,7 +224,6 @@ pub fn train(o: TrainArgs) -> anyhow::Result<()> {
         skip_first: o.skip_first,
         accelerate_drop: o.accelerate_drop,
         augment_copies: o.augment,
-        grayscale: o.input == InputMode::Gray,
         validation_fraction: o.validation,
         seed: o.seed,
         ..PipelineSettings::default()

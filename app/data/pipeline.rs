@@ -25,8 +25,11 @@ pub const BAR_ROW: usize = 84;
 const STEER_COLUMNS: std::ops::Range<usize> = 38..58;
 const GYRO_COLUMNS: std::ops::Range<usize> = 62..82;
 
+/// How a checkpoint's training data was made from the recordings. (Grayscale is not here: it is
+/// the net's input, `NetSpec::input`. Checkpoints written before carry a `grayscale` key too,
+/// which is why unknown keys are ignored when reading.)
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(default)]
 pub struct PipelineSettings {
     /// Frames dropped at the start of every episode (the camera's zoom-in); 0 keeps them.
     pub skip_first: usize,
@@ -39,7 +42,6 @@ pub struct PipelineSettings {
     pub max_shift: usize,
     /// Whether augmented copies may be flipped (each with probability ½).
     pub flip: bool,
-    pub grayscale: bool,
     /// Standardise the 7 sensors with the datasets' mean and std.
     pub normalise_sensors: bool,
     /// Share of *episodes* held out for validation (at least one when there are two or more).
@@ -55,7 +57,6 @@ impl Default for PipelineSettings {
             augment_copies: 4,
             max_shift: 4,
             flip: true,
-            grayscale: false,
             normalise_sensors: true,
             validation_fraction: 0.1,
             seed: 0,
@@ -64,10 +65,6 @@ impl Default for PipelineSettings {
 }
 
 impl PipelineSettings {
-    pub fn channels(&self) -> usize {
-        if self.grayscale { 1 } else { 3 }
-    }
-
     pub fn validate(&self) -> Result<(), String> {
         if !(0.0..=1.0).contains(&self.accelerate_drop) {
             return Err(format!("accelerate_drop {} must be within 0..=1", self.accelerate_drop));

@@ -51,8 +51,8 @@ impl Policy {
     pub fn decide_batch(&self, observations: &[&[u8]], sensors: &[crate::sim::Sensors]) -> anyhow::Result<Vec<Decision>> {
         let n = observations.len();
         anyhow::ensure!(n == sensors.len(), "{n} observations but {} sensor rows", sensors.len());
-        let grayscale = self.meta.pipeline.grayscale;
-        let c = if grayscale { 1 } else { 3 };
+        let grayscale = self.meta.spec.input == crate::learn::nets::InputMode::Gray;
+        let c = self.meta.spec.input.channels();
         let mut images = Vec::with_capacity(n * c * SIDE * SIDE);
         let mut buf = Vec::new();
         for obs in observations {

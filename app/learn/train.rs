@@ -4,7 +4,7 @@
 
 use super::adam::Adam;
 use super::checkpoint::{self, CheckpointMeta};
-use super::nets::{CLASSES, Net, NetSpec};
+use super::nets::{CLASSES, InputMode, Net, NetSpec};
 use super::step::MyNetStep;
 use crate::data::pipeline::{self, Loaded, PipelineSettings, Plan, Sample};
 use crate::sim::consts::{STATE_H, STATE_W};
@@ -66,13 +66,14 @@ pub struct Batch {
 }
 
 impl Batch {
-    pub fn new(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings) -> Batch {
-        let channels = s.channels();
+    pub fn new(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, input: InputMode) -> Batch {
+        let channels = input.channels();
+        let grayscale = input == InputMode::Gray;
         let plane = channels * pipeline::SIDE * pipeline::SIDE;
         let mut images = vec![0f32; samples.len() * plane];
         images.par_chunks_mut(plane).zip(samples.par_iter()).for_each_init(Vec::new, |buf, (out, sample)| {
             buf.clear();
-            pipeline::picture(loaded, sample, s.grayscale, buf);
+            pipeline::picture(loaded, sample, grayscale, buf);
             out.copy_from_slice(buf);
         });
         let sensors = samples
@@ -106,8 +107,8 @@ impl Batch {
 }
 
 /// Images, sensors and labels of a batch as tensors.
-pub fn batch(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
-    Batch::new(loaded, samples, s).into_tensors(device)
+pub fn batch(loaded: &Loaded, samples: &[Sample], s: &PipelineSettings, input: InputMode, device: &Device) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+    Batch::new(loaded, samples, s, input).into_tensors(device)
 }
 
 /// How a training step gets its gradients: MyNet's written-out step ([`super::step`]), or
@@ -157,7 +158,7 @@ pub fn evaluate(
     let mut confusion = [[0u64; CLASSES]; CLASSES];
     let (mut loss_sum, mut correct) = (0.0, 0usize);
     for chunk in samples.chunks(batch_size.max(1)) {
-        let (images, sensors, labels) = batch(loaded, chunk, s, &Device::Cpu)?;
+        let (images, sensors, labels) = batch(loaded, chunk, s, spec.input, &Device::Cpu)?;
         let logits = net.infer(&images, spec.sensors.then_some(&sensors))?;
         loss_sum += f64::from(candle_nn::loss::cross_entropy(&logits, &labels)?.to_scalar::<f32>()?) * chunk.len() as f64;
         let predicted = logits.argmax(1)?.to_vec1::<u32>()?;
@@ -202,7 +203,7 @@ pub fn train(loaded: &Loaded, plan: &Plan, t: &TrainSettings, progress: &mut dyn
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
         let total = order.len().div_ceil(t.batch);
         for (k, chunk) in order.chunks(t.batch).enumerate() {
-            let batch = Batch::new(loaded, chunk, &t.pipeline);
+            let batch = Batch::new(loaded, chunk, &t.pipeline, t.spec.input);
             let (loss, predicted) = backprop.step(&net, t.spec, &batch, &mut opt)?;
             if !loss.is_finite() {
                 anyhow::bail!(

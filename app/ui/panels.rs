@@ -299,7 +299,7 @@ pub fn central(app: &mut App, ui: &mut Ui) {
     };
     let Some(step) = app.session.last_step() else { return };
     // A grayscale autopilot sees the observation as luma: show it that way.
-    let gray_model = app.mode == Mode::Autopilot && app.policy.as_ref().is_some_and(|p| p.meta.pipeline.grayscale);
+    let gray_model = app.mode == Mode::Autopilot && app.policy.as_ref().is_some_and(|p| p.meta.spec.input == crate::learn::nets::InputMode::Gray);
     let image = if gray_model {
         let mut luma = Vec::new();
         crate::data::pipeline::planes(&step.obs, true, &mut luma);

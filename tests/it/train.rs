@@ -11,7 +11,7 @@ const SPEC: NetSpec = NetSpec { arch: Arch::Mynet, input: InputMode::Gray, senso
 fn settings(out: std::path::PathBuf) -> (Loaded, pipeline::Plan, TrainSettings) {
     let data = crate::pipeline::dataset().clone();
     let loaded = Loaded::read(std::slice::from_ref(&data), &|_| {}).unwrap();
-    let p = PipelineSettings { augment_copies: 1, grayscale: true, validation_fraction: 0.25, ..PipelineSettings::default() };
+    let p = PipelineSettings { augment_copies: 1, validation_fraction: 0.25, ..PipelineSettings::default() };
     let plan = pipeline::plan(&loaded, &p);
     let t = TrainSettings {
         spec: SPEC,
@@ -56,7 +56,7 @@ fn training_lowers_the_loss_and_keeps_the_best_checkpoint() {
     assert!((loss - meta.validation_loss.unwrap()).abs() < 1e-6);
     assert_eq!(confusion, best.confusion);
     let (again, _, _) = checkpoint::load(&t.out, None).unwrap();
-    let (images, sensors, _) = train::batch(&loaded, &plan.validation[..4], &t.pipeline, &Device::Cpu).unwrap();
+    let (images, sensors, _) = train::batch(&loaded, &plan.validation[..4], &t.pipeline, t.spec.input, &Device::Cpu).unwrap();
     let a = net.forward(&images, Some(&sensors), false).unwrap().to_vec2::<f32>().unwrap();
     let b = again.forward(&images, Some(&sensors), false).unwrap().to_vec2::<f32>().unwrap();
     assert_eq!(a, b, "identical logits after a round trip");
