@@ -141,6 +141,8 @@ pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
     if !(0.0..=1.0).contains(&o.beta) {
         bail!("--beta {} must be within 0..=1 (the expert's share of the driving, decaying as beta^iteration)", o.beta);
     }
+    // Checked before the first rollout is driven.
+    autopilot_pipeline(o.augment, o.seed).validate()?;
     let eval_seeds: Vec<u64> = parse_seeds(&o.eval_seeds)?.take(1_000_001).collect();
     if eval_seeds.len() > 1_000_000 {
         bail!("--eval-seeds {:?} holds more than a million seeds: evaluate on fewer", o.eval_seeds);

@@ -138,7 +138,7 @@ pub fn load(data: &[PathBuf]) -> anyhow::Result<Loaded> {
 /// dataset summary, every epoch and the final confusion matrix.
 pub fn fit(loaded: &Loaded, t: &TrainSettings, rerun: &[crate::telemetry::RerunTarget], verbosity: Verbosity) -> anyhow::Result<Vec<train::EpochReport>> {
     let verbose = verbosity != Verbosity::Quiet;
-    pipeline::check_memory(loaded.frames(), &t.pipeline).map_err(anyhow::Error::msg)?;
+    pipeline::check_memory(loaded.frames(), &t.pipeline)?;
     let plan = pipeline::plan(loaded, &t.pipeline);
     let say = |line: String| {
         if verbose {
@@ -228,7 +228,7 @@ pub fn train(o: TrainArgs) -> anyhow::Result<()> {
         seed: o.seed,
         ..PipelineSettings::default()
     };
-    settings.validate().map_err(|e| anyhow::anyhow!("pipeline settings: {e}"))?;
+    settings.validate()?;
 
     let t = TrainSettings {
         spec: NetSpec { arch: o.arch, input: o.input, sensors: !o.no_sensors },

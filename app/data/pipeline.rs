@@ -64,19 +64,36 @@ impl Default for PipelineSettings {
     }
 }
 
+/// Pipeline settings that cannot be trained with, or a training plan that would not fit.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PipelineError {
+    #[error("accelerate_drop (--accelerate-drop) {0} must be within 0..=1")]
+    AccelerateDrop(f64),
+    #[error("validation_fraction (--validation) {0} must be within 0..1")]
+    ValidationFraction(f64),
+    #[error("augment_copies (--augment) {0} must be within 1..={MAX_AUGMENT} (1 = no augmentation)")]
+    Augment(usize),
+    #[error("max_shift {0} is too large for a {SIDE}-pixel image")]
+    MaxShift(usize),
+    #[error("{frames} frames × {copies} augmented copies is more samples than can be counted: lower --augment")]
+    Uncountable { frames: usize, copies: usize },
+    #[error("{frames} frames × {copies} augmented copies need {:.1} GB for the sample list alone, and {:.1} GB are free: lower --augment", *needed as f64 / 1e9, *available as f64 / 1e9)]
+    OutOfMemory { frames: usize, copies: usize, needed: usize, available: usize },
+}
+
 impl PipelineSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PipelineError> {
         if !(0.0..=1.0).contains(&self.accelerate_drop) {
-            return Err(format!("accelerate_drop {} must be within 0..=1", self.accelerate_drop));
+            return Err(PipelineError::AccelerateDrop(self.accelerate_drop));
         }
         if !(0.0..1.0).contains(&self.validation_fraction) {
-            return Err(format!("validation_fraction {} must be within 0..1", self.validation_fraction));
+            return Err(PipelineError::ValidationFraction(self.validation_fraction));
         }
         if self.augment_copies == 0 || self.augment_copies > MAX_AUGMENT {
-            return Err(format!("augment_copies {} must be within 1..={MAX_AUGMENT} (1 = no augmentation)", self.augment_copies));
+            return Err(PipelineError::Augment(self.augment_copies));
         }
         if self.max_shift >= SIDE / 2 {
-            return Err(format!("max_shift {} is too large for a {SIDE}-pixel image", self.max_shift));
+            return Err(PipelineError::MaxShift(self.max_shift));
         }
         Ok(())
     }
@@ -97,18 +114,13 @@ pub const MAX_AUGMENT: usize = 1000;
 /// Whether the training plan of `frames` frames fits in the memory this machine has free: the
 /// samples (each frame × its augmented copies) are listed twice (the plan and its shuffled
 /// order). Checked before anything is allocated.
-pub fn check_memory(frames: usize, settings: &PipelineSettings) -> Result<(), String> {
+pub fn check_memory(frames: usize, settings: &PipelineSettings) -> Result<(), PipelineError> {
     let per_sample = 2 * std::mem::size_of::<Sample>();
-    let needed = frames.checked_mul(settings.augment_copies).and_then(|n| n.checked_mul(per_sample));
-    let available = available_memory();
-    match (needed, available) {
-        (None, _) => Err(format!("{frames} frames × {} augmented copies is more samples than can be counted: lower --augment", settings.augment_copies)),
-        (Some(needed), Some(available)) if needed > available => Err(format!(
-            "{frames} frames × {} augmented copies need {:.1} GB for the sample list alone, and {:.1} GB are free: lower --augment",
-            settings.augment_copies,
-            needed as f64 / 1e9,
-            available as f64 / 1e9
-        )),
+    let copies = settings.augment_copies;
+    let needed = frames.checked_mul(copies).and_then(|n| n.checked_mul(per_sample));
+    match (needed, available_memory()) {
+        (None, _) => Err(PipelineError::Uncountable { frames, copies }),
+        (Some(needed), Some(available)) if needed > available => Err(PipelineError::OutOfMemory { frames, copies, needed, available }),
         _ => Ok(()),
     }
 }
