@@ -280,6 +280,8 @@ pub fn fingerprint(datasets: &[PathBuf]) -> anyhow::Result<String> {
     use sha2::{Digest, Sha256};
     let mut h = Sha256::new();
     for root in datasets {
+        // A folder that is no dataset gets the reader's error, which says so.
+        crate::data::lerobot::Dataset::open(root)?;
         for file in ["meta/info.json", "meta/episodes/chunk-000/file-000.parquet"] {
             let path: PathBuf = Path::new(root).join(file);
             h.update(std::fs::read(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?);
