@@ -85,10 +85,9 @@ corpus_agrees() {
     done < "$work/verdicts.jsonl"
     [ "$(wc -l < "$work/verdicts.jsonl")" -ge 20 ] && [ "$disagree" -eq 0 ]
 }
-faulted=""
-for d in "$target"/tmp/it-fault-append-Kill-2[0-9]/ds "$target"/tmp/it-fault-append-NoSpace-2[0-9]/ds; do
-    [ -f "$d/meta/info.json" ] && faulted="$d" && break
-done
+# The append killed at its last operation (after the commit), recovered by the next writer.
+faulted=$(ls -d "$target"/tmp/it-fault-append-Kill-*/ds 2>/dev/null | sort -V | tail -1)
+[ -n "$faulted" ] || { echo "compat: no dataset of the fault-injection test: it did not run" >&2; exit 1; }
 rrd="$target/tmp/it-rerun-record/demo.rrd"
 [ -f "$rrd" ] || { echo "compat: $rrd is missing: the Rerun test did not run" >&2; exit 1; }
 check rerun_verifies_recorded_rrd "$venv_rerun/bin/rerun" rrd verify "$rrd"
