@@ -13,7 +13,7 @@ use std::sync::Arc;
 const DATA1: &str = "data/chunk-000/file-001.parquet";
 const INDEX: &str = "meta/episodes/chunk-000/file-000.parquet";
 
-fn read_batch(path: &Path) -> RecordBatch {
+pub fn read_batch(path: &Path) -> RecordBatch {
     let file = std::fs::File::open(path).unwrap();
     let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file).unwrap().build().unwrap();
     let batches: Vec<RecordBatch> = reader.map(Result::unwrap).collect();
@@ -28,7 +28,7 @@ fn write_batch(path: &Path, batch: &RecordBatch) {
 }
 
 /// Rewrites a parquet file with `column` replaced (or added, or with `None` removed).
-fn set_column(path: &Path, name: &str, column: Option<ArrayRef>) {
+pub fn set_column(path: &Path, name: &str, column: Option<ArrayRef>) {
     let batch = read_batch(path);
     let mut fields: Vec<Field> = Vec::new();
     let mut columns: Vec<ArrayRef> = Vec::new();

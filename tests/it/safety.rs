@@ -474,3 +474,25 @@ fn a_journal_without_its_header_can_still_be_discarded() {
     ok(&["record", "--episodes", "1", "--max-steps", "5", "--out", r]);
     assert_eq!(Dataset::open(&root).unwrap().episodes.len(), 3);
 }
+
+#[test]
+fn episodes_stored_without_statistics_get_them_at_the_next_save() {
+    // A dataset of an older Pitlane: its index has no per-episode statistics or histograms.
+    let root = written("legacy-stats");
+    let index = root.join("meta/episodes/chunk-000/file-000.parquet");
+    let columns: Vec<String> = crate::corpus::read_batch(&index).schema().fields().iter().map(|f| f.name().clone()).collect();
+    for name in columns.iter().filter(|n| n.starts_with("stats/") || *n == "pitlane/image_histogram") {
+        crate::corpus::set_column(&index, name, None);
+    }
+    let ds = Dataset::open(&root).unwrap();
+    assert!(ds.episodes.iter().all(|e| e.stats.is_none() && e.image_histogram.is_none()));
+    let from_frames = ds.compute_stats().unwrap();
+    let (mut w, _) = Writer::open(&root).unwrap();
+    w.append(meta(6), &driven(3)).unwrap();
+    drop(w);
+    let ds = Dataset::open(&root).unwrap();
+    assert!(ds.episodes.iter().all(|e| e.stats.is_some() && e.image_histogram.is_some()), "the save stored them for every episode");
+    let stored: serde_json::Value = serde_json::from_slice(&std::fs::read(root.join("meta/stats.json")).unwrap()).unwrap();
+    assert_eq!(stored, ds.compute_stats_from_frames().unwrap(), "stats.json is the frames' statistics");
+    assert_ne!(stored, from_frames, "and includes the new episode");
+}

@@ -2,7 +2,7 @@
 //! 0.36 needs to import the dataset, is an error here (the corpus in `tests/compat.sh` holds the
 //! two to each other).
 
-use super::read::{self, as_f64_rows};
+use super::read::{self, StoredFrame};
 use super::schema::{self, EPISODES_PATH, INFO_PATH, STATS_PATH, TASKS_PATH};
 use super::{Dataset, decode_png};
 use crate::data::codec::ActionClass;
@@ -123,17 +123,8 @@ fn check_index(dataset: &Dataset, report: &mut CheckReport) {
     let path = dataset.root.join(EPISODES_PATH);
     let mut expected_from = 0;
     for (k, e) in dataset.episodes.iter().enumerate() {
-        if e.index != k as i64 {
-            report.error(&path, format!("row {k} has episode_index {} (expected {k})", e.index));
-        }
-        if e.from != expected_from || e.to - e.from != e.length || e.length <= 0 {
-            report.error(
-                &path,
-                format!(
-                    "episode {}: dataset_from_index {}, dataset_to_index {}, length {} are not contiguous (expected to start at {expected_from})",
-                    e.index, e.from, e.to, e.length
-                ),
-            );
+        for problem in super::index_row_problems(k, e, expected_from) {
+            report.error(&path, problem);
         }
         if e.chunk < 0 || e.file < 0 || e.file as u64 >= dataset.info.get("chunks_size").and_then(Value::as_u64).unwrap_or(schema::CHUNKS_SIZE).max(1) {
             report.error(&path, format!("episode {}: data/chunk_index {} and data/file_index {} do not name a data file", e.index, e.chunk, e.file));
@@ -214,16 +205,20 @@ fn check_data(dataset: &Dataset, fps: Option<f64>, tasks: Option<usize>, report:
                 continue;
             }
         };
-        let extra = match read_index_columns(&path) {
-            Ok(x) => x,
-            Err(what) => {
-                report.error(&path, what);
-                continue;
-            }
-        };
+        let missing = frames.first().and_then(|f| match (f.frame_index, f.timestamp, f.task_index) {
+            (None, _, _) => Some("frame_index"),
+            (_, None, _) => Some("timestamp"),
+            (_, _, None) => Some("task_index"),
+            _ => None,
+        });
+        if let Some(name) = missing {
+            report.error(&path, format!("has no column {name:?}"));
+            continue;
+        }
         let mut last_episode = -1;
         let mut frame_in_episode = 0i64;
-        for (row, (episode, index, frame)) in frames.iter().enumerate() {
+        for (row, stored) in frames.iter().enumerate() {
+            let StoredFrame { episode, index, frame, .. } = stored;
             if *index != position {
                 report.error(&path, format!("row {row}: index is {index}, expected {position} (the global index must be contiguous across files)"));
                 break;
@@ -236,7 +231,8 @@ fn check_data(dataset: &Dataset, fps: Option<f64>, tasks: Option<usize>, report:
                     _ => report.error(&path, format!("row {row}: episode {episode} does not start here according to the episode index")),
                 }
             }
-            let (frame_index, timestamp, task) = (extra.frame_index[row], extra.timestamp[row], extra.task_index[row]);
+            // (A file has a column for every row or for none: checked above.)
+            let (frame_index, timestamp, task) = (stored.frame_index.unwrap_or(-1), stored.timestamp.unwrap_or(f64::NAN), stored.task_index.unwrap_or(-1));
             if frame_index != frame_in_episode {
                 report.error(&path, format!("row {row}: frame_index is {frame_index}, expected {frame_in_episode} (0, 1, … within each episode)"));
                 break;
@@ -312,22 +308,6 @@ fn check_columns_unguarded(path: &Path, features: &[String]) -> Result<(), Strin
         }
     }
     Ok(())
-}
-
-struct IndexColumns {
-    frame_index: Vec<i64>,
-    timestamp: Vec<f64>,
-    task_index: Vec<i64>,
-}
-
-fn read_index_columns(path: &Path) -> Result<IndexColumns, String> {
-    let columns = read::read_columns(path, &["frame_index", "timestamp", "task_index"]).map_err(|e| e.to_string())?;
-    let get = |name: &str| -> Result<Vec<f64>, String> {
-        let column = columns.get(name).ok_or_else(|| format!("has no column {name:?}"))?;
-        as_f64_rows(column.as_ref(), 1).map_err(|what| format!("column {name:?}: {what}"))
-    };
-    let ints = |v: Vec<f64>| v.into_iter().map(|x| x as i64).collect();
-    Ok(IndexColumns { frame_index: ints(get("frame_index")?), timestamp: get("timestamp")?, task_index: ints(get("task_index")?) })
 }
 
 fn check_stats(dataset: &Dataset, report: &mut CheckReport) {

@@ -140,7 +140,7 @@ impl Dataset {
     pub fn read_episode(&self, episode: &EpisodeRow) -> Result<Vec<FrameRecord>> {
         let path = self.episode_path(episode);
         let frames = read::read_frames(&path)?;
-        let rows: Vec<FrameRecord> = frames.into_iter().filter(|(ep, _, _)| *ep == episode.index).map(|(_, _, f)| f).collect();
+        let rows: Vec<FrameRecord> = frames.into_iter().filter(|f| f.episode == episode.index).map(|f| f.frame).collect();
         if rows.len() as i64 != episode.length {
             return Err(invalid(&path, format!("episode {} has {} frames here but the episode index says {}", episode.index, rows.len(), episode.length)));
         }
@@ -176,11 +176,13 @@ impl Dataset {
     /// `meta/stats.json` as LeRobot writes it (min, max, mean, std, count, q01…q99 per feature),
     /// aggregated from the episodes' statistics; episodes stored without them are read.
     pub fn compute_stats(&self) -> Result<Value> {
-        let mut per_episode = Vec::with_capacity(self.episodes.len());
-        for episode in &self.episodes {
-            per_episode.push(stats::of_row(self, episode)?);
-        }
-        Ok(stats::aggregate(&per_episode))
+        let rows = self.filled_rows()?;
+        Ok(stats::aggregate(&rows.iter().map(AsRef::as_ref).collect::<Vec<_>>()))
+    }
+
+    /// The episodes with their statistics: as stored, or computed for those stored without.
+    pub(super) fn filled_rows(&self) -> Result<Vec<std::borrow::Cow<'_, EpisodeRow>>> {
+        self.episodes.iter().map(|e| stats::filled(self, e)).collect()
     }
 
     /// `meta/stats.json` computed from the frames of every data file, ignoring the statistics
@@ -211,6 +213,23 @@ impl Dataset {
         }
         Ok(stats)
     }
+}
+
+/// What is wrong with row `k` of an episode index whose earlier rows end at frame
+/// `expected_from`: its episode number, and whether its frames follow on (`check` reports them
+/// all, `Writer::open` refuses at the first).
+pub(super) fn index_row_problems(k: usize, e: &EpisodeRow, expected_from: i64) -> Vec<String> {
+    let mut problems = Vec::new();
+    if e.index != k as i64 {
+        problems.push(format!("row {k} has episode_index {} (expected {k})", e.index));
+    }
+    if e.from != expected_from || e.to - e.from != e.length || e.length <= 0 {
+        problems.push(format!(
+            "episode {}: dataset_from_index {}, dataset_to_index {}, length {} are not contiguous (expected to start at {expected_from})",
+            e.index, e.from, e.to, e.length
+        ));
+    }
+    problems
 }
 
 pub(crate) fn data_path(root: &Path, chunk: i64, file: i64) -> PathBuf {

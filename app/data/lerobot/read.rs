@@ -112,11 +112,37 @@ pub(super) fn as_f64_rows(column: &dyn Array, dim: usize) -> std::result::Result
     }
 }
 
-/// Every frame of a data file, with its `(episode_index, index)`.
-pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
+/// A row of a data file: the frame and its index columns.
+pub(super) struct StoredFrame {
+    pub episode: i64,
+    /// The global `index`.
+    pub index: i64,
+    /// `frame_index`, `timestamp` and `task_index` (`None` where the file lacks the column,
+    /// which `check` reports).
+    pub frame_index: Option<i64>,
+    pub timestamp: Option<f64>,
+    pub task_index: Option<i64>,
+    pub frame: FrameRecord,
+}
+
+/// Every frame of a data file, with its index columns.
+pub(super) fn read_frames(path: &Path) -> Result<Vec<StoredFrame>> {
     use arrow_array::cast::AsArray;
-    let names =
-        ["observation.image", "observation.state", "action", "action.class", "next.reward", "next.done", "source", "intervention", "episode_index", "index"];
+    let names = [
+        "observation.image",
+        "observation.state",
+        "action",
+        "action.class",
+        "next.reward",
+        "next.done",
+        "source",
+        "intervention",
+        "episode_index",
+        "index",
+        "frame_index",
+        "timestamp",
+        "task_index",
+    ];
     let columns = read_columns(path, &names)?;
     let col = |name: &str| columns.get(name).ok_or_else(|| invalid(path, format!("has no column {name:?}")));
     let image = col("observation.image")?;
@@ -143,6 +169,8 @@ pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
     let intervention = optional("intervention")?;
     let episode = rows("episode_index", 1)?;
     let index = rows("index", 1)?;
+    let present = |name: &str| columns.contains_key(name).then(|| rows(name, 1)).transpose();
+    let (frame_index, timestamp, task_index) = (present("frame_index")?, present("timestamp")?, present("task_index")?);
     let mut out = Vec::with_capacity(bytes.len());
     for i in 0..bytes.len() {
         if bytes.is_null(i) {
@@ -156,10 +184,13 @@ pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
         for d in 0..3 {
             a[d] = action[i * 3 + d] as f32;
         }
-        out.push((
-            episode[i] as i64,
-            index[i] as i64,
-            FrameRecord {
+        out.push(StoredFrame {
+            episode: episode[i] as i64,
+            index: index[i] as i64,
+            frame_index: frame_index.as_ref().map(|v| v[i] as i64),
+            timestamp: timestamp.as_ref().map(|v| v[i]),
+            task_index: task_index.as_ref().map(|v| v[i] as i64),
+            frame: FrameRecord {
                 image_png: bytes.value(i).to_vec(),
                 state: s,
                 action: a,
@@ -169,7 +200,7 @@ pub(super) fn read_frames(path: &Path) -> Result<Vec<(i64, i64, FrameRecord)>> {
                 source: source[i] as i64,
                 intervention: intervention[i] != 0.0,
             },
-        ));
+        });
     }
     Ok(out)
 }

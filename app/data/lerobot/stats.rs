@@ -8,6 +8,7 @@
 use super::schema::{self, FEATURES, IMAGE_SHAPE};
 use super::{Dataset, EpisodeRow, FrameRecord, Result, invalid, read};
 use serde_json::{Value, json};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -119,22 +120,23 @@ pub(super) fn of_frames(frames: &[FrameRecord], episode: i64, first_index: i64) 
     out
 }
 
-/// An episode's statistics and image histogram: as stored in the index, or computed from its
-/// data file for episodes stored without them (other tools' datasets, older Pitlane ones).
-pub(super) fn of_row(dataset: &Dataset, row: &EpisodeRow) -> Result<(EpisodeStats, Vec<i64>)> {
+/// An episode with its statistics and image histogram: the row itself where the index stores
+/// them, else a copy with them computed from its data file (other tools' datasets, older
+/// Pitlane ones).
+pub(super) fn filled<'a>(dataset: &Dataset, row: &'a EpisodeRow) -> Result<Cow<'a, EpisodeRow>> {
+    if row.stats.is_some() && row.image_histogram.is_some() {
+        return Ok(Cow::Borrowed(row));
+    }
     let path = dataset.episode_path(row);
-    let numeric = match &row.stats {
-        Some(stats) => stats.clone(),
-        None => of_data_file(&path, row)?,
-    };
-    let histogram = match &row.image_histogram {
-        Some(h) => h.clone(),
-        None => {
-            let frames = dataset.read_episode(row)?;
-            super::image::histogram(frames.iter().map(|f| f.image_png.as_slice()), &path)?
-        }
-    };
-    Ok((numeric, histogram))
+    let mut row = row.clone();
+    if row.stats.is_none() {
+        row.stats = Some(of_data_file(&path, &row)?);
+    }
+    if row.image_histogram.is_none() {
+        let frames = dataset.read_episode(&row)?;
+        row.image_histogram = Some(super::image::histogram(frames.iter().map(|f| f.image_png.as_slice()), &path)?);
+    }
+    Ok(Cow::Owned(row))
 }
 
 fn of_data_file(path: &Path, row: &EpisodeRow) -> Result<EpisodeStats> {
@@ -157,20 +159,21 @@ fn of_data_file(path: &Path, row: &EpisodeRow) -> Result<EpisodeStats> {
     Ok(out)
 }
 
-/// `stats.json` from the episodes' statistics (lerobot's `aggregate_stats`).
-pub(super) fn aggregate(per_episode: &[(EpisodeStats, Vec<i64>)]) -> Value {
+/// `stats.json` from the episodes' statistics (lerobot's `aggregate_stats`); rows without them
+/// ([`filled`] gives them) add nothing.
+pub(super) fn aggregate(rows: &[&EpisodeRow]) -> Value {
     let mut out = serde_json::Map::new();
     let mut histogram = vec![0i64; 768];
-    for (_, h) in per_episode {
+    for h in rows.iter().filter_map(|r| r.image_histogram.as_ref()) {
         for (total, n) in histogram.iter_mut().zip(h) {
             *total += n;
         }
     }
-    if !per_episode.is_empty() {
+    if !rows.is_empty() {
         out.insert("observation.image".into(), image_stats(&histogram));
     }
     for feature in FEATURES.iter().filter(|f| f.is_numeric()) {
-        let stats: Vec<&FeatureStats> = per_episode.iter().filter_map(|(s, _)| s.get(feature.name)).filter(|s| s.count > 0).collect();
+        let stats: Vec<&FeatureStats> = rows.iter().filter_map(|r| r.stats.as_ref()).filter_map(|s| s.get(feature.name)).filter(|s| s.count > 0).collect();
         if let Some(total) = aggregate_feature(&stats) {
             out.insert(feature.name.into(), total.json());
         }

@@ -27,6 +27,7 @@ use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 use serde::Serialize;
 use serde_json::Value;
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -96,17 +97,8 @@ impl Writer {
         let episodes = if index.exists() { read_episodes(&index)? } else { Vec::new() };
         let mut expected_from = 0;
         for (k, e) in episodes.iter().enumerate() {
-            if e.index != k as i64 || e.from != expected_from || e.to - e.from != e.length || e.length <= 0 {
-                return Err(invalid(
-                    &index,
-                    format!(
-                        "row {k} (episode {}, frames {}..{}) does not follow on from the rows before it: the episode index is damaged; `pitlane dataset check {}` says more",
-                        e.index,
-                        e.from,
-                        e.to,
-                        root.display()
-                    ),
-                ));
+            if let Some(problem) = super::index_row_problems(k, e, expected_from).first() {
+                return Err(invalid(&index, format!("{problem}: the episode index is damaged; `pitlane dataset check {}` says more", root.display())));
             }
             expected_from = e.to;
         }
@@ -166,17 +158,23 @@ impl Writer {
             }
         }
         if !self.dataset.episodes.is_empty() && self.meta_is_behind() {
-            let stats = self.dataset.compute_stats()?;
+            let filled = self.dataset.filled_rows()?;
+            let (stats, info) = self.meta_files(&filled.iter().map(AsRef::as_ref).collect::<Vec<_>>());
             if !root.join(TASKS_PATH).exists() {
                 write_parquet(&root.join(TASKS_PATH), &tasks_batch().map_err(arrow(&root.join(TASKS_PATH)))?)?;
             }
             files::write_atomic(&root.join(STATS_PATH), &pretty(&stats))?;
-            let info = schema::info_json(self.dataset.episodes.len(), self.dataset.total_frames(), &self.dataset.info);
             files::write_atomic(&root.join(INFO_PATH), &pretty(&info))?;
             self.dataset.info = info;
             repair.rewrote_meta = true;
         }
         Ok(repair)
+    }
+
+    /// `stats.json` and `info.json` for a dataset of these episodes.
+    fn meta_files(&self, rows: &[&EpisodeRow]) -> (Value, Value) {
+        let frames = rows.last().map_or(0, |r| r.to);
+        (stats::aggregate(rows), schema::info_json(rows.len(), frames, &self.dataset.info))
     }
 
     fn meta_is_behind(&self) -> bool {
@@ -245,7 +243,10 @@ impl Writer {
                 return Err(DatasetError::NotSaved { error: Box::new(err.into()) });
             }
         }
-        self.dataset.episodes = pending.episodes;
+        for (k, upgraded) in pending.upgraded {
+            self.dataset.episodes[k] = upgraded;
+        }
+        self.dataset.episodes.push(row.clone());
         let after = files::rename(&pending.stats_tmp, &root.join(STATS_PATH)).and_then(|()| files::rename(&pending.info_tmp, &root.join(INFO_PATH)));
         match after {
             Ok(()) => {
@@ -276,18 +277,11 @@ impl Writer {
             Ok(()) => written.push(path.clone()),
         }
         row.image_histogram = Some(super::image::histogram(frames.iter().map(|f| f.image_png.as_slice()), &path)?);
-
-        // Episodes saved without statistics (older Pitlane, other tools) get them now, once.
-        let mut episodes = Vec::with_capacity(self.dataset.episodes.len() + 1);
-        let mut per_episode = Vec::with_capacity(episodes.capacity());
-        for old in self.dataset.episodes.iter().chain(std::iter::once(&row)) {
-            let (numeric, histogram) = stats::of_row(&self.dataset, old)?;
-            let mut old = old.clone();
-            old.stats = Some(numeric.clone());
-            old.image_histogram = Some(histogram.clone());
-            per_episode.push((numeric, histogram));
-            episodes.push(old);
-        }
+        // Episodes stored without statistics (older Pitlane, other tools) get them now, once, from
+        // their data files; the others are used as stored.
+        let filled = self.dataset.filled_rows()?;
+        let episodes: Vec<&EpisodeRow> = filled.iter().map(AsRef::as_ref).chain(std::iter::once(&row)).collect();
+        let (stats, info) = self.meta_files(&episodes);
         let tasks = root.join(TASKS_PATH);
         if !tasks.exists() {
             // Always the same bytes: written before the commit, it changes nothing a reader sees.
@@ -296,15 +290,19 @@ impl Writer {
             files::write_atomic(&tasks, &parquet_bytes(&tasks, &tasks_batch().map_err(arrow(&tasks))?)?)?;
         }
         written.push(files::temp_name(&root.join(STATS_PATH)));
-        let stats_tmp = files::write_temp(&root.join(STATS_PATH), &pretty(&stats::aggregate(&per_episode)))?;
-        let info = schema::info_json(episodes.len(), row.to, &self.dataset.info);
+        let stats_tmp = files::write_temp(&root.join(STATS_PATH), &pretty(&stats))?;
         written.push(files::temp_name(&root.join(INFO_PATH)));
         let info_tmp = files::write_temp(&root.join(INFO_PATH), &pretty(&info))?;
         let index_path = root.join(EPISODES_PATH);
         let index_bytes = parquet_bytes(&index_path, &episodes_batch(&episodes).map_err(arrow(&index_path))?)?;
         written.push(files::temp_name(&index_path));
         let index_tmp = files::write_temp(&index_path, &index_bytes)?;
-        Ok((row, Pending { episodes, info, stats_tmp, info_tmp, index_tmp }))
+        let upgraded = filled.into_iter().enumerate().filter_map(|(k, r)| match r {
+            Cow::Owned(r) => Some((k, r)),
+            Cow::Borrowed(_) => None,
+        });
+        let upgraded = upgraded.collect();
+        Ok((row, Pending { upgraded, info, stats_tmp, info_tmp, index_tmp }))
     }
 
     /// Removes what a failed save wrote (best effort: the next open removes what is left). A
@@ -321,7 +319,8 @@ impl Writer {
 
 /// A save between its preparation and its commit.
 struct Pending {
-    episodes: Vec<EpisodeRow>,
+    /// Committed rows that were stored without statistics, with them (the new index holds them).
+    upgraded: Vec<(usize, EpisodeRow)>,
     info: Value,
     stats_tmp: PathBuf,
     info_tmp: PathBuf,
@@ -533,10 +532,10 @@ fn tasks_batch() -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
 }
 
 /// The episode index: LeRobot's columns, Pitlane's metadata, and each episode's statistics.
-fn episodes_batch(episodes: &[EpisodeRow]) -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
-    let ints = |f: &dyn Fn(&EpisodeRow) -> i64| Arc::new(Int64Array::from_iter_values(episodes.iter().map(f))) as ArrayRef;
+fn episodes_batch(episodes: &[&EpisodeRow]) -> std::result::Result<RecordBatch, arrow_schema::ArrowError> {
+    let ints = |f: &dyn Fn(&EpisodeRow) -> i64| Arc::new(Int64Array::from_iter_values(episodes.iter().copied().map(f))) as ArrayRef;
     let meta = |e: &EpisodeRow| e.meta.clone().unwrap_or_default();
-    let strings = |f: &dyn Fn(EpisodeMeta) -> String| Arc::new(StringArray::from_iter_values(episodes.iter().map(|e| f(meta(e))))) as ArrayRef;
+    let strings = |f: &dyn Fn(EpisodeMeta) -> String| Arc::new(StringArray::from_iter_values(episodes.iter().copied().map(|e| f(meta(e))))) as ArrayRef;
     let mut tasks = ListBuilder::new(StringBuilder::new()).with_field(Arc::new(Field::new("element", DataType::Utf8, true)));
     let mut histograms = ListBuilder::new(Int64Builder::new()).with_field(Arc::new(Field::new("element", DataType::Int64, true)));
     for e in episodes {
@@ -579,15 +578,15 @@ fn episodes_batch(episodes: &[EpisodeRow]) -> std::result::Result<RecordBatch, a
         ints(&|e| e.file),
         ints(&|e| e.from),
         ints(&|e| e.to),
-        Arc::new(UInt64Array::from_iter_values(episodes.iter().map(|e| meta(e).seed))),
+        Arc::new(UInt64Array::from_iter_values(episodes.iter().copied().map(|e| meta(e).seed))),
         strings(&|m| m.env),
         strings(&|m| m.driver),
         strings(&|m| m.settings),
-        Arc::new(Float64Array::from_iter_values(episodes.iter().map(|e| meta(e).score))),
+        Arc::new(Float64Array::from_iter_values(episodes.iter().copied().map(|e| meta(e).score))),
         strings(&|m| m.ending),
         ints(&|e| meta(e).tiles),
         ints(&|e| meta(e).tiles_total),
-        Arc::new(BooleanArray::from(episodes.iter().map(|e| meta(e).recovered).collect::<Vec<_>>())),
+        Arc::new(BooleanArray::from(episodes.iter().copied().map(|e| meta(e).recovered).collect::<Vec<_>>())),
         ints(&|e| meta(e).erased_frames),
         strings(&|m| m.id),
         Arc::new(histograms.finish()),
