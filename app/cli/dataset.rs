@@ -9,7 +9,7 @@ pub fn info(root: &Path, json: bool) -> anyhow::Result<()> {
     let dataset = Dataset::open(root).map_err(|err| {
         if journal::journal_path(root).exists() {
             anyhow::anyhow!("{err}\nan unfinished episode waits in its journal: `pitlane dataset recover {} --keep` saves it", root.display())
-        } else if root.join(".pitlane").is_dir() {
+        } else if root.join(lerobot::PITLANE_DIR).is_dir() {
             anyhow::anyhow!("{err}\na save into it was interrupted: `pitlane dataset recover {}` completes it", root.display())
         } else {
             err.into()
@@ -97,8 +97,7 @@ pub fn check(root: &Path, json: bool) -> anyhow::Result<bool> {
 /// Completes an interrupted save and keeps (or discards) the unfinished episode. Never creates
 /// a dataset where there is none.
 pub fn recover(root: &Path, keep: bool) -> anyhow::Result<()> {
-    let ours = root.join("meta/info.json").exists() || root.join(".pitlane").is_dir() || root.join("meta/episodes").is_dir();
-    if !ours {
+    if !lerobot::written_by_pitlane(root) {
         anyhow::bail!("{} is not a dataset Pitlane has written to (no meta/info.json, no .pitlane/): check the path", root.display());
     }
     let (mut writer, repair) = lerobot::Writer::open(root)?;

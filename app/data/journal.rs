@@ -21,8 +21,11 @@ const ERASE: u8 = 2;
 /// Frames between two fsyncs: one second of driving.
 const SYNC_EVERY: u32 = 50;
 
+/// Where Pitlane keeps its own files inside a dataset (the journal, the writer's lock).
+pub const PITLANE_DIR: &str = ".pitlane";
+
 pub fn journal_path(dataset: &Path) -> PathBuf {
-    dataset.join(".pitlane").join("journal.bin")
+    dataset.join(PITLANE_DIR).join("journal.bin")
 }
 
 /// An open journal being written.

@@ -4,7 +4,7 @@
 use super::app::{App, Mode, Notice};
 use crate::data::codec::{ActionClass, ClassHistogram};
 use crate::data::lerobot::{Recovery, Unfinished, Writer, recover_journal};
-use crate::data::{journal, stats};
+use crate::data::stats;
 use crate::drive::record::{BackgroundRecorder, Recorder, Report};
 use egui::Ui;
 use egui_plot::{Bar, BarChart, Plot};
@@ -50,8 +50,7 @@ impl DatasetPanel {
             raw: [0; ActionClass::COUNT],
             reports: None,
         };
-        let unfinished = journal::journal_path(&root).exists();
-        if !root.join("meta/info.json").exists() && !unfinished && !root.join(".pitlane").is_dir() {
+        if !crate::data::lerobot::written_by_pitlane(&root) {
             return Ok(panel);
         }
         // (A first episode cut short leaves a journal before there is a dataset.) The writer is

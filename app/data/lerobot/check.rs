@@ -37,7 +37,7 @@ pub fn check(root: &Path) -> CheckReport {
         Ok(d) => d,
         Err(err) => {
             report.errors.push(err.to_string());
-            if root.join(super::write::PITLANE_DIR).is_dir() {
+            if root.join(super::PITLANE_DIR).is_dir() {
                 report.errors.push(format!("{}: a save was interrupted: `pitlane dataset recover {}` completes it", root.display(), root.display()));
             }
             return report;

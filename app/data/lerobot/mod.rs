@@ -25,7 +25,7 @@ pub use check::{CheckReport, check};
 pub use image::{PngError, decode_png, encode_png};
 pub use schema::{ACTION_NAMES, CHUNKS_SIZE, ENV_NAME, FPS, STATE_NAMES, TASK};
 pub use stats::{EpisodeStats, FeatureStats};
-pub use write::{PITLANE_DIR, Recovery, Repair, Unfinished, Writer, recover_journal};
+pub use write::{PITLANE_DIR, Recovery, Repair, Unfinished, Writer, recover_journal, written_by_pitlane};
 
 use super::codec::{ActionClass, ClassHistogram};
 use super::files::{FileError, LockError};

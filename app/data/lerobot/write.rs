@@ -32,8 +32,12 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// Where Pitlane keeps its own files inside a dataset (the journal, the lock).
-pub const PITLANE_DIR: &str = ".pitlane";
+pub use crate::data::journal::PITLANE_DIR;
+
+/// Whether Pitlane has written to `root`: a dataset, or one whose first save never completed.
+pub fn written_by_pitlane(root: &Path) -> bool {
+    root.join(INFO_PATH).exists() || root.join(PITLANE_DIR).is_dir() || root.join(EPISODES_PATH).exists()
+}
 
 /// The dataset, opened for appending by this process alone.
 #[derive(Debug)]
@@ -76,9 +80,7 @@ impl Writer {
     /// interrupted save left. Fails if another process is writing to it.
     pub fn open(root: &Path) -> Result<(Writer, Repair)> {
         let has_info = root.join(INFO_PATH).exists();
-        // A folder Pitlane has written to, even if its first save never completed.
-        let ours = root.join(PITLANE_DIR).is_dir() || root.join(EPISODES_PATH).exists();
-        if !has_info && !ours && root.exists() && std::fs::read_dir(root).map_err(io(root))?.next().is_some() {
+        if !written_by_pitlane(root) && root.exists() && std::fs::read_dir(root).map_err(io(root))?.next().is_some() {
             return Err(invalid(root, "exists, is not empty and holds no meta/info.json: pick a new directory for the dataset"));
         }
         files::create_dir_all(root)?;
