@@ -7,7 +7,7 @@ use crate::drive::config::Config;
 use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::teleop::{Input, KeyScript, Teleop};
 use crate::learn::policy::load_policy;
-use anyhow::{Context, bail};
+use anyhow::bail;
 use std::path::Path;
 
 /// Who drives a recording or an evaluation.
@@ -96,8 +96,7 @@ impl AssistFlags {
 }
 
 pub(super) fn key_script_teleop(keys: &Path, config: &Config, assists: AssistSettings) -> anyhow::Result<Teleop> {
-    let text = std::fs::read_to_string(keys).with_context(|| format!("cannot read the key script {}", keys.display()))?;
-    let script = KeyScript::parse(&text).with_context(|| format!("in {}", keys.display()))?;
+    let script = KeyScript::load(keys)?;
     let input = Input::KeyScript { keyboard: crate::drive::teleop::Keyboard::new(config.record.erase_seconds), script, step: 0 };
     Ok(Teleop::new(input, assists))
 }

@@ -74,13 +74,7 @@ pub fn run(o: RunArgs) -> anyhow::Result<()> {
         }
         return ui::run_window(options);
     }
-    let keys = match &o.keys {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|err| anyhow::anyhow!("cannot read the key script {}: {err}", path.display()))?;
-            Some(crate::drive::teleop::KeyScript::parse(&text)?)
-        }
-        None => None,
-    };
+    let keys = o.keys.as_deref().map(crate::drive::teleop::KeyScript::load).transpose()?;
     let (w, h) = super::parse_size(&o.size)?;
     let size = [w as f32, h as f32];
     let report = ui::run_headless(options, o.frames, keys.as_ref(), o.screenshot.as_deref(), size)?;

@@ -438,6 +438,13 @@ pub struct KeyScript {
 }
 
 impl KeyScript {
+    /// Reads and parses the key script file at `path`; errors name the file.
+    pub fn load(path: &std::path::Path) -> anyhow::Result<KeyScript> {
+        use anyhow::Context;
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the key script {}", path.display()))?;
+        KeyScript::parse(&text).with_context(|| format!("in {}", path.display()))
+    }
+
     pub fn parse(text: &str) -> anyhow::Result<KeyScript> {
         let mut events: BTreeMap<u64, Vec<(Key, bool)>> = BTreeMap::new();
         for (n, line) in text.lines().enumerate() {
