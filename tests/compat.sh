@@ -74,16 +74,22 @@ corpus_agrees() {
     local roots; roots=$(python3 -c 'import json,sys; print("\n".join(c["root"] for c in json.load(open(sys.argv[1]))))' "$cases")
     # shellcheck disable=SC2086
     "$venv_lerobot/bin/python" tests/lerobot_verdict.py $roots > "$work/verdicts.jsonl"
-    local disagree=0
-    while read -r line; do
-        local root ok why mine
-        root=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["root"])' "$line")
-        ok=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["ok"])' "$line")
-        why=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["why"] or "")' "$line")
-        mine=$("$pitlane" dataset check "$root" --json | python3 -c 'import json,sys; print(not json.load(sys.stdin)["errors"])')
-        if [ "$ok" = "$mine" ]; then echo "  agree  ($ok) $(basename "$root") $why"; else echo "  DISAGREE: lerobot $ok, pitlane check $mine: $(basename "$root") $why"; disagree=$((disagree + 1)); fi
-    done < "$work/verdicts.jsonl"
-    [ "$(wc -l < "$work/verdicts.jsonl")" -ge 20 ] && [ "$disagree" -eq 0 ]
+    # Each verdict beside `pitlane dataset check`'s: at least 20 cases, no disagreement.
+    python3 - "$pitlane" "$work/verdicts.jsonl" <<'PY'
+import json, subprocess, sys
+pitlane, verdicts = sys.argv[1], [json.loads(line) for line in open(sys.argv[2])]
+disagree = 0
+for v in verdicts:
+    report = json.loads(subprocess.run([pitlane, "dataset", "check", v["root"], "--json"], capture_output=True, text=True).stdout)
+    mine = not report["errors"]
+    name = v["root"].rstrip("/").split("/")[-1]
+    if mine == v["ok"]:
+        print(f"  agree  ({v['ok']}) {name} {v['why'] or ''}")
+    else:
+        disagree += 1
+        print(f"  DISAGREE: lerobot {v['ok']}, pitlane check {mine}: {name} {v['why'] or ''} {report['errors']}")
+sys.exit(0 if len(verdicts) >= 20 and disagree == 0 else 1)
+PY
 }
 # The append killed at its last operation (after the commit), recovered by the next writer.
 faulted=$(ls -d "$target"/tmp/it-fault-append-Kill-*/ds 2>/dev/null | sort -V | tail -1)
