@@ -64,7 +64,6 @@ fn exercise(target: Target, root: &Path) {
                 }
                 let _ = ds.class_histogram();
                 let _ = ds.compute_stats();
-                let _ = ds.stored_stats();
             }
             if let Ok((mut w, _)) = Writer::open(root) {
                 let _ = w.append(meta(99), &[frame(1), frame(2)]);

@@ -286,14 +286,15 @@ fn statistics_are_kept_per_episode_and_aggregate_exactly() {
     }
     assert_eq!(stats["index"]["count"][0], 20);
     assert_eq!(stats["task_index"]["max"][0], 0.0);
-    // Training's view: the stored file, checked.
-    assert_eq!(ds.stored_stats().unwrap(), stats);
+    // The stored file is that aggregate; a stale one is reported and rewritten.
+    let stored = || -> serde_json::Value { serde_json::from_slice(&std::fs::read(root.join("meta/stats.json")).unwrap()).unwrap() };
+    assert_eq!(stored(), stats);
     std::fs::write(root.join("meta/stats.json"), "{}").unwrap();
-    let err = Dataset::open(&root).unwrap().stored_stats().unwrap_err().to_string();
-    assert!(err.contains("pitlane dataset recover"), "{err}");
+    let report = lerobot::check(&root);
+    assert!(report.warnings.iter().any(|w| w.contains("stats.json") && w.contains("pitlane dataset recover")), "{report:?}");
     let (_w, repair) = Writer::open(&root).unwrap();
     assert!(repair.rewrote_meta);
-    assert_eq!(Dataset::open(&root).unwrap().stored_stats().unwrap(), stats);
+    assert_eq!(stored(), stats);
 }
 
 #[test]

@@ -313,12 +313,16 @@ fn check_columns_unguarded(path: &Path, features: &[String]) -> Result<(), Strin
 fn check_stats(dataset: &Dataset, report: &mut CheckReport) {
     let path = dataset.root.join(STATS_PATH);
     match std::fs::read_to_string(&path) {
-        Err(_) => report.warnings.push(format!("{}: missing (loading works; training needs it: `pitlane dataset recover` writes it)", path.display())),
+        Err(_) => report
+            .warnings
+            .push(format!("{}: missing (loading works; lerobot-train's normalisers need it: `pitlane dataset recover` writes it)", path.display())),
         Ok(text) => match serde_json::from_str::<Value>(&text) {
             Err(_) => report.error(&path, "is not valid JSON"),
             Ok(stats) => {
                 if let Some(what) = super::stats::stale(&stats, dataset.total_frames()) {
-                    report.warnings.push(format!("{}: {what} (training refuses it; `pitlane dataset recover` rewrites it)", path.display()));
+                    report
+                        .warnings
+                        .push(format!("{}: {what} (other tools' normalisation would be off; `pitlane dataset recover` rewrites it)", path.display()));
                 }
                 for (name, feature) in stats.as_object().into_iter().flatten() {
                     let numbers = feature.as_object().into_iter().flatten().all(|(_, v)| all_finite(v));

@@ -195,24 +195,6 @@ impl Dataset {
         }
         bare.compute_stats()
     }
-
-    /// `meta/stats.json` as stored, checked against the episodes: the sensor statistics
-    /// training normalises with. A file that is missing, unreadable or out of date is an error
-    /// that says how to fix it.
-    pub fn stored_stats(&self) -> Result<Value> {
-        let path = self.root.join(schema::STATS_PATH);
-        let fix = format!("`pitlane dataset recover {}` rewrites it from the frames", self.root.display());
-        let text = match std::fs::read_to_string(&path) {
-            Ok(text) => text,
-            Err(err) if err.kind() == std::io::ErrorKind::NotFound => return Err(invalid(&path, format!("missing: {fix}"))),
-            Err(err) => return Err(io(&path)(err)),
-        };
-        let stats: Value = serde_json::from_str(&text).map_err(|err| invalid(&path, format!("not valid JSON ({err}): {fix}")))?;
-        if let Some(what) = stats::stale(&stats, self.total_frames()) {
-            return Err(invalid(&path, format!("{what}: {fix}")));
-        }
-        Ok(stats)
-    }
 }
 
 /// What is wrong with row `k` of an episode index whose earlier rows end at frame
