@@ -17,8 +17,8 @@ pub mod data;
 pub mod drive;
 pub mod learn;
 pub mod parity;
-pub mod render;
-pub mod sim;
+/// The world, from its own crate ([`pitlane_world`]), at the paths the rest of the app uses.
+pub use pitlane_world::{render, sim};
 pub mod telemetry;
 pub mod ui;
 

@@ -72,7 +72,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub steps: Option<u32>,
     /// How the autopilot's observation is drawn (as in `record`; the scripted experts need none).
-    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Fast)]
+    #[arg(long, value_parser = crate::cli::values::obs_mode(), default_value = "fast")]
     pub render: crate::render::ObsMode,
     /// Stream every episode to Rerun (then episodes run one after another).
     #[arg(long, value_name = "TARGET")]

@@ -55,7 +55,7 @@ pub struct RecordArgs {
     /// Throw away an unfinished episode of an earlier run instead of restoring it.
     #[arg(long)]
     pub discard_unfinished: bool,
-    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Fast)]
+    #[arg(long, value_parser = crate::cli::values::obs_mode(), default_value = "fast")]
     pub render: crate::render::ObsMode,
     /// End episodes after this many steps (the env's limit is 1000).
     #[arg(long)]

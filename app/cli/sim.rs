@@ -396,7 +396,7 @@ pub struct RolloutArgs {
     /// JSON list of [repeat, [steer, gas, brake]], e.g. '[[100,[0,1,0]],[50,[-0.5,1,0]]]'.
     #[arg(long)]
     pub actions: String,
-    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Exact)]
+    #[arg(long, value_parser = crate::cli::values::obs_mode(), default_value = "exact")]
     pub render: crate::render::ObsMode,
     /// Print the result as JSON (keys of `scripts.NAME` in the reference files).
     #[arg(long)]
@@ -409,7 +409,7 @@ pub struct ParityArgs {
     /// A file written by shared/tools/gymnasium/dump_reference.py.
     #[arg(long)]
     pub reference: PathBuf,
-    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Exact)]
+    #[arg(long, value_parser = crate::cli::values::obs_mode(), default_value = "exact")]
     pub render: crate::render::ObsMode,
     /// Print the report as JSON instead of a table.
     #[arg(long)]
@@ -433,7 +433,7 @@ pub struct RenderArgs {
     /// reference's drawing surface); `fast` renders any size.
     #[arg(long, default_value = "96x96")]
     pub size: String,
-    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Exact)]
+    #[arg(long, value_parser = crate::cli::values::obs_mode(), default_value = "exact")]
     pub render: crate::render::ObsMode,
 }
 
@@ -442,7 +442,7 @@ pub struct RenderArgs {
 pub struct BenchEnvArgs {
     #[arg(long, default_value_t = 20_000)]
     pub steps: u32,
-    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Fast)]
+    #[arg(long, value_parser = crate::cli::values::obs_mode(), default_value = "fast")]
     pub render: crate::render::ObsMode,
     #[arg(long, default_value_t = 50)]
     pub resets: u32,

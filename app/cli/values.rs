@@ -2,6 +2,7 @@
 //! of clap: their enums get their flag values here.
 
 use clap::ValueEnum;
+use clap::builder::TypedValueParser;
 use clap::builder::PossibleValue;
 
 /// `impl ValueEnum` for an enum of a lower layer: each variant, its flag value and its help.
@@ -21,11 +22,21 @@ macro_rules! flag_values {
     };
 }
 
-flag_values!(crate::render::ObsMode {
-    crate::render::ObsMode::Exact => "exact": "Gymnasium's 1000x800 pygame pipeline, byte for byte",
-    crate::render::ObsMode::Fast => "fast": "drawn straight at 96x96 with anti-aliasing (≈ the reference, much faster)",
-    crate::render::ObsMode::Off => "off": "no observation (all black): physics and rewards only",
-});
+/// `--render`: the world crate's [`ObsMode`](crate::render::ObsMode) (a foreign type here, so a
+/// parser rather than `ValueEnum`).
+pub fn obs_mode() -> impl TypedValueParser<Value = crate::render::ObsMode> {
+    use crate::render::ObsMode;
+    clap::builder::PossibleValuesParser::new([
+        PossibleValue::new("exact").help("Gymnasium's 1000x800 pygame pipeline, byte for byte"),
+        PossibleValue::new("fast").help("drawn straight at 96x96 with anti-aliasing (≈ the reference, much faster)"),
+        PossibleValue::new("off").help("no observation (all black): physics and rewards only"),
+    ])
+    .map(|name| match name.as_str() {
+        "exact" => ObsMode::Exact,
+        "fast" => ObsMode::Fast,
+        _ => ObsMode::Off,
+    })
+}
 
 flag_values!(crate::ui::Mode {
     crate::ui::Mode::Manual => "manual": "a person drives (keyboard, gamepad) through the assists",

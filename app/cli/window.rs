@@ -44,7 +44,7 @@ pub struct RunArgs {
     /// Settings file (default: ./pitlane.toml if it exists).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = crate::render::ObsMode::Fast)]
+    #[arg(long, value_parser = crate::cli::values::obs_mode(), default_value = "fast")]
     pub render: crate::render::ObsMode,
     /// Size of the offscreen window, WxH points.
     #[arg(long, default_value = "1600x950")]

@@ -45,18 +45,27 @@ impl Sensors {
     }
 }
 
-/// Constructor options of `CarRacing-v3`.
+/// Constructor options of `CarRacing-v3` (and the 1000-step limit `gym.make` adds).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EnvConfig {
     pub lap_complete_percent: f64,
     pub domain_randomize: bool,
     pub continuous: bool,
+    /// `TimeLimit`'s `max_episode_steps`: a step at this count since reset is truncated. `None`
+    /// never truncates, as Gymnasium's bare `CarRacing` class (without `gym.make`) does.
+    pub max_episode_steps: Option<u32>,
     pub solver: SolverSettings,
 }
 
 impl Default for EnvConfig {
     fn default() -> Self {
-        EnvConfig { lap_complete_percent: DEFAULT_LAP_COMPLETE_PERCENT, domain_randomize: false, continuous: true, solver: SolverSettings::default() }
+        EnvConfig {
+            lap_complete_percent: DEFAULT_LAP_COMPLETE_PERCENT,
+            domain_randomize: false,
+            continuous: true,
+            max_episode_steps: Some(MAX_EPISODE_STEPS),
+            solver: SolverSettings::default(),
+        }
     }
 }
 
@@ -127,8 +136,9 @@ pub struct World {
     pub elapsed_steps: u32,
 }
 
-/// Turns the world into the 96x96 observation; `render` implements it.
-pub trait Observer: Send {
+/// Turns the world into the 96x96 observation; `render` implements it. (`Sync` so that an env can
+/// sit in a Python object, which any thread may hold.)
+pub trait Observer: Send + Sync {
     fn observe(&mut self, world: &World, obs: &mut Vec<u8>);
 }
 
@@ -170,13 +180,20 @@ impl Env {
     /// `reset(seed=…)`: a seed replaces the RNG; `None` continues the stream (or seeds from
     /// OS entropy if the env was never seeded).
     pub fn reset(&mut self, seed: Option<u64>) -> Step {
+        self.reset_with(seed, self.config.domain_randomize)
+    }
+
+    /// [`Env::reset`] that draws new random colours or not, whatever the config says: Gymnasium's
+    /// `reset(options={"randomize": …})`, which only an env made with `domain_randomize` honours.
+    pub fn reset_with(&mut self, seed: Option<u64>, randomize: bool) -> Step {
         let rng = match (seed, self.rng.take()) {
             (Some(seed), _) => Pcg64::from_seed(seed),
             (None, Some(rng)) => rng,
             (None, None) => Pcg64::from_seed(entropy_seed()),
         };
         let mut rng = rng;
-        let palette = if self.config.domain_randomize { Palette::randomized(&mut rng) } else { Palette::default() };
+        // Without new colours the last ones stay (Gymnasium's `_reinit_colors(False)` keeps them).
+        let palette = if randomize { Palette::randomized(&mut rng) } else { self.world.as_ref().map_or_else(Palette::default, |w| w.palette.clone()) };
         let track = Track::generate(&mut rng, palette.road);
         self.rng = Some(rng);
         let tiles = track
@@ -271,7 +288,7 @@ impl Env {
                 step.reward = -100.0;
             }
             world.elapsed_steps += 1;
-            step.truncated = world.elapsed_steps >= MAX_EPISODE_STEPS;
+            step.truncated = world.config.max_episode_steps.is_some_and(|limit| world.elapsed_steps >= limit);
         }
         step.info.tiles_visited = world.tile_visited_count;
         step

@@ -7,6 +7,9 @@ pub const STATE_W: usize = 96;
 pub const STATE_H: usize = 96;
 pub const WINDOW_W: usize = 1000;
 pub const WINDOW_H: usize = 800;
+/// The frame `render()` returns in `rgb_array` mode.
+pub const VIDEO_W: usize = 600;
+pub const VIDEO_H: usize = 400;
 pub const SCALE: f64 = 6.0;
 pub const TRACK_RAD: f64 = 900.0 / SCALE;
 pub const PLAYFIELD: f64 = 2000.0 / SCALE;

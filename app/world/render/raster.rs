@@ -6,7 +6,7 @@
 use super::pygame::{self, Font, Shrink, Surface};
 use super::scene::{self, CarShapes, Fill, Scene};
 use crate::sim::World;
-use crate::sim::consts::{STATE_H, STATE_W, WINDOW_H, WINDOW_W};
+use crate::sim::consts::{STATE_H, STATE_W, VIDEO_H, VIDEO_W, WINDOW_H, WINDOW_W};
 use crate::sim::env::Observer;
 
 /// The reference pipeline, bit for bit.
@@ -139,6 +139,20 @@ impl ExactRenderer {
         }
         surf.mirrored = false;
         pygame::blit_rendered(surf, &p.text);
+    }
+
+    /// Gymnasium's `render()` in `rgb_array` mode: the same 1000x800 surface as the observation,
+    /// smoothscaled to 600x400 (`VIDEO_W` × `VIDEO_H`, RGB, row 0 at the top) — what video
+    /// recorders and `lerobot-eval` save.
+    pub fn video_frame(&mut self, world: &World) -> Vec<u8> {
+        let mut scene = std::mem::take(&mut self.scene);
+        scene::build(world, &self.shapes, &mut scene);
+        self.draw_surface(&scene);
+        self.scene = scene;
+        let mut frame = vec![0; VIDEO_W * VIDEO_H * 3];
+        let mut tmp = Vec::new();
+        pygame::smoothscale(&self.surface, VIDEO_W, VIDEO_H, &mut frame, &mut tmp);
+        frame
     }
 }
 

@@ -416,7 +416,7 @@ struct GlyphFile {
 }
 
 /// The glyph file shipped in `assets/` (dumped from pygame by `dump_glyphs.py`).
-const GLYPHS_JSON: &str = include_str!("../../assets/glyphs-freesansbold-42.json");
+const GLYPHS_JSON: &str = include_str!("../../../assets/glyphs-freesansbold-42.json");
 
 impl Font {
     pub fn reference() -> Font {
