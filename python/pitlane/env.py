@@ -137,6 +137,11 @@ class CarRacing(gym.Env, EzPickle):
             info["lap_finished"] = lap
         return obs, reward, terminated, truncated, info
 
+    @property
+    def track(self) -> list[tuple[float, float, float, float]]:
+        """The track of the last reset, as Gymnasium's `env.unwrapped.track`: (alpha, beta, x, y) per point."""
+        return self._world.track()
+
     def render(self):
         if self.render_mode is None:
             gym.logger.warn(

@@ -111,6 +111,14 @@ impl World {
         frame(py, pixels, VIDEO_H, VIDEO_W)
     }
 
+    /// The track of the last reset as Gymnasium's `env.unwrapped.track`: `(alpha, beta, x, y)` per point.
+    fn track(&self) -> PyResult<Vec<(f64, f64, f64, f64)>> {
+        let Some(world) = self.env.world() else {
+            return Err(PyRuntimeError::new_err("there is no track before the first reset(): call reset() first"));
+        };
+        Ok(world.track.points.iter().map(|p| (p.alpha, p.beta, p.x, p.y)).collect())
+    }
+
     /// The env was reset at least once.
     #[getter]
     fn is_reset(&self) -> bool {

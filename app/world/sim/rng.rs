@@ -55,6 +55,9 @@ pub fn seed_sequence_state(seed: u64) -> [u64; 4] {
 pub struct Pcg64 {
     state: u128,
     inc: u128,
+    /// The high half of the last u64 that a 32-bit draw split (numpy's `has_uint32` and
+    /// `uinteger`): the next 32-bit draw takes it instead of a new u64.
+    uint32_half: Option<u32>,
 }
 
 impl Pcg64 {
@@ -63,7 +66,7 @@ impl Pcg64 {
         let w = seed_sequence_state(seed);
         let initstate = (u128::from(w[0]) << 64) | u128::from(w[1]);
         let initseq = (u128::from(w[2]) << 64) | u128::from(w[3]);
-        let mut rng = Pcg64 { state: 0, inc: (initseq << 1) | 1 };
+        let mut rng = Pcg64 { state: 0, inc: (initseq << 1) | 1, uint32_half: None };
         rng.advance();
         rng.state = rng.state.wrapping_add(initstate);
         rng.advance();
@@ -86,6 +89,16 @@ impl Pcg64 {
         (hi ^ lo).rotate_right((hi >> 58) as u32)
     }
 
+    /// numpy's `pcg64_next32`: the low half of a new u64, keeping the high half for the next call.
+    pub fn next_u32(&mut self) -> u32 {
+        if let Some(half) = self.uint32_half.take() {
+            return half;
+        }
+        let next = self.next_u64();
+        self.uint32_half = Some((next >> 32) as u32);
+        next as u32
+    }
+
     /// `Generator.random()`: a double in [0, 1) from the top 53 bits.
     pub fn random(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0)
@@ -96,8 +109,9 @@ impl Pcg64 {
         low + (high - low) * self.random()
     }
 
-    /// `Generator.integers(n)` for a small `n` (numpy's 32-bit Lemire method on the low
-    /// half of one u64; the high half numpy buffers is never asked for by CarRacing).
+    /// `Generator.integers(n)` for a small `n`: numpy's 32-bit Lemire method on [`Pcg64::next_u32`]
+    /// (so a second call, e.g. `domain_randomize`'s colours on a reset that continues the
+    /// stream, takes the half the first one left).
     pub fn integers(&mut self, n: u32) -> u32 {
         debug_assert!(n > 0);
         let range = n - 1;
@@ -105,12 +119,12 @@ impl Pcg64 {
             return 0;
         }
         let excl = u64::from(range) + 1;
-        let mut m = u64::from(self.next_u64() as u32) * excl;
+        let mut m = u64::from(self.next_u32()) * excl;
         let mut leftover = m as u32;
         if u64::from(leftover) < excl {
             let threshold = ((u32::MAX - range) as u64 % excl) as u32;
             while leftover < threshold {
-                m = u64::from(self.next_u64() as u32) * excl;
+                m = u64::from(self.next_u32()) * excl;
                 leftover = m as u32;
             }
         }
