@@ -7,7 +7,7 @@ REFERENCE ?= ../shared/reference/reference-dev.json
 # GPU, which is how the tests draw the window offscreen.
 SYSTEM_PACKAGES ?= pkg-config libudev-dev libxkbcommon-x11-0 mesa-vulkan-drivers
 
-.PHONY: deps run demo parity lint test bench bench-venvs
+.PHONY: deps run demo parity lint test bench bench-venvs bench-python
 
 deps:
 	@command -v cargo >/dev/null || { echo "cargo is missing: install Rust with rustup (https://rustup.rs)"; exit 1; }
@@ -31,18 +31,25 @@ parity: deps
 
 # Formatting and lints: rustfmt as rustfmt.toml says, clippy with every warning an error.
 lint:
-	cargo fmt --check
-	cargo clippy --all-targets -q -- -D warnings
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets -q -- -D warnings
 
-# The lints, the Rust tests, then the datasets they wrote through lerobot 0.6.1 and Rerun 0.36.3.
+# The lints, the Rust tests, the datasets they wrote through lerobot 0.6.1 and Rerun 0.36.3, then
+# the Python package (wheel, Gymnasium parity, vector env, LeRobot train/eval).
 test: deps lint
 	cargo test
 	tests/compat.sh
+	tests/python.sh
 
 # Pitlane, Gymnasium and envpool side by side (needs the venvs of `make bench-venvs`).
 bench-venvs:
 	python3 -m venv .venv-gym && .venv-gym/bin/pip install -q -r ../shared/tools/gymnasium/requirements-gymnasium.txt
 	python3 -m venv .venv-envpool && .venv-envpool/bin/pip install -q envpool
+	python3.12 -m venv $(HOME)/.cache/pitlane/venv-envpool && $(HOME)/.cache/pitlane/venv-envpool/bin/pip install -q envpool==1.2.5 gymnasium==1.4.0 numpy==2.2.6
 
 bench:
 	benches/env_side_by_side.sh
+
+# The Python env and vector env beside Gymnasium and envpool (after `make test` and `make bench-venvs`).
+bench-python:
+	python3 benches/python_side_by_side.py

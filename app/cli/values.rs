@@ -2,8 +2,8 @@
 //! of clap: their enums get their flag values here.
 
 use clap::ValueEnum;
-use clap::builder::TypedValueParser;
 use clap::builder::PossibleValue;
+use clap::builder::TypedValueParser;
 
 /// `impl ValueEnum` for an enum of a lower layer: each variant, its flag value and its help.
 macro_rules! flag_values {

@@ -227,16 +227,19 @@ impl VecWorld {
             let mut obs_rw = obs.readwrite();
             let pixels = obs_rw.as_slice_mut()?;
             let (slots, pool) = (&mut self.slots, &self.pool);
+            let each = |(i, ((slot, pixels), outcome)): (usize, ((&mut Slot, &mut [u8]), &mut Outcome))| {
+                *outcome = one(i, slot, pixels)?;
+                slot.autoreset = outcome.terminated || outcome.truncated;
+                Ok(())
+            };
             py.detach(|| {
-                pool.install(|| {
-                    slots.par_iter_mut().zip(pixels.par_chunks_mut(OBS_LEN)).zip(outcomes.par_iter_mut()).enumerate().try_for_each(
-                        |(i, ((slot, pixels), outcome))| {
-                            *outcome = one(i, slot, pixels)?;
-                            slot.autoreset = outcome.terminated || outcome.truncated;
-                            Ok(())
-                        },
-                    )
-                })
+                if pool.current_num_threads() == 1 {
+                    // On this thread: handing the work to a pool of one costs a thread wake-up
+                    // (tens of µs) per step.
+                    slots.iter_mut().zip(pixels.chunks_mut(OBS_LEN)).zip(outcomes.iter_mut()).enumerate().try_for_each(each)
+                } else {
+                    pool.install(|| slots.par_iter_mut().zip(pixels.par_chunks_mut(OBS_LEN)).zip(outcomes.par_iter_mut()).enumerate().try_for_each(each))
+                }
             })
             .map_err(step_error)?;
         }
@@ -322,7 +325,11 @@ impl VecWorld {
         self.check_reset()?;
         self.run(py, |i, slot, obs| {
             let row = actions.row(i);
-            Ok(if slot.autoreset { Outcome::of(slot.env.reset(None), obs, true) } else { Outcome::of(slot.env.step(Action::Continuous([row[0], row[1], row[2]]))?, obs, false) })
+            Ok(if slot.autoreset {
+                Outcome::of(slot.env.reset(None), obs, true)
+            } else {
+                Outcome::of(slot.env.step(Action::Continuous([row[0], row[1], row[2]]))?, obs, false)
+            })
         })
     }
 
@@ -334,7 +341,9 @@ impl VecWorld {
         }
         let actions: Vec<Action> = actions.as_array().iter().map(|&a| discrete(a)).collect::<PyResult<_>>()?;
         self.check_reset()?;
-        self.run(py, |i, slot, obs| Ok(if slot.autoreset { Outcome::of(slot.env.reset(None), obs, true) } else { Outcome::of(slot.env.step(actions[i])?, obs, false) }))
+        self.run(py, |i, slot, obs| {
+            Ok(if slot.autoreset { Outcome::of(slot.env.reset(None), obs, true) } else { Outcome::of(slot.env.step(actions[i])?, obs, false) })
+        })
     }
 
     /// Env `index`'s 600x400 frame, as [`World::render_rgb`].
@@ -361,10 +370,36 @@ impl VecWorld {
     }
 }
 
+/// The loop of `benches/python_side_by_side.py`'s single-env benchmark run inside Rust: a step
+/// of each of `actions` (`(n, 3)` float32, as the Python loop steps them), resetting when an
+/// episode ends; returns the seconds taken. Beside the same loop from Python, with the same
+/// actions and so the same episodes, it gives the cost of crossing into Python per step.
+#[pyfunction]
+#[pyo3(signature = (obs_mode, actions, seed = 0))]
+fn _native_loop_seconds(py: Python<'_>, obs_mode: &str, actions: numpy::PyReadonlyArray2<'_, f32>, seed: u64) -> PyResult<f64> {
+    if actions.shape()[1] != 3 {
+        return Err(PyValueError::new_err(format!("actions have shape {:?}: the loop takes (n, 3)", actions.shape())));
+    }
+    let mut env = new_env(EnvConfig::default(), self::obs_mode(obs_mode)?);
+    let actions = actions.as_array();
+    py.detach(|| {
+        let start = std::time::Instant::now();
+        env.reset(Some(seed));
+        for row in actions.rows() {
+            let step = env.step(Action::Continuous([row[0], row[1], row[2]].map(f64::from))).map_err(step_error)?;
+            if step.terminated || step.truncated {
+                env.reset(None);
+            }
+        }
+        Ok(start.elapsed().as_secs_f64())
+    })
+}
+
 #[pymodule]
 fn _pitlane(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<World>()?;
     m.add_class::<VecWorld>()?;
+    m.add_function(wrap_pyfunction!(_native_loop_seconds, m)?)?;
     m.add("SENSOR_NAMES", SENSOR_NAMES.to_vec())?;
     m.add("MAX_EPISODE_STEPS", MAX_EPISODE_STEPS)?;
     m.add("OBS_SHAPE", (STATE_H, STATE_W, 3))?;

@@ -47,9 +47,13 @@ def test_domain_randomized_reset_observation_is_gymnasium_s(seed):
 
 
 @pytest.fixture(scope="module")
-def script_runs(envs):
+def script_runs():
     """Every script of every seed, played in both envs: {(seed, name): (mine, reference)}."""
-    gym_env, pit_env = envs
+    gym_env = gym.make("CarRacing-v3")
+    # Only rewards and endings are compared here (the pictures are, above): Gymnasium's 1000x800
+    # drawing of every step, four fifths of its time, is skipped. Nothing it draws feeds back.
+    gym_env.unwrapped._render = lambda mode: np.zeros((96, 96, 3), np.uint8)
+    pit_env = gym.make("pitlane/CarRacing-v3", obs_mode="off")
     runs = {}
     for seed in SEEDS:
         for name, script in SCRIPTS[seed].items():

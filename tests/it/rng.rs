@@ -50,12 +50,15 @@ fn checkpoint_draws_match_the_first_track_attempt() {
 }
 
 #[test]
-fn integers_stays_in_range_and_uses_one_draw() {
-    let mut a = Pcg64::from_seed(7);
-    let mut b = Pcg64::from_seed(7);
-    for _ in 0..1000 {
-        assert!(a.integers(3) < 3);
-        b.next_u64();
-    }
-    assert_eq!(a.next_u64(), b.next_u64());
+fn integers_take_half_a_draw_each_as_numpy_s_buffered_32_bit_generator() {
+    // numpy 2.2.6: g = Generator(PCG64(SeedSequence(7)));
+    // [g.integers(3) for _ in range(9)], g.random(), g.integers(3), g.uniform(0, 210).
+    // Two integers share one u64 (low half, then the high half numpy keeps); random() and
+    // uniform() take whole u64s and leave a kept half for the next integers().
+    let mut rng = Pcg64::from_seed(7);
+    let ints: Vec<u32> = (0..9).map(|_| rng.integers(3)).collect();
+    assert_eq!(ints, [2, 1, 2, 2, 1, 2, 2, 0, 0]);
+    assert_eq!(rng.random(), 0.8735534453962619);
+    assert_eq!(rng.integers(3), 0);
+    assert_eq!(rng.uniform(0.0, 210.0), 1.1057139587706921);
 }

@@ -193,7 +193,7 @@ impl Env {
         };
         let mut rng = rng;
         // Without new colours the last ones stay (Gymnasium's `_reinit_colors(False)` keeps them).
-        let palette = if randomize { Palette::randomized(&mut rng) } else { self.world.as_ref().map_or_else(Palette::default, |w| w.palette.clone()) };
+        let palette = if randomize { Palette::randomized(&mut rng) } else { self.world.as_ref().map_or_else(Palette::default, |w| w.palette) };
         let track = Track::generate(&mut rng, palette.road);
         self.rng = Some(rng);
         let tiles = track
