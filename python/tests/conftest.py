@@ -8,10 +8,16 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+with warnings.catch_warnings():
+    # Box2D's SWIG bindings (under Gymnasium's reference env) warn on import under Python 3.12.
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import Box2D  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[2]
 REFERENCE = Path(os.environ.get("PITLANE_REFERENCE", REPO.parent / "shared" / "reference" / "reference-dev.json"))

@@ -19,6 +19,7 @@ import pitlane
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"continuous": False}, {"obs_mode": "fast"}, {"domain_randomize": True}])
+@pytest.mark.filterwarnings("ignore:.*not having a spec")  # the bare class has no spec to make other render modes from
 def test_gymnasium_env_checker_passes(kwargs):
     check_env(gym.make("pitlane/CarRacing-v3", render_mode="rgb_array", **kwargs).unwrapped)
     check_env(pitlane.CarRacing(**kwargs))
