@@ -4,6 +4,8 @@
     single IMPL STEPS         IMPL: pitlane-exact | pitlane-fast | pitlane-exact-native |
                               pitlane-fast-native | pitlane-exact-make | gymnasium | envpool
     vector IMPL MODE N T STEPS_PER_ENV     IMPL: pitlane | envpool; MODE: exact | fast
+    overhead MODE STEPS ROUNDS             pitlane.CarRacing's loop beside the same loop in Rust,
+                                           alternating in one process; MODE: exact | fast | off
 
 Every loop steps uniform random actions drawn before the clock starts, and resets when an
 episode ends (envpool and the vector envs reset themselves). Runs in whichever virtualenv has the
@@ -89,10 +91,35 @@ def vector(impl: str, mode: str, n: int, threads: int, steps_per_env: int) -> di
     return {"steps_per_s": n * (steps_per_env - 1) / seconds, "rss_per_env_mb": (after - before) / n}
 
 
+def overhead(mode: str, steps: int, rounds: int) -> dict:
+    """Per-step time of `pitlane.CarRacing.step` from Python and of the same steps in Rust,
+    alternating block by block in this process (so drift hits both alike): the median
+    difference is what crossing into Python costs."""
+    import pitlane
+    import pitlane._pitlane as native
+
+    actions = random_actions(steps)
+    env = pitlane.CarRacing(obs_mode=mode)
+    py_us, rust_us = [], []
+    for _ in range(rounds):
+        env.reset(seed=0)
+        start = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        py_us.append((time.perf_counter() - start) / steps * 1e6)
+        rust_us.append(native._native_loop_seconds(mode, actions) / steps * 1e6)
+    diffs = sorted(p - r for p, r in zip(py_us, rust_us))
+    return {"python_us": sorted(py_us)[rounds // 2], "rust_us": sorted(rust_us)[rounds // 2], "overhead_us": diffs[rounds // 2], "overhead_min_us": diffs[0], "overhead_max_us": diffs[-1]}
+
+
 if __name__ == "__main__":
     kind, *args = sys.argv[1:]
     if kind == "single":
         out = single(args[0], int(args[1]))
+    elif kind == "overhead":
+        out = overhead(args[0], int(args[1]), int(args[2]))
     else:
         out = vector(args[0], args[1], int(args[2]), int(args[3]), int(args[4]))
     print(json.dumps(out))

@@ -87,9 +87,26 @@ def main() -> None:
     }
     for impl, label in names.items():
         print(f"| {label} | {spread(runs[impl])} | {statistics.median(runs[impl]) / envpool:.2f}× |")
-    for mode in ("exact", "fast"):
-        py, native = statistics.median(runs[f"pitlane-{mode}"]), statistics.median(runs[f"pitlane-{mode}-native"])
-        print(f"\nPython's cost per step, `{mode}`: {1e6 / py - 1e6 / native:.1f} µs ({1e6 / py:.1f} µs from Python, {1e6 / native:.1f} µs in Rust)")
+    print("\nWhat crossing into Python costs per step (`pitlane.CarRacing.step` beside the same steps in Rust, alternating in one process, one core):\n")
+    print("| obs_mode | from Python | in Rust | difference: median (min–max) |")
+    print("| --- | ---: | ---: | ---: |")
+    for mode, steps in (("exact", 300), ("fast", 2000), ("off", 5000)):
+        o = measure(PITLANE_PY, "0", "overhead", mode, max(50, int(steps * scale)), 9)
+        print(f"| `{mode}` | {o['python_us']:.1f} µs | {o['rust_us']:.1f} µs | {o['overhead_us']:.1f} µs ({o['overhead_min_us']:.1f}–{o['overhead_max_us']:.1f}) |")
+
+    # What two cores give at all: two single-env processes at once, one per core, beside one alone.
+    alone, pair = [], []
+    for _ in range(a.rounds):
+        alone.append(measure(PITLANE_PY, "0", "single", "pitlane-exact", max(50, int(2000 * scale)))["steps_per_s"])
+        procs = [
+            subprocess.Popen(["taskset", "-c", c, PITLANE_PY, str(HERE / "python_bench_one.py"), "single", "pitlane-exact", str(max(50, int(2000 * scale)))], stdout=subprocess.PIPE, text=True)
+            for c in ("0", "1")
+        ]
+        pair.append(sum(json.loads(p.communicate()[0].strip().splitlines()[-1])["steps_per_s"] for p in procs))
+    print(
+        f"\nThis machine's two cores: two single-env `exact` processes at once give {statistics.median(pair):,.0f} steps/s together, "
+        f"one alone {statistics.median(alone):,.0f}: {statistics.median(pair) / statistics.median(alone):.2f}× (the ceiling of any 2-thread figure below)"
+    )
 
     sizes = [1, 4, 16, 64]
     grid = [(impl, n, t) for n in sizes for t in (1, 2) for impl in ("pitlane", "envpool")]

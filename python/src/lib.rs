@@ -233,9 +233,9 @@ impl VecWorld {
                 Ok(())
             };
             py.detach(|| {
-                if pool.current_num_threads() == 1 {
-                    // On this thread: handing the work to a pool of one costs a thread wake-up
-                    // (tens of µs) per step.
+                if pool.current_num_threads() == 1 || slots.len() == 1 {
+                    // On this thread: handing the work to a pool costs a thread wake-up (tens of
+                    // µs) per step, for nothing when only one thread can work.
                     slots.iter_mut().zip(pixels.chunks_mut(OBS_LEN)).zip(outcomes.iter_mut()).enumerate().try_for_each(each)
                 } else {
                     pool.install(|| slots.par_iter_mut().zip(pixels.par_chunks_mut(OBS_LEN)).zip(outcomes.par_iter_mut()).enumerate().try_for_each(each))
