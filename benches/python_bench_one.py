@@ -1,8 +1,7 @@
 #!/usr/bin/env python3
 """One measurement for benches/python_side_by_side.py, printed as a JSON line.
 
-    single IMPL STEPS         IMPL: pitlane-exact | pitlane-fast | pitlane-exact-native |
-                              pitlane-fast-native | pitlane-exact-make | gymnasium | envpool
+    single IMPL STEPS         IMPL: pitlane-exact | pitlane-fast | pitlane-exact-make | gymnasium | envpool
     vector IMPL MODE N T STEPS_PER_ENV     IMPL: pitlane | envpool; MODE: exact | fast
     overhead MODE STEPS ROUNDS             pitlane.CarRacing's loop beside the same loop in Rust,
                                            alternating in one process; MODE: exact | fast | off
@@ -36,11 +35,6 @@ def random_actions(n: int, shape=()) -> np.ndarray:
 
 def single(impl: str, steps: int) -> dict:
     actions = random_actions(steps)
-    if impl.endswith("-native"):
-        import pitlane._pitlane as native
-
-        seconds = native._native_loop_seconds(impl.split("-")[1], actions)
-        return {"steps_per_s": steps / seconds}
     if impl == "envpool":
         import envpool
 

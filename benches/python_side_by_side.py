@@ -60,12 +60,10 @@ def main() -> None:
 
     single = {
         "pitlane-exact": (PITLANE_PY, 2000),
-        "pitlane-exact-native": (PITLANE_PY, 2000),
         "pitlane-exact-make": (PITLANE_PY, 2000),
         "envpool": (ENVPOOL_PY, 2000),
         "gymnasium": (PITLANE_PY, 300),
         "pitlane-fast": (PITLANE_PY, 20000),
-        "pitlane-fast-native": (PITLANE_PY, 20000),
     }
     runs: dict[str, list[float]] = {k: [] for k in single}
     for r in range(a.rounds):
@@ -79,9 +77,7 @@ def main() -> None:
     names = {
         "pitlane-exact": "Pitlane `exact`, `pitlane.CarRacing`",
         "pitlane-exact-make": "Pitlane `exact`, `gym.make` (wrappers)",
-        "pitlane-exact-native": "Pitlane `exact`, the same loop in Rust",
         "pitlane-fast": "Pitlane `fast`, `pitlane.CarRacing`",
-        "pitlane-fast-native": "Pitlane `fast`, the same loop in Rust",
         "envpool": "envpool 1.2.5, `num_envs=1, num_threads=1`",
         "gymnasium": "Gymnasium 1.4.0, `gym.make`",
     }
