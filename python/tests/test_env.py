@@ -152,7 +152,10 @@ def test_pickle_and_copy_give_a_fresh_env_with_the_same_arguments_as_gymnasium_s
 def test_ctrl_c_interrupts_a_long_loop():
     code = textwrap.dedent(
         """
-        import sys, numpy as np, pitlane
+        import signal, sys, numpy as np, pitlane
+        # Python's own Ctrl-C handler, as in a terminal (a process started in the background
+        # inherits SIGINT ignored, and Python then installs none).
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         env = pitlane.CarRacing()
         env.reset(seed=0)
         print("stepping", flush=True)
@@ -165,8 +168,11 @@ def test_ctrl_c_interrupts_a_long_loop():
         """
     )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    assert proc.stdout.readline().strip() == "stepping"
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=30)
+    try:
+        assert proc.stdout.readline().strip() == "stepping"
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
     assert proc.returncode == 3 and out.strip() == "interrupted"
