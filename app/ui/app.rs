@@ -7,10 +7,12 @@
 //! panels draw what the session holds. Disk writes happen on the recorder's thread and Rerun
 //! sends behind its queue, so a frame never waits for either.
 
+use super::action::UiAction;
 use super::dataset::DatasetPanel;
+use super::panels::{AutopilotPanel, DriveInfo, DrivingView, Help, LeftPanel, LeftView, TopBar, TopBarView};
 use super::plugboard::Plugboard;
 use super::review::Review;
-use super::world_view::WorldView;
+use super::{Mode, Notice};
 use super::{RerunPanel, panels};
 use crate::drive::autopilot::{Autopilot, Split};
 use crate::drive::config::Config;
@@ -22,43 +24,13 @@ use crate::learn::policy::Policy;
 use crate::render::{ObsMode, new_env};
 use crate::sim::EnvConfig;
 use crate::sim::consts::DT;
+use crate::telemetry::RerunTarget;
+use crate::telemetry::sink::Telemetry;
 use std::cell::RefCell;
 use std::path::PathBuf;
 use std::rc::Rc;
 use std::sync::Arc;
 use std::time::Instant;
-
-/// What the window is doing.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    /// A person drives (keyboard, gamepad) through the assists.
-    Manual,
-    /// The trained policy drives; any input of the person takes over.
-    Autopilot,
-    /// The scripted, track-reading expert drives.
-    Expert,
-    /// A recorded episode, frame by frame.
-    Review,
-}
-
-impl Mode {
-    pub const ALL: [Mode; 4] = [Mode::Manual, Mode::Autopilot, Mode::Expert, Mode::Review];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Manual => "Manual",
-            Mode::Autopilot => "Autopilot",
-            Mode::Expert => "Expert",
-            Mode::Review => "Review",
-        }
-    }
-
-    /// M / pad Select cycles through the modes in this order.
-    fn next(self) -> Mode {
-        let i = Mode::ALL.iter().position(|&m| m == self).unwrap_or(0);
-        Mode::ALL[(i + 1) % Mode::ALL.len()]
-    }
-}
 
 /// How many 50 Hz steps a frame owes.
 #[derive(Clone, Copy, Debug)]
@@ -133,13 +105,8 @@ impl Default for Options {
     }
 }
 
-/// A message at the bottom of the window.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Notice {
-    pub text: String,
-    pub error: bool,
-}
-
+/// The window: the drive loop, what drives it, and the panels. Panels hold only their own state
+/// and say what the person asked for ([`UiAction`]); [`App::apply`] does it.
 pub struct App {
     pub session: Session,
     pub board: Rc<RefCell<Plugboard>>,
@@ -149,19 +116,15 @@ pub struct App {
     pub config: Config,
     pub split: Split,
     pub policy: Option<Arc<Policy>>,
-    pub model_path: String,
-    /// Checkpoints found in `assets/models` and the recordings folder.
-    pub checkpoints: Vec<PathBuf>,
-    pub dataset: DatasetPanel,
-    pub world_view: WorldView,
-    pub review: Option<Review>,
-    pub rerun: RerunPanel,
-    pub show_help: bool,
-    pub notices: Vec<Notice>,
-    pub seed_text: String,
     /// Run exactly one step while paused.
-    pub step_once: bool,
-    pub(super) obs_texture: Option<egui::TextureHandle>,
+    step_once: bool,
+    pub notices: Vec<Notice>,
+    pub top_bar: TopBar,
+    pub left: LeftPanel,
+    pub dataset: DatasetPanel,
+    pub driving: DrivingView,
+    pub review: Option<Review>,
+    pub help: Help,
 }
 
 impl App {
@@ -199,17 +162,14 @@ impl App {
             config,
             split: Split::Full,
             policy,
-            model_path: model_path.display().to_string(),
-            checkpoints: find_checkpoints(&recordings),
-            dataset,
-            world_view: WorldView::default(),
-            review: None,
-            rerun: RerunPanel::default(),
-            show_help: false,
-            notices,
-            seed_text: String::new(),
             step_once: false,
-            obs_texture: None,
+            notices,
+            top_bar: TopBar::default(),
+            left: LeftPanel { autopilot: AutopilotPanel::new(&model_path, &recordings), rerun: RerunPanel::default() },
+            dataset,
+            driving: DrivingView::default(),
+            review: None,
+            help: Help::default(),
         };
         app.session.start_episode(None)?;
         if let Some(episode) = review {
@@ -274,9 +234,8 @@ impl App {
         }
     }
 
-    pub fn load_model(&mut self) {
-        let path = PathBuf::from(self.model_path.trim());
-        match crate::learn::policy::load_policy(Some(&path)) {
+    pub fn load_model(&mut self, path: &std::path::Path) {
+        match crate::learn::policy::load_policy(Some(path)) {
             Ok(policy) => {
                 self.notice(format!(
                     "autopilot: {} ({:?}, {})",
@@ -288,6 +247,57 @@ impl App {
                 self.rebuild_autopilot();
             }
             Err(err) => self.error(format!("{err:#}")),
+        }
+    }
+
+    /// Starts streaming the session to Rerun (from the open episode on).
+    fn start_rerun(&mut self, target: RerunTarget) {
+        match crate::telemetry::Streams::open(std::slice::from_ref(&target)) {
+            Ok(streams) => {
+                let telemetry = Telemetry::new(streams, &self.dataset.name, self.dataset.episodes.len() as u64, self.dataset.raw, 0);
+                self.board.borrow_mut().plug_rerun(telemetry);
+                self.notice(format!("streaming to Rerun ({target:?})"));
+            }
+            Err(err) => self.error(format!("{err:#}")),
+        }
+    }
+
+    fn stop_rerun(&mut self) {
+        let finished = self.board.borrow_mut().unplug_rerun();
+        match finished {
+            Ok(Some(rrd)) => self.notice(format!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display())),
+            Ok(None) => self.notice("Rerun stream stopped"),
+            Err(err) => self.error(format!("{err:#}")),
+        }
+    }
+
+    /// Does what the person asked for, through a panel, a key or the drive loop.
+    pub fn apply(&mut self, action: UiAction) {
+        match action {
+            UiAction::SetMode(mode) => self.set_mode(mode),
+            UiAction::TogglePause => self.session.paused = !self.session.paused,
+            UiAction::StepOnce => self.step_once = true,
+            UiAction::NewEpisode(seed) => self.new_episode(seed),
+            UiAction::ToggleRecording => self.toggle_recording(),
+            UiAction::Episode(control) => self.cockpit.borrow_mut().keyboard.push(control),
+            UiAction::SetEraseSeconds(seconds) => {
+                self.config.record.erase_seconds = seconds;
+                self.cockpit.borrow_mut().set_erase_seconds(seconds);
+            }
+            UiAction::ToggleHelp => self.help.open = !self.help.open,
+            UiAction::LoadModel(path) => self.load_model(&path),
+            UiAction::SetSplit(split) => {
+                self.split = split;
+                self.rebuild_autopilot();
+            }
+            UiAction::StartRerun(target) => self.start_rerun(target),
+            UiAction::StopRerun => self.stop_rerun(),
+            UiAction::OpenDataset(name) => self.switch_dataset(&name),
+            UiAction::Review(episode) => {
+                self.open_review(episode);
+                self.set_mode(Mode::Review);
+            }
+            UiAction::Invalid(why) => self.error(why),
         }
     }
 
@@ -375,29 +385,23 @@ impl App {
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
                 continue;
             }
-            if pressed {
-                match key {
-                    egui::Key::F1 | egui::Key::H => {
-                        self.show_help = !self.show_help;
-                        continue;
-                    }
-                    egui::Key::Period => {
-                        self.step_once = true;
-                        continue;
-                    }
-                    egui::Key::N => {
-                        self.new_episode(None);
-                        continue;
-                    }
-                    _ => {}
+            // The window's own keys.
+            let action = match key {
+                egui::Key::F1 | egui::Key::H => Some(UiAction::ToggleHelp),
+                egui::Key::Period => Some(UiAction::StepOnce),
+                egui::Key::N => Some(UiAction::NewEpisode(None)),
+                egui::Key::M if self.mode == Mode::Review => Some(UiAction::SetMode(self.mode.next())),
+                _ => None,
+            };
+            if let Some(action) = action {
+                if pressed {
+                    self.apply(action);
                 }
+                continue;
             }
             if self.mode == Mode::Review {
                 if let (Some(review), true) = (&mut self.review, pressed) {
                     review.key(key);
-                }
-                if pressed && key == egui::Key::M {
-                    self.set_mode(self.mode.next());
                 }
                 continue;
             }
@@ -448,8 +452,8 @@ impl App {
         }
         for request in self.session.take_requests() {
             match request {
-                Control::NextMode => self.set_mode(self.mode.next()),
-                Control::ToggleRecording => self.toggle_recording(),
+                Control::NextMode => self.apply(UiAction::SetMode(self.mode.next())),
+                Control::ToggleRecording => self.apply(UiAction::ToggleRecording),
                 _ => {}
             }
         }
@@ -458,22 +462,64 @@ impl App {
         }
     }
 
-    /// One frame of the window.
+    /// One frame of the window: input, the steps that came due, then the panels, each handed
+    /// what it shows; what they ask for is applied once all are drawn.
     pub fn ui(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         self.handle_keys(&ctx);
         self.drive();
         self.drain_reports();
-        panels::top_bar(self, ui);
-        panels::notices(self, ui);
-        panels::left(self, ui);
-        super::dataset::right(self, ui);
-        egui::CentralPanel::default_margins().show(ui, |ui| match self.mode {
-            Mode::Review => super::review::central(self, ui),
-            _ => panels::central(self, ui),
+        let mut actions = Vec::new();
+        let (armed, recording) = {
+            let board = self.board.borrow();
+            (board.armed, board.recording())
+        };
+        let top = TopBarView {
+            mode: self.mode,
+            paused: self.session.paused,
+            armed,
+            recorded: recording.then(|| f64::from(self.session.open_episode().map_or(0, |(_, f)| f)) * DT),
+            erase_seconds: self.config.record.erase_seconds,
+        };
+        actions.extend(self.top_bar.ui(ui, &top));
+        panels::notices(ui, &self.notices);
+        {
+            let board = self.board.borrow();
+            let view = LeftView {
+                mode: self.mode,
+                split: self.split,
+                live: &board.live,
+                gamepad: self.cockpit.borrow().gamepad_status(),
+                streaming: board.streaming(),
+                recordings: &self.dataset.recordings,
+            };
+            actions.extend(self.left.ui(ui, &view, &mut self.config.assists));
+        }
+        actions.extend(self.dataset.ui(ui));
+        egui::CentralPanel::default_margins().show(ui, |ui| match (self.mode, &mut self.review) {
+            (Mode::Review, Some(review)) => review.ui(ui),
+            (Mode::Review, None) => super::review::placeholder(ui),
+            _ => {
+                let (Some(world), Some(step)) = (self.session.world(), self.session.last_step()) else {
+                    ui.label("starting");
+                    return;
+                };
+                let board = self.board.borrow();
+                let info = DriveInfo {
+                    world,
+                    step,
+                    live: &board.live,
+                    gray: self.mode == Mode::Autopilot && self.policy.as_ref().is_some_and(|p| p.meta.spec.input == crate::learn::nets::InputMode::Gray),
+                    score: self.session.score().unwrap_or(0.0),
+                    seed: self.session.open_episode().map_or(0, |(s, _)| s),
+                    paused: self.session.paused,
+                };
+                self.driving.ui(ui, &info);
+            }
         });
-        if self.show_help {
-            panels::help(self, &ctx);
+        self.help.ui(&ctx);
+        for action in actions {
+            self.apply(action);
         }
         if matches!(self.clock, Clock::RealTime { .. }) {
             ctx.request_repaint();
@@ -492,29 +538,6 @@ impl App {
         }
         self.drain_reports();
     }
-}
-
-/// `.safetensors` files in the bundled models' folder and up to three levels into `recordings`
-/// (where `pitlane train` and `pitlane dagger` write them), sorted.
-pub fn find_checkpoints(recordings: &std::path::Path) -> Vec<PathBuf> {
-    fn walk(dir: &std::path::Path, depth: usize, found: &mut Vec<PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
-        for entry in entries.flatten() {
-            let path = entry.path();
-            if path.is_dir() && depth > 0 {
-                walk(&path, depth - 1, found);
-            } else if path.extension().is_some_and(|e| e == "safetensors") {
-                found.push(path);
-            }
-        }
-    }
-    let mut found = Vec::new();
-    if let Some(models) = crate::learn::policy::bundled_model().parent() {
-        walk(models, 0, &mut found);
-    }
-    walk(recordings, 3, &mut found);
-    found.sort();
-    found
 }
 
 /// The keys the drive loop listens to, in egui's terms (arrows or WASD drive).

@@ -1,7 +1,8 @@
 //! The dataset being recorded into: its 7-class histogram raw and after the paper's balancing,
 //! side by side, and its episodes. Both update as the recorder's thread reports saved episodes.
 
-use super::app::{App, Mode, Notice};
+use super::Notice;
+use super::action::UiAction;
 use crate::data::codec::{ActionClass, ClassHistogram};
 use crate::data::lerobot::{Recovery, Unfinished, Writer, recover_journal};
 use crate::data::stats;
@@ -191,51 +192,48 @@ fn short(class: ActionClass) -> &'static str {
     }
 }
 
-/// The right-hand panel: balance charts and the episode list.
-pub fn right(app: &mut App, ui: &mut Ui) {
-    egui::Panel::right("dataset").resizable(true).default_size(300.0).show(ui, |ui| {
-        ui.heading("Dataset");
-        ui.horizontal(|ui| {
-            let label = ui.label("recordings/");
-            let field = ui.add(egui::TextEdit::singleline(&mut app.dataset.name).desired_width(120.0)).labelled_by(label.id);
-            let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
-            if ui.button("open").clicked() || enter {
-                let name = app.dataset.name.clone();
-                app.switch_dataset(&name);
-            }
-        });
-        let n = app.dataset.episodes.len();
-        ui.label(format!("{n} episode{} in {}", if n == 1 { "" } else { "s" }, app.dataset.root.display()));
-        ui.separator();
-        ui.label("Action classes (Table 1 of the paper)");
-        let balanced = app.dataset.balanced();
-        histogram_plot(ui, "balance_raw", "raw", &app.dataset.raw, egui::Color32::from_rgb(90, 140, 220), 120.0);
-        histogram_plot(ui, "balance_balanced", "balanced (½ of Accelerate dropped)", &balanced, egui::Color32::from_rgb(60, 170, 90), 120.0);
-        ui.separator();
-        ui.label("Episodes");
-        let mut review = None;
-        egui::ScrollArea::vertical().id_salt("episodes").show(ui, |ui| {
-            egui::Grid::new("episode_list").striped(true).num_columns(6).show(ui, |ui| {
-                for title in ["#", "seed", "frames", "score", "driver", ""] {
-                    ui.strong(title);
-                }
-                ui.end_row();
-                for e in app.dataset.episodes.iter().rev() {
-                    ui.label(e.index.to_string());
-                    ui.label(e.seed.to_string());
-                    ui.label(e.frames.to_string());
-                    ui.label(format!("{:.1}", e.score)).on_hover_text(&e.ending);
-                    ui.label(&e.driver);
-                    if ui.small_button("review").clicked() {
-                        review = Some(e.index);
-                    }
-                    ui.end_row();
+impl DatasetPanel {
+    /// The right-hand panel: the dataset's name, balance charts and the episode list.
+    pub fn ui(&mut self, ui: &mut Ui) -> Option<UiAction> {
+        let mut action = None;
+        egui::Panel::right("dataset").resizable(true).default_size(300.0).show(ui, |ui| {
+            ui.heading("Dataset");
+            ui.horizontal(|ui| {
+                let label = ui.label("recordings/");
+                let field = ui.add(egui::TextEdit::singleline(&mut self.name).desired_width(120.0)).labelled_by(label.id);
+                let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+                if ui.button("open").clicked() || enter {
+                    action = Some(UiAction::OpenDataset(self.name.clone()));
                 }
             });
+            let n = self.episodes.len();
+            ui.label(format!("{n} episode{} in {}", if n == 1 { "" } else { "s" }, self.root.display()));
+            ui.separator();
+            ui.label("Action classes (Table 1 of the paper)");
+            histogram_plot(ui, "balance_raw", "raw", &self.raw, egui::Color32::from_rgb(90, 140, 220), 120.0);
+            histogram_plot(ui, "balance_balanced", "balanced (½ of Accelerate dropped)", &self.balanced(), egui::Color32::from_rgb(60, 170, 90), 120.0);
+            ui.separator();
+            ui.label("Episodes");
+            egui::ScrollArea::vertical().id_salt("episodes").show(ui, |ui| {
+                egui::Grid::new("episode_list").striped(true).num_columns(6).show(ui, |ui| {
+                    for title in ["#", "seed", "frames", "score", "driver", ""] {
+                        ui.strong(title);
+                    }
+                    ui.end_row();
+                    for e in self.episodes.iter().rev() {
+                        ui.label(e.index.to_string());
+                        ui.label(e.seed.to_string());
+                        ui.label(e.frames.to_string());
+                        ui.label(format!("{:.1}", e.score)).on_hover_text(&e.ending);
+                        ui.label(&e.driver);
+                        if ui.small_button("review").clicked() {
+                            action = Some(UiAction::Review(e.index));
+                        }
+                        ui.end_row();
+                    }
+                });
+            });
         });
-        if let Some(index) = review {
-            app.open_review(index);
-            app.set_mode(Mode::Review);
-        }
-    });
+        action
+    }
 }

@@ -6,6 +6,7 @@
 //! the scripted expert, and review of recorded episodes. The same [`App`] runs offscreen
 //! ([`run_headless`], `pitlane run --headless`) and under `egui_kittest` in the tests.
 
+pub mod action;
 pub mod app;
 pub mod dataset;
 pub mod panels;
@@ -13,11 +14,51 @@ pub mod plugboard;
 pub mod review;
 pub mod world_view;
 
-pub use app::{App, Clock, Mode, Options};
+pub use action::UiAction;
+pub use app::{App, Clock, Options};
 pub use panels::RerunPanel;
 
 use anyhow::Context;
 use std::path::Path;
+
+/// What the window is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// A person drives (keyboard, gamepad) through the assists.
+    Manual,
+    /// The trained policy drives; any input of the person takes over.
+    Autopilot,
+    /// The scripted, track-reading expert drives.
+    Expert,
+    /// A recorded episode, frame by frame.
+    Review,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 4] = [Mode::Manual, Mode::Autopilot, Mode::Expert, Mode::Review];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Manual => "Manual",
+            Mode::Autopilot => "Autopilot",
+            Mode::Expert => "Expert",
+            Mode::Review => "Review",
+        }
+    }
+
+    /// M / pad Select cycles through the modes in this order.
+    fn next(self) -> Mode {
+        let i = Mode::ALL.iter().position(|&m| m == self).unwrap_or(0);
+        Mode::ALL[(i + 1) % Mode::ALL.len()]
+    }
+}
+
+/// A message at the bottom of the window.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Notice {
+    pub text: String,
+    pub error: bool,
+}
 
 /// The window's size at start, in points.
 pub const WINDOW_SIZE: [f32; 2] = [1600.0, 950.0];

@@ -1,129 +1,167 @@
 //! The window's panels: the top bar (mode, pause/step/reset, recording), the left panel (assists,
 //! autopilot, Rerun, gamepad), the driving view (world, observation, HUD, minimap), the
-//! notices and the help overlay. Each is a function of the [`App`]'s plain state.
+//! notices and the help overlay. Each panel is a struct holding only its own state, drawn from a
+//! view of the window it is handed, and returns the [`UiAction`] the person asked for, if any
+//! (the dataset panel and review live in their own modules).
 
-use super::app::{App, Mode};
-use super::world_view;
+use super::action::UiAction;
+use super::plugboard::Live;
+use super::world_view::{self, WorldView};
+use super::{Mode, Notice};
 use crate::data::codec::ActionClass;
 use crate::drive::Control;
+use crate::drive::assists::AssistSettings;
 use crate::drive::autopilot::Split;
 use crate::sim::consts::{STATE_H, STATE_W};
 use crate::telemetry::RerunTarget;
-use crate::telemetry::sink::Telemetry;
 use egui::{Color32, RichText, Ui};
+use std::path::{Path, PathBuf};
 
 const RECORDING: Color32 = Color32::from_rgb(220, 50, 50);
 
-pub fn top_bar(app: &mut App, ui: &mut Ui) {
-    egui::Panel::top("top").show(ui, |ui| {
-        ui.horizontal_wrapped(|ui| {
-            for mode in Mode::ALL {
-                if ui.selectable_label(app.mode == mode, mode.name()).clicked() && app.mode != mode {
-                    app.set_mode(mode);
+/// What the top bar shows of the window.
+pub struct TopBarView {
+    pub mode: Mode,
+    pub paused: bool,
+    /// Recording is on (from the start line of each episode).
+    pub armed: bool,
+    /// Seconds recorded of the open episode, while recording.
+    pub recorded: Option<f64>,
+    pub erase_seconds: f64,
+}
+
+/// Mode, pause/step/new episode, the seed field, recording controls, help.
+#[derive(Default)]
+pub struct TopBar {
+    /// The seed being typed.
+    pub seed_text: String,
+}
+
+impl TopBar {
+    pub fn ui(&mut self, ui: &mut Ui, view: &TopBarView) -> Option<UiAction> {
+        let mut action = None;
+        egui::Panel::top("top").show(ui, |ui| {
+            ui.horizontal_wrapped(|ui| {
+                for mode in Mode::ALL {
+                    if ui.selectable_label(view.mode == mode, mode.name()).clicked() && view.mode != mode {
+                        action = Some(UiAction::SetMode(mode));
+                    }
                 }
-            }
-            ui.separator();
-            let paused = app.session.paused;
-            if ui.button(if paused { "resume" } else { "pause" }).on_hover_text("Space").clicked() {
-                app.session.paused = !paused;
-            }
-            if ui.add_enabled(paused, egui::Button::new("step")).on_hover_text(". (while paused)").clicked() {
-                app.step_once = true;
-            }
-            if ui.button("new seed").on_hover_text("N").clicked() {
-                app.new_episode(None);
-            }
-            ui.add(egui::TextEdit::singleline(&mut app.seed_text).desired_width(90.0).hint_text("seed"));
-            if ui.button("go").clicked() {
-                match app.seed_text.trim().parse::<u64>() {
-                    Ok(seed) => app.new_episode(Some(seed)),
-                    Err(_) => app.error(format!("{:?} is not a seed: type a whole number", app.seed_text)),
+                ui.separator();
+                if ui.button(if view.paused { "resume" } else { "pause" }).on_hover_text("Space").clicked() {
+                    action = Some(UiAction::TogglePause);
                 }
-            }
-            ui.separator();
-            recording_controls(app, ui);
-            ui.separator();
-            if ui.button("help").on_hover_text("F1").clicked() {
-                app.show_help = !app.show_help;
-            }
+                if ui.add_enabled(view.paused, egui::Button::new("step")).on_hover_text(". (while paused)").clicked() {
+                    action = Some(UiAction::StepOnce);
+                }
+                if ui.button("new seed").on_hover_text("N").clicked() {
+                    action = Some(UiAction::NewEpisode(None));
+                }
+                ui.add(egui::TextEdit::singleline(&mut self.seed_text).desired_width(90.0).hint_text("seed"));
+                if ui.button("go").clicked() {
+                    action = Some(match self.seed_text.trim().parse::<u64>() {
+                        Ok(seed) => UiAction::NewEpisode(Some(seed)),
+                        Err(_) => UiAction::Invalid(format!("{:?} is not a seed: type a whole number", self.seed_text)),
+                    });
+                }
+                ui.separator();
+                action = recording_controls(ui, view).or(action.take());
+                ui.separator();
+                if ui.button("help").on_hover_text("F1").clicked() {
+                    action = Some(UiAction::ToggleHelp);
+                }
+            });
         });
-    });
-}
-
-fn push(app: &App, control: Control) {
-    app.cockpit.borrow_mut().keyboard.push(control);
-}
-
-fn recording_controls(app: &mut App, ui: &mut Ui) {
-    let (armed, recording) = {
-        let board = app.board.borrow();
-        (board.armed, board.recording())
-    };
-    let label = if armed { RichText::new("stop recording").color(RECORDING) } else { RichText::new("record") };
-    if ui.button(label).on_hover_text("C / pad RB: record into the dataset from the start line").clicked() {
-        app.toggle_recording();
+        action
     }
-    let driving = app.mode != Mode::Review;
-    ui.add_enabled_ui(driving, |ui| {
+}
+
+fn recording_controls(ui: &mut Ui, view: &TopBarView) -> Option<UiAction> {
+    let mut action = None;
+    let label = if view.armed { RichText::new("stop recording").color(RECORDING) } else { RichText::new("record") };
+    if ui.button(label).on_hover_text("C / pad RB: record into the dataset from the start line").clicked() {
+        action = Some(UiAction::ToggleRecording);
+    }
+    ui.add_enabled_ui(view.mode != Mode::Review, |ui| {
         if ui.button("save").on_hover_text("Enter / pad A").clicked() {
-            push(app, Control::Save);
+            action = Some(UiAction::Episode(Control::Save));
         }
         if ui.button("discard").on_hover_text("Backspace / pad B").clicked() {
-            push(app, Control::Discard);
+            action = Some(UiAction::Episode(Control::Discard));
         }
         if ui.button("re-record").on_hover_text("R / pad Y: the same seed again").clicked() {
-            push(app, Control::ReRecord);
+            action = Some(UiAction::Episode(Control::ReRecord));
         }
-        let seconds = app.config.record.erase_seconds;
         if ui.button("erase last").on_hover_text("E / pad X: drop the last seconds from the recording").clicked() {
-            push(app, Control::EraseLast(seconds));
+            action = Some(UiAction::Episode(Control::EraseLast(view.erase_seconds)));
         }
-        let mut seconds = seconds;
+        let mut seconds = view.erase_seconds;
         if ui.add(egui::DragValue::new(&mut seconds).range(0.5..=30.0).speed(0.1).suffix(" s")).on_hover_text("seconds the erase key drops").changed() {
-            app.config.record.erase_seconds = seconds;
-            app.cockpit.borrow_mut().set_erase_seconds(seconds);
+            action = Some(UiAction::SetEraseSeconds(seconds));
         }
     });
-    if recording {
-        let frames = app.session.open_episode().map_or(0, |(_, f)| f);
-        ui.label(RichText::new(format!("REC {:.1} s", f64::from(frames) * crate::sim::consts::DT)).color(RECORDING).strong());
+    if let Some(seconds) = view.recorded {
+        ui.label(RichText::new(format!("REC {seconds:.1} s")).color(RECORDING).strong());
     }
+    action
 }
 
-pub fn notices(app: &mut App, ui: &mut Ui) {
+/// The last messages, at the bottom of the window.
+pub fn notices(ui: &mut Ui, notices: &[Notice]) {
     egui::Panel::bottom("notices").show(ui, |ui| {
-        let shown = app.notices.len().saturating_sub(3);
-        for notice in &app.notices[shown..] {
+        let shown = notices.len().saturating_sub(3);
+        for notice in &notices[shown..] {
             let text = RichText::new(&notice.text);
             ui.label(if notice.error { text.color(Color32::from_rgb(240, 90, 90)) } else { text });
         }
-        if app.notices.is_empty() {
+        if notices.is_empty() {
             ui.label("Drive with the arrows or WASD; C records, M switches mode, F1 lists every key.");
         }
     });
 }
 
-pub fn left(app: &mut App, ui: &mut Ui) {
-    egui::Panel::left("controls").resizable(true).default_size(290.0).show(ui, |ui| {
-        egui::ScrollArea::vertical().show(ui, |ui| {
-            if app.mode == Mode::Autopilot {
-                autopilot(app, ui);
-                ui.separator();
-            }
-            assists(app, ui);
-            ui.separator();
-            ui.heading("Gamepad");
-            ui.label(app.cockpit.borrow().gamepad_status());
-            ui.separator();
-            rerun(app, ui);
-        });
-    });
+/// What the left panel shows of the window.
+pub struct LeftView<'a> {
+    pub mode: Mode,
+    pub split: Split,
+    pub live: &'a Live,
+    pub gamepad: String,
+    pub streaming: bool,
+    /// Where to look for checkpoints beside the bundled models.
+    pub recordings: &'a Path,
 }
 
-fn assists(app: &mut App, ui: &mut Ui) {
+/// The left panel: the autopilot (in its mode), the assists, the gamepad, Rerun.
+pub struct LeftPanel {
+    pub autopilot: AutopilotPanel,
+    pub rerun: RerunPanel,
+}
+
+impl LeftPanel {
+    /// `assists` are edited in place: they act at once.
+    pub fn ui(&mut self, ui: &mut Ui, view: &LeftView, assists: &mut AssistSettings) -> Option<UiAction> {
+        let mut action = None;
+        egui::Panel::left("controls").resizable(true).default_size(290.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                if view.mode == Mode::Autopilot {
+                    action = self.autopilot.ui(ui, view);
+                    ui.separator();
+                }
+                assists_ui(ui, assists);
+                ui.separator();
+                ui.heading("Gamepad");
+                ui.label(&view.gamepad);
+                ui.separator();
+                action = self.rerun.ui(ui, view.streaming).or(action.take());
+            });
+        });
+        action
+    }
+}
+
+fn assists_ui(ui: &mut Ui, a: &mut AssistSettings) {
     ui.heading("Assists");
     ui.label("for the person at the wheel; they act at once");
-    let a = &mut app.config.assists;
     ui.checkbox(&mut a.brake_boost.enabled, "stronger brakes");
     ui.add_enabled(a.brake_boost.enabled, egui::Slider::new(&mut a.brake_boost.gain, 1.0..=3.0).text("brake ×"));
     ui.checkbox(&mut a.gas_cut.enabled, "gas cut while turning");
@@ -135,50 +173,86 @@ fn assists(app: &mut App, ui: &mut Ui) {
     ui.add_enabled(a.throttle.enabled, egui::Slider::new(&mut a.throttle.rate, 0.5..=20.0).logarithmic(true).text("gas /s"));
 }
 
-fn autopilot(app: &mut App, ui: &mut Ui) {
-    ui.heading("Autopilot");
-    ui.horizontal(|ui| {
-        ui.add(egui::TextEdit::singleline(&mut app.model_path).desired_width(150.0).hint_text("checkpoint .safetensors"));
-        if ui.button("load").clicked() {
-            app.load_model();
+/// The autopilot's checkpoint (typed or picked), the split, and what the model decides.
+pub struct AutopilotPanel {
+    /// The checkpoint path being typed.
+    pub model_path: String,
+    /// Checkpoints found in `assets/models` and the recordings folder.
+    pub checkpoints: Vec<PathBuf>,
+}
+
+impl AutopilotPanel {
+    pub fn new(model_path: &Path, recordings: &Path) -> AutopilotPanel {
+        AutopilotPanel { model_path: model_path.display().to_string(), checkpoints: find_checkpoints(recordings) }
+    }
+
+    fn ui(&mut self, ui: &mut Ui, view: &LeftView) -> Option<UiAction> {
+        let mut action = None;
+        ui.heading("Autopilot");
+        ui.horizontal(|ui| {
+            ui.add(egui::TextEdit::singleline(&mut self.model_path).desired_width(150.0).hint_text("checkpoint .safetensors"));
+            if ui.button("load").clicked() {
+                action = Some(UiAction::LoadModel(PathBuf::from(self.model_path.trim())));
+            }
+        });
+        egui::ComboBox::from_label("checkpoints").selected_text(format!("{} found", self.checkpoints.len())).show_ui(ui, |ui| {
+            for path in &self.checkpoints {
+                if ui.selectable_label(path.display().to_string() == self.model_path, path.display().to_string()).clicked() {
+                    action = Some(UiAction::LoadModel(path.clone()));
+                }
+            }
+        });
+        if let Some(UiAction::LoadModel(path)) = &action {
+            self.model_path = path.display().to_string();
         }
-    });
-    let mut picked = None;
-    egui::ComboBox::from_label("checkpoints").selected_text(format!("{} found", app.checkpoints.len())).show_ui(ui, |ui| {
-        for path in &app.checkpoints {
-            if ui.selectable_label(path.display().to_string() == app.model_path, path.display().to_string()).clicked() {
-                picked = Some(path.display().to_string());
+        if ui.small_button("rescan").on_hover_text("look for .safetensors in assets/models and the recordings folder").clicked() {
+            self.checkpoints = find_checkpoints(view.recordings);
+        }
+        let mut split = view.split;
+        ui.radio_value(&mut split, Split::Full, "model drives (any input takes over)");
+        ui.radio_value(&mut split, Split::SteerOnly, "model steers, person works gas/brake");
+        if split != view.split {
+            action = Some(UiAction::SetSplit(split));
+        }
+        let live = view.live;
+        let Some(decision) = live.decision else {
+            ui.label("waiting for the first step");
+            return action;
+        };
+        let chosen = decision.class;
+        let colour = |c: ActionClass| if c == chosen { Color32::from_rgb(240, 160, 40) } else { Color32::from_rgb(90, 140, 220) };
+        super::dataset::class_chart(ui, "policy_probs", "class probabilities", decision.probs.map(f64::from), colour, 130.0, 1.0);
+        ui.label(RichText::new(format!("chose {} ({:.0}%)", decision.class, 100.0 * decision.probs[decision.class.index()])).strong());
+        action_bars(ui, live.action);
+        if live.intervention {
+            ui.label(RichText::new("the person is driving (intervention frames)").color(RECORDING));
+        }
+        ui.label(format!("{} frames taken over this episode", live.interventions));
+        action
+    }
+}
+
+/// `.safetensors` files in the bundled models' folder and up to three levels into `recordings`
+/// (where `pitlane train` and `pitlane dagger` write them), sorted.
+pub fn find_checkpoints(recordings: &Path) -> Vec<PathBuf> {
+    fn walk(dir: &Path, depth: usize, found: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.is_dir() && depth > 0 {
+                walk(&path, depth - 1, found);
+            } else if path.extension().is_some_and(|e| e == "safetensors") {
+                found.push(path);
             }
         }
-    });
-    if ui.small_button("rescan").on_hover_text("look for .safetensors in assets/models and the recordings folder").clicked() {
-        app.checkpoints = super::app::find_checkpoints(&app.dataset.recordings);
     }
-    if let Some(path) = picked {
-        app.model_path = path;
-        app.load_model();
+    let mut found = Vec::new();
+    if let Some(models) = crate::learn::policy::bundled_model().parent() {
+        walk(models, 0, &mut found);
     }
-    let before = app.split;
-    ui.radio_value(&mut app.split, Split::Full, "model drives (any input takes over)");
-    ui.radio_value(&mut app.split, Split::SteerOnly, "model steers, person works gas/brake");
-    if app.split != before {
-        app.rebuild_autopilot();
-    }
-    let board = app.board.borrow();
-    let live = &board.live;
-    let Some(decision) = live.decision else {
-        ui.label("waiting for the first step");
-        return;
-    };
-    let chosen = decision.class;
-    let colour = |c: ActionClass| if c == chosen { Color32::from_rgb(240, 160, 40) } else { Color32::from_rgb(90, 140, 220) };
-    super::dataset::class_chart(ui, "policy_probs", "class probabilities", decision.probs.map(f64::from), colour, 130.0, 1.0);
-    ui.label(RichText::new(format!("chose {} ({:.0}%)", decision.class, 100.0 * decision.probs[decision.class.index()])).strong());
-    action_bars(ui, live.action);
-    if live.intervention {
-        ui.label(RichText::new("the person is driving (intervention frames)").color(RECORDING));
-    }
-    ui.label(format!("{} frames taken over this episode", live.interventions));
+    walk(recordings, 3, &mut found);
+    found.sort();
+    found
 }
 
 /// Steer, gas and brake as bars.
@@ -227,49 +301,25 @@ impl RerunPanel {
     }
 }
 
-/// Starts streaming the session to Rerun (from the open episode on).
-pub fn start_rerun(app: &mut App) {
-    let target = app.rerun.target();
-    let opened = crate::telemetry::Streams::open(std::slice::from_ref(&target));
-    match opened {
-        Ok(streams) => {
-            let telemetry = Telemetry::new(streams, &app.dataset.name, app.dataset.episodes.len() as u64, app.dataset.raw, 0);
-            app.board.borrow_mut().plug_rerun(telemetry);
-            app.notice(format!("streaming to Rerun ({target:?})"));
-        }
-        Err(err) => app.error(format!("{err:#}")),
-    }
-}
-
-pub fn stop_rerun(app: &mut App) {
-    let finished = app.board.borrow_mut().unplug_rerun();
-    match finished {
-        Ok(Some(rrd)) => app.notice(format!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display())),
-        Ok(None) => app.notice("Rerun stream stopped"),
-        Err(err) => app.error(format!("{err:#}")),
-    }
-}
-
-fn rerun(app: &mut App, ui: &mut Ui) {
-    ui.heading("Rerun");
-    let streaming = app.board.borrow().streaming();
-    ui.add_enabled_ui(!streaming, |ui| {
-        ui.radio_value(&mut app.rerun.target, RerunChoice::Spawn, "spawn a viewer");
-        ui.horizontal(|ui| {
-            let radio = ui.radio_value(&mut app.rerun.target, RerunChoice::Connect, "connect");
-            ui.add(egui::TextEdit::singleline(&mut app.rerun.url).desired_width(140.0)).labelled_by(radio.id);
+impl RerunPanel {
+    fn ui(&mut self, ui: &mut Ui, streaming: bool) -> Option<UiAction> {
+        ui.heading("Rerun");
+        ui.add_enabled_ui(!streaming, |ui| {
+            ui.radio_value(&mut self.target, RerunChoice::Spawn, "spawn a viewer");
+            ui.horizontal(|ui| {
+                let radio = ui.radio_value(&mut self.target, RerunChoice::Connect, "connect");
+                ui.add(egui::TextEdit::singleline(&mut self.url).desired_width(140.0)).labelled_by(radio.id);
+            });
+            ui.horizontal(|ui| {
+                let radio = ui.radio_value(&mut self.target, RerunChoice::Save, "save .rrd");
+                ui.add(egui::TextEdit::singleline(&mut self.file).desired_width(140.0)).labelled_by(radio.id);
+            });
         });
-        ui.horizontal(|ui| {
-            let radio = ui.radio_value(&mut app.rerun.target, RerunChoice::Save, "save .rrd");
-            ui.add(egui::TextEdit::singleline(&mut app.rerun.file).desired_width(140.0)).labelled_by(radio.id);
-        });
-    });
-    if streaming {
-        if ui.button("stop streaming").clicked() {
-            stop_rerun(app);
+        if streaming {
+            ui.button("stop streaming").clicked().then_some(UiAction::StopRerun)
+        } else {
+            ui.button("stream the session").clicked().then(|| UiAction::StartRerun(self.target()))
         }
-    } else if ui.button("stream the session").clicked() {
-        start_rerun(app);
     }
 }
 
@@ -290,62 +340,71 @@ pub fn sensor_rows(ui: &mut Ui, sensors: &crate::sim::Sensors) {
     grid_row(ui, "gyro", format!("{gyro:+6.2} rad/s"));
 }
 
+/// What the driving view shows.
+pub struct DriveInfo<'a> {
+    pub world: &'a crate::sim::World,
+    pub step: &'a crate::sim::Step,
+    pub live: &'a Live,
+    /// The autopilot sees luma: show the observation that way.
+    pub gray: bool,
+    pub score: f64,
+    pub seed: u64,
+    pub paused: bool,
+}
+
 /// The driving view: the world, and beside it the observation, the HUD and the minimap.
-pub fn central(app: &mut App, ui: &mut Ui) {
-    let ctx = ui.ctx().clone();
-    let Some(world) = app.session.world() else {
-        ui.label("starting");
-        return;
-    };
-    let Some(step) = app.session.last_step() else { return };
-    // A grayscale autopilot sees the observation as luma: show it that way.
-    let gray_model = app.mode == Mode::Autopilot && app.policy.as_ref().is_some_and(|p| p.meta.spec.input == crate::learn::nets::InputMode::Gray);
-    let image = if gray_model {
-        let mut luma = Vec::new();
-        crate::data::pipeline::planes(&step.obs, true, &mut luma);
-        let grey: Vec<u8> = luma.iter().map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8).collect();
-        egui::ColorImage::from_gray([STATE_W, STATE_H], &grey)
-    } else {
-        egui::ColorImage::from_rgb([STATE_W, STATE_H], &step.obs)
-    };
-    match &mut app.obs_texture {
-        Some(texture) => texture.set(image, egui::TextureOptions::NEAREST),
-        None => app.obs_texture = Some(ctx.load_texture("obs", image, egui::TextureOptions::NEAREST)),
-    }
-    let board = app.board.borrow();
-    let live = &board.live;
-    let side = 300.0;
-    ui.horizontal_top(|ui| {
-        ui.vertical(|ui| {
-            app.world_view.controls(ui);
-            let size = ui.available_size() - egui::vec2(side + 12.0, 170.0);
-            app.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
-            action_history(ui, live, ui.available_width() - side - 12.0);
-        });
-        ui.vertical(|ui| {
-            ui.set_width(side);
-            ui.label(if gray_model { "observation (96x96, as the grayscale model sees it)" } else { "observation (96x96, what the model sees)" });
-            if let Some(texture) = &app.obs_texture {
-                ui.add(egui::Image::new((texture.id(), egui::vec2(288.0, 288.0))));
+#[derive(Default)]
+pub struct DrivingView {
+    pub world_view: WorldView,
+    obs_texture: Option<egui::TextureHandle>,
+}
+
+impl DrivingView {
+    pub fn ui(&mut self, ui: &mut Ui, info: &DriveInfo) {
+        let DriveInfo { world, step, live, gray, .. } = *info;
+        let image = if gray {
+            let mut luma = Vec::new();
+            crate::data::pipeline::planes(&step.obs, true, &mut luma);
+            let grey: Vec<u8> = luma.iter().map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8).collect();
+            egui::ColorImage::from_gray([STATE_W, STATE_H], &grey)
+        } else {
+            egui::ColorImage::from_rgb([STATE_W, STATE_H], &step.obs)
+        };
+        let texture = match &mut self.obs_texture {
+            Some(texture) => {
+                texture.set(image, egui::TextureOptions::NEAREST);
+                texture.clone()
             }
-            egui::Grid::new("hud").num_columns(2).show(ui, |ui| {
-                sensor_rows(ui, &step.sensors);
-                let tiles = (step.info.tiles_visited, world.tiles.len());
-                let score = app.session.score().unwrap_or(0.0);
-                grid_row(ui, "reward", format!("{score:7.1}"));
-                grid_row(ui, "tiles", format!("{} / {}", tiles.0, tiles.1));
-                grid_row(ui, "lap time", format!("{:6.2} s", f64::from(live.frames) * crate::sim::consts::DT));
-                let seed = app.session.open_episode().map_or(0, |(s, _)| s);
-                grid_row(ui, "seed", seed.to_string());
-                grid_row(ui, "driver", format!("{}{}", live.source.map_or("-", |s| s.name()), if app.session.paused { " (paused)" } else { "" }));
+            None => self.obs_texture.insert(ui.ctx().load_texture("obs", image, egui::TextureOptions::NEAREST)).clone(),
+        };
+        let side = 300.0;
+        ui.horizontal_top(|ui| {
+            ui.vertical(|ui| {
+                self.world_view.controls(ui);
+                let size = ui.available_size() - egui::vec2(side + 12.0, 170.0);
+                self.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
+                action_history(ui, live, ui.available_width() - side - 12.0);
             });
-            world_view::minimap(ui, world, &live.trail, side.min(ui.available_height()).max(80.0));
+            ui.vertical(|ui| {
+                ui.set_width(side);
+                ui.label(if gray { "observation (96x96, as the grayscale model sees it)" } else { "observation (96x96, what the model sees)" });
+                ui.add(egui::Image::new((texture.id(), egui::vec2(288.0, 288.0))));
+                egui::Grid::new("hud").num_columns(2).show(ui, |ui| {
+                    sensor_rows(ui, &step.sensors);
+                    grid_row(ui, "reward", format!("{:7.1}", info.score));
+                    grid_row(ui, "tiles", format!("{} / {}", step.info.tiles_visited, world.tiles.len()));
+                    grid_row(ui, "lap time", format!("{:6.2} s", f64::from(live.frames) * crate::sim::consts::DT));
+                    grid_row(ui, "seed", info.seed.to_string());
+                    grid_row(ui, "driver", format!("{}{}", live.source.map_or("-", |s| s.name()), if info.paused { " (paused)" } else { "" }));
+                });
+                world_view::minimap(ui, world, &live.trail, side.min(ui.available_height()).max(80.0));
+            });
         });
-    });
+    }
 }
 
 /// Steer, gas and brake over the last ten seconds.
-fn action_history(ui: &mut Ui, live: &super::plugboard::Live, width: f32) {
+fn action_history(ui: &mut Ui, live: &Live, width: f32) {
     let first = (live.frames as usize).saturating_sub(live.history.len());
     let series = |k: usize| -> Vec<[f64; 2]> { live.history.iter().enumerate().map(|(i, a)| [(first + i) as f64 * crate::sim::consts::DT, a[k]]).collect() };
     egui_plot::Plot::new("action_history")
@@ -365,28 +424,40 @@ fn action_history(ui: &mut Ui, live: &super::plugboard::Live, width: f32) {
         });
 }
 
-pub fn help(app: &mut App, ctx: &egui::Context) {
-    let mut open = app.show_help;
-    egui::Window::new("Keys and buttons").open(&mut open).collapsible(false).resizable(false).anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0]).show(ctx, |ui| {
-        egui::Grid::new("help").num_columns(3).striped(true).show(ui, |ui| {
-            let bound = crate::drive::teleop::BINDINGS.iter().map(|b| (b.what.to_string(), b.keyboard.join(" / "), b.pad.to_string()));
-            // The window's own keys, which drive nothing.
-            let window = [
-                ("one step while paused", ".", ""),
-                ("new seed", "N", ""),
-                ("review: frame, second, ends", "Left Right, PgUp PgDn, Home End", ""),
-                ("this help", "F1 / H", ""),
-                ("quit (saves an open recording)", "Ctrl+Q", ""),
-            ]
-            .map(|(what, key, pad)| (what.to_string(), key.to_string(), pad.to_string()));
-            for (what, key, pad) in bound.chain(window) {
-                ui.label(what);
-                ui.monospace(key);
-                ui.label(pad);
-                ui.end_row();
-            }
-        });
-        ui.label("In Autopilot mode any driving input takes over; the frames are recorded as interventions.");
-    });
-    app.show_help = open;
+/// The overlay listing every key and pad button.
+#[derive(Default)]
+pub struct Help {
+    pub open: bool,
+}
+
+impl Help {
+    pub fn ui(&mut self, ctx: &egui::Context) {
+        if !self.open {
+            return;
+        }
+        egui::Window::new("Keys and buttons").open(&mut self.open).collapsible(false).resizable(false).anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0]).show(
+            ctx,
+            |ui| {
+                egui::Grid::new("help").num_columns(3).striped(true).show(ui, |ui| {
+                    let bound = crate::drive::teleop::BINDINGS.iter().map(|b| (b.what.to_string(), b.keyboard.join(" / "), b.pad.to_string()));
+                    // The window's own keys, which drive nothing.
+                    let window = [
+                        ("one step while paused", ".", ""),
+                        ("new seed", "N", ""),
+                        ("review: frame, second, ends", "Left Right, PgUp PgDn, Home End", ""),
+                        ("this help", "F1 / H", ""),
+                        ("quit (saves an open recording)", "Ctrl+Q", ""),
+                    ]
+                    .map(|(what, key, pad)| (what.to_string(), key.to_string(), pad.to_string()));
+                    for (what, key, pad) in bound.chain(window) {
+                        ui.label(what);
+                        ui.monospace(key);
+                        ui.label(pad);
+                        ui.end_row();
+                    }
+                });
+                ui.label("In Autopilot mode any driving input takes over; the frames are recorded as interventions.");
+            },
+        );
+    }
 }

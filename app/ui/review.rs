@@ -2,7 +2,6 @@
 //! class and the sensors — scrubbed with the keyboard (←/→ one frame, PgUp/PgDn one second,
 //! Home/End) or the slider, with the episode's actions plotted around the cursor.
 
-use super::app::App;
 use crate::data::codec::ActionClass;
 use crate::data::lerobot::{self, Dataset, FrameRecord};
 use crate::drive::Source;
@@ -62,42 +61,46 @@ impl Review {
     }
 }
 
-pub fn central(app: &mut App, ui: &mut Ui) {
-    let Some(review) = &mut app.review else {
-        ui.heading("Review");
-        ui.label("No episode to review yet: record one (C starts recording, Enter saves), or pick one in the episode list.");
-        return;
-    };
-    let ctx = ui.ctx().clone();
-    ui.heading(format!("Review: episode {} (seed {}), {} frames", review.episode, review.seed, review.frames.len()));
-    let last = review.frames.len().saturating_sub(1);
-    ui.add(egui::Slider::new(&mut review.cursor, 0..=last).text("frame"));
-    ui.label("Left/Right: one frame, PgUp/PgDn: one second, Home/End, M: back to driving");
-    let texture = review.texture(&ctx);
-    let Some(frame) = review.frames.get(review.cursor) else { return };
-    ui.horizontal(|ui| {
-        if let Some(texture) = texture {
-            ui.add(egui::Image::new((texture.id(), egui::vec2(384.0, 384.0))));
-        }
-        ui.vertical(|ui| {
-            let class = ActionClass::from_index(frame.class).map_or("?", ActionClass::name);
-            let source = usize::try_from(frame.source).ok().and_then(|s| Source::NAMES.get(s)).copied().unwrap_or("?");
-            egui::Grid::new("review_frame").num_columns(2).show(ui, |ui| {
-                use super::panels::grid_row as row;
-                row(ui, "frame", format!("{} / {}  (t = {:.2} s)", review.cursor, last, review.cursor as f64 * crate::sim::consts::DT));
-                row(ui, "action", format!("steer {:+.2}  gas {:.2}  brake {:.2}", frame.action[0], frame.action[1], frame.action[2]));
-                row(ui, "class", class.to_string());
-                row(ui, "source", format!("{source}{}", if frame.intervention { " (took over from the autopilot)" } else { "" }));
-                row(ui, "reward", format!("{:+.2}", frame.reward));
-                super::panels::sensor_rows(ui, &crate::sim::Sensors::from_array(frame.state.map(f64::from)));
+/// What review mode shows before there is an episode to review.
+pub fn placeholder(ui: &mut Ui) {
+    ui.heading("Review");
+    ui.label("No episode to review yet: record one (C starts recording, Enter saves), or pick one in the episode list.");
+}
+
+impl Review {
+    pub fn ui(&mut self, ui: &mut Ui) {
+        let review = self;
+        let ctx = ui.ctx().clone();
+        ui.heading(format!("Review: episode {} (seed {}), {} frames", review.episode, review.seed, review.frames.len()));
+        let last = review.frames.len().saturating_sub(1);
+        ui.add(egui::Slider::new(&mut review.cursor, 0..=last).text("frame"));
+        ui.label("Left/Right: one frame, PgUp/PgDn: one second, Home/End, M: back to driving");
+        let texture = review.texture(&ctx);
+        let Some(frame) = review.frames.get(review.cursor) else { return };
+        ui.horizontal(|ui| {
+            if let Some(texture) = texture {
+                ui.add(egui::Image::new((texture.id(), egui::vec2(384.0, 384.0))));
+            }
+            ui.vertical(|ui| {
+                let class = ActionClass::from_index(frame.class).map_or("?", ActionClass::name);
+                let source = usize::try_from(frame.source).ok().and_then(|s| Source::NAMES.get(s)).copied().unwrap_or("?");
+                egui::Grid::new("review_frame").num_columns(2).show(ui, |ui| {
+                    use super::panels::grid_row as row;
+                    row(ui, "frame", format!("{} / {}  (t = {:.2} s)", review.cursor, last, review.cursor as f64 * crate::sim::consts::DT));
+                    row(ui, "action", format!("steer {:+.2}  gas {:.2}  brake {:.2}", frame.action[0], frame.action[1], frame.action[2]));
+                    row(ui, "class", class.to_string());
+                    row(ui, "source", format!("{source}{}", if frame.intervention { " (took over from the autopilot)" } else { "" }));
+                    row(ui, "reward", format!("{:+.2}", frame.reward));
+                    super::panels::sensor_rows(ui, &crate::sim::Sensors::from_array(frame.state.map(f64::from)));
+                });
             });
         });
-    });
-    let series = |k: usize| -> Vec<[f64; 2]> { review.frames.iter().enumerate().map(|(i, f)| [i as f64, f64::from(f.action[k])]).collect() };
-    Plot::new("review_actions").height(160.0).legend(Legend::default()).include_y(-1.0).include_y(1.0).show(ui, |plot| {
-        plot.line(Line::new("steer", series(0)));
-        plot.line(Line::new("gas", series(1)));
-        plot.line(Line::new("brake", series(2)));
-        plot.vline(VLine::new("frame", review.cursor as f64));
-    });
+        let series = |k: usize| -> Vec<[f64; 2]> { review.frames.iter().enumerate().map(|(i, f)| [i as f64, f64::from(f.action[k])]).collect() };
+        Plot::new("review_actions").height(160.0).legend(Legend::default()).include_y(-1.0).include_y(1.0).show(ui, |plot| {
+            plot.line(Line::new("steer", series(0)));
+            plot.line(Line::new("gas", series(1)));
+            plot.line(Line::new("brake", series(2)));
+            plot.vline(VLine::new("frame", review.cursor as f64));
+        });
+    }
 }

@@ -213,7 +213,7 @@ fn pause_step_and_reset_to_a_chosen_seed() {
     frames(&mut h, 3);
     assert!(!h.state().session.paused, "Space resumes a paused session");
     assert!(h.state().session.open_episode().unwrap().1 > at + 1);
-    h.state_mut().seed_text = "42".into();
+    h.state_mut().top_bar.seed_text = "42".into();
     h.get_by_label("go").click();
     h.step();
     assert_eq!(h.state().session.open_episode().map(|(s, _)| s), Some(42));
@@ -259,7 +259,7 @@ fn the_rerun_toggle_streams_the_session_from_the_open_episode_on_into_an_rrd() {
     frames(&mut h, 20);
     // (The file field is labelled by the radio button too.)
     h.get_by_role_and_label(egui::accesskit::Role::RadioButton, "save .rrd").click();
-    h.state_mut().rerun.file = rrd.display().to_string();
+    h.state_mut().left.rerun.file = rrd.display().to_string();
     h.step();
     h.get_by_label("stream the session").click();
     h.step();
@@ -382,10 +382,10 @@ fn the_world_view_follows_the_car_north_up_and_pans_freely_when_dragged() {
     let dir = scratch("window-camera");
     let mut h = ui::harness(app(&dir, Mode::Expert, 3), SIZE);
     frames(&mut h, 100);
-    h.state_mut().world_view.camera = CameraMode::Follow;
+    h.state_mut().driving.world_view.camera = CameraMode::Follow;
     h.step();
     let hull = h.state().session.world().unwrap().car.hull_pose();
-    let center = h.state().world_view.center;
+    let center = h.state().driving.world_view.center;
     assert!((center[0] - hull.x).abs() < 1.0 && (center[1] - hull.y).abs() < 1.0, "follow centres the car");
     // Dragging the view turns it into the free camera, which stays where it was dragged.
     let at = egui::pos2(500.0, 300.0);
@@ -395,11 +395,11 @@ fn the_world_view_follows_the_car_north_up_and_pans_freely_when_dragged() {
     h.step();
     h.drop_at(at + egui::vec2(-120.0, 0.0));
     h.step();
-    assert_eq!(h.state().world_view.camera, CameraMode::Free);
-    let moved = h.state().world_view.center;
+    assert_eq!(h.state().driving.world_view.camera, CameraMode::Free);
+    let moved = h.state().driving.world_view.center;
     assert!(moved[0] > center[0] + 1.0, "dragging left moves the view east: {center:?} → {moved:?}");
     frames(&mut h, 20);
-    assert_eq!(h.state().world_view.center, moved, "the free view does not follow the car");
+    assert_eq!(h.state().driving.world_view.center, moved, "the free view does not follow the car");
 }
 
 #[test]
@@ -408,13 +408,13 @@ fn f1_opens_the_help_overlay_listing_keys_and_pad_buttons() {
     let mut h = ui::harness(app(&dir, Mode::Manual, 1), SIZE);
     h.key_press(Key::F1);
     h.step();
-    assert!(h.state().show_help);
+    assert!(h.state().help.open);
     h.get_by_label("Keys and buttons");
     h.get_by_label("start / stop recording");
     h.get_by_label("RB");
     h.key_press(Key::F1);
     h.step();
-    assert!(!h.state().show_help);
+    assert!(!h.state().help.open);
     assert!(h.query_by_label("Keys and buttons").is_none());
 }
 
