@@ -33,6 +33,18 @@ def random_actions(n: int, shape=()) -> np.ndarray:
     return rng.uniform([-1, 0, 0], [1, 1, 1], size=(n, *shape, 3)).astype(np.float32)
 
 
+def timed_loop(env, actions) -> float:
+    """Seconds for a step of each action from a reset with seed 0, resetting when an episode ends
+    (the loop the Rust side repeats in `_native_loop_seconds`)."""
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return time.perf_counter() - start
+
+
 def single(impl: str, steps: int) -> dict:
     actions = random_actions(steps)
     if impl == "envpool":
@@ -53,13 +65,7 @@ def single(impl: str, steps: int) -> dict:
 
         mode = impl.split("-")[1]
         env = gym.make("pitlane/CarRacing-v3", obs_mode=mode) if impl.endswith("-make") else pitlane.CarRacing(obs_mode=mode)
-    env.reset(seed=0)
-    start = time.perf_counter()
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-    return {"steps_per_s": steps / (time.perf_counter() - start)}
+    return {"steps_per_s": steps / timed_loop(env, actions)}
 
 
 def vector(impl: str, mode: str, n: int, threads: int, steps_per_env: int) -> dict:
@@ -96,13 +102,7 @@ def overhead(mode: str, steps: int, rounds: int) -> dict:
     env = pitlane.CarRacing(obs_mode=mode)
     py_us, rust_us = [], []
     for _ in range(rounds):
-        env.reset(seed=0)
-        start = time.perf_counter()
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:
-                env.reset()
-        py_us.append((time.perf_counter() - start) / steps * 1e6)
+        py_us.append(timed_loop(env, actions) / steps * 1e6)
         rust_us.append(native._native_loop_seconds(mode, actions) / steps * 1e6)
     diffs = sorted(p - r for p, r in zip(py_us, rust_us))
     return {"python_us": sorted(py_us)[rounds // 2], "rust_us": sorted(rust_us)[rounds // 2], "overhead_us": diffs[rounds // 2], "overhead_min_us": diffs[0], "overhead_max_us": diffs[-1]}
