@@ -26,9 +26,10 @@ pub struct RunArgs {
     /// Where datasets live.
     #[arg(long, default_value = "recordings")]
     pub recordings: PathBuf,
-    /// The dataset to record into (a folder of --recordings).
-    #[arg(long, default_value = "window")]
-    pub dataset: String,
+    /// The dataset to record into (a folder of --recordings). Default: `window`, and `headless`
+    /// for --headless runs, so that scripted runs never record into the person's dataset.
+    #[arg(long)]
+    pub dataset: Option<String>,
     /// The autopilot's checkpoint (default: the bundled assets/models/mynet.safetensors).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -58,7 +59,7 @@ pub fn run(o: RunArgs) -> anyhow::Result<()> {
     let (config, _) = Config::load(o.config.as_deref())?;
     let options = Options {
         recordings: o.recordings,
-        dataset: o.dataset,
+        dataset: o.dataset.unwrap_or_else(|| if o.headless { "headless" } else { "window" }.to_string()),
         model: o.model,
         config,
         seed: o.seed,

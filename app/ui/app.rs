@@ -112,6 +112,8 @@ pub struct App {
     pub board: Rc<RefCell<Plugboard>>,
     pub cockpit: Rc<RefCell<Cockpit>>,
     pub mode: Mode,
+    /// The mode review was entered from, which leaving it with M returns to.
+    before_review: Mode,
     clock: Clock,
     pub config: Config,
     pub split: Split,
@@ -158,6 +160,7 @@ impl App {
             board,
             cockpit,
             mode: Mode::Manual,
+            before_review: Mode::Manual,
             clock,
             config,
             split: Split::Full,
@@ -165,7 +168,7 @@ impl App {
             step_once: false,
             notices,
             top_bar: TopBar::default(),
-            left: LeftPanel { autopilot: AutopilotPanel::new(&model_path, &recordings), rerun: RerunPanel::default() },
+            left: LeftPanel { autopilot: AutopilotPanel::new(&model_path, &recordings), rerun: RerunPanel::new(&recordings, &dataset.name) },
             dataset,
             driving: DrivingView::default(),
             review: None,
@@ -207,7 +210,9 @@ impl App {
         })
     }
 
-    /// Switches mode; the open episode goes on with the new driver (review pauses it).
+    /// Switches mode; the open episode goes on with the new driver. Review holds the drive loop,
+    /// and leaving it leaves the session paused (Space resumes), so the car never moves off
+    /// while the person's eyes are elsewhere.
     pub fn set_mode(&mut self, mode: Mode) {
         if mode == Mode::Review {
             if self.review.is_none()
@@ -215,12 +220,19 @@ impl App {
             {
                 self.open_review(last);
             }
+            if self.mode != Mode::Review {
+                self.before_review = self.mode;
+            }
             self.mode = Mode::Review;
             return;
         }
         match self.driver_for(mode) {
             Ok(driver) => {
                 self.session.set_driver(driver);
+                if self.mode == Mode::Review {
+                    self.session.paused = true;
+                    self.notice(format!("{}, paused: Space resumes", mode.name()));
+                }
                 self.mode = mode;
             }
             Err(why) => self.error(why),
@@ -347,6 +359,10 @@ impl App {
         self.drain_reports();
         match DatasetPanel::open(&self.dataset.recordings, name, &mut self.notices) {
             Ok(panel) => {
+                // The .rrd file follows the dataset unless the person named one of their own.
+                if self.left.rerun.file == RerunPanel::file_for(&self.dataset.recordings, &self.dataset.root_name()) {
+                    self.left.rerun.file = RerunPanel::file_for(&panel.recordings, &panel.name);
+                }
                 self.dataset = panel;
                 self.review = None;
             }
@@ -390,7 +406,7 @@ impl App {
                 egui::Key::F1 | egui::Key::H => Some(UiAction::ToggleHelp),
                 egui::Key::Period => Some(UiAction::StepOnce),
                 egui::Key::N => Some(UiAction::NewEpisode(None)),
-                egui::Key::M if self.mode == Mode::Review => Some(UiAction::SetMode(self.mode.next())),
+                egui::Key::M if self.mode == Mode::Review => Some(UiAction::SetMode(self.before_review)),
                 _ => None,
             };
             if let Some(action) = action {

@@ -136,6 +136,11 @@ impl DatasetPanel {
         }
     }
 
+    /// The name of the folder recorded into (the name field may hold an edit not yet opened).
+    pub fn root_name(&self) -> String {
+        self.root.file_name().map_or_else(|| self.name.clone(), |n| n.to_string_lossy().into_owned())
+    }
+
     pub fn balanced(&self) -> ClassHistogram {
         stats::balanced(&self.raw, stats::PAPER_ACCELERATE_DROP)
     }

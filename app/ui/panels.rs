@@ -57,11 +57,16 @@ impl TopBar {
                 if ui.button("new seed").on_hover_text("N").clicked() {
                     action = Some(UiAction::NewEpisode(None));
                 }
-                ui.add(egui::TextEdit::singleline(&mut self.seed_text).desired_width(90.0).hint_text("seed"));
-                if ui.button("go").clicked() {
-                    action = Some(match self.seed_text.trim().parse::<u64>() {
+                let label = ui.label("seed");
+                let field = ui.add(egui::TextEdit::singleline(&mut self.seed_text).desired_width(90.0).hint_text("0, 1, …")).labelled_by(label.id);
+                // A seed is a whole number: anything else typed is dropped as it is typed.
+                self.seed_text.retain(|c| c.is_ascii_digit());
+                let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+                if ui.button("go").on_hover_text("Enter in the seed field").clicked() || enter {
+                    action = Some(match self.seed_text.parse::<u64>() {
                         Ok(seed) => UiAction::NewEpisode(Some(seed)),
-                        Err(_) => UiAction::Invalid(format!("{:?} is not a seed: type a whole number", self.seed_text)),
+                        Err(_) if self.seed_text.is_empty() => UiAction::Invalid("type a seed (a whole number) first".into()),
+                        Err(_) => UiAction::Invalid(format!("{} is too large for a seed: the largest is {}", self.seed_text, u64::MAX)),
                     });
                 }
                 ui.separator();
@@ -285,13 +290,17 @@ pub enum RerunChoice {
     Save,
 }
 
-impl Default for RerunPanel {
-    fn default() -> Self {
-        RerunPanel { target: RerunChoice::Spawn, url: re_sdk::DEFAULT_CONNECT_URL.to_string(), file: "recordings/window.rrd".into() }
-    }
-}
-
 impl RerunPanel {
+    /// Spawning a viewer; the `.rrd` file named after the dataset recorded into.
+    pub fn new(recordings: &Path, dataset: &str) -> RerunPanel {
+        RerunPanel { target: RerunChoice::Spawn, url: re_sdk::DEFAULT_CONNECT_URL.to_string(), file: Self::file_for(recordings, dataset) }
+    }
+
+    /// `recordings/<dataset>.rrd`.
+    pub fn file_for(recordings: &Path, dataset: &str) -> String {
+        recordings.join(format!("{dataset}.rrd")).display().to_string()
+    }
+
     fn target(&self) -> RerunTarget {
         match self.target {
             RerunChoice::Spawn => RerunTarget::Spawn,

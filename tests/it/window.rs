@@ -190,7 +190,10 @@ fn m_cycles_the_modes_and_review_scrubs_a_saved_episode_frame_by_frame() {
     assert_eq!(h.state().session.open_episode().unwrap().1, frames_before);
     h.key_press(Key::M);
     h.step();
-    assert_eq!(h.state().mode, Mode::Manual, "Review → Manual");
+    assert_eq!(h.state().mode, Mode::Expert, "M leaves review for the mode it was entered from");
+    assert!(h.state().session.paused, "and the car waits for Space");
+    frames(&mut h, 3);
+    assert_eq!(h.state().session.open_episode().unwrap().1, frames_before);
 }
 
 #[test]
@@ -217,6 +220,18 @@ fn pause_step_and_reset_to_a_chosen_seed() {
     h.get_by_label("go").click();
     h.step();
     assert_eq!(h.state().session.open_episode().map(|(s, _)| s), Some(42));
+    // Typed into the field: only digits stay, and Enter applies the seed.
+    let field = h.get_by_role_and_label(egui::accesskit::Role::TextInput, "seed");
+    field.click();
+    h.step();
+    h.state_mut().top_bar.seed_text.clear();
+    h.get_by_role_and_label(egui::accesskit::Role::TextInput, "seed").type_text("7x1");
+    h.step();
+    assert_eq!(h.state().top_bar.seed_text, "71");
+    h.key_press(Key::Enter);
+    h.step();
+    h.step();
+    assert_eq!(h.state().session.open_episode().map(|(s, _)| s), Some(71), "{:?}", h.state().notices);
 }
 
 #[test]
@@ -249,6 +264,23 @@ fn without_a_display_the_window_says_so_and_points_to_the_headless_commands() {
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("no display") && stderr.contains("--headless") && !stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn the_rrd_file_is_named_after_the_dataset_and_follows_a_switch_unless_the_person_named_one() {
+    let dir = scratch("window-rrd-name");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 1), SIZE);
+    assert_eq!(h.state().left.rerun.file, dir.join("kt.rrd").display().to_string());
+    h.state_mut().dataset.name = "laps".into();
+    h.get_by_label("open").click();
+    h.step();
+    assert_eq!(h.state().dataset.root, dir.join("laps"));
+    assert_eq!(h.state().left.rerun.file, dir.join("laps.rrd").display().to_string(), "{:?}", h.state().notices);
+    h.state_mut().left.rerun.file = "mine.rrd".into();
+    h.state_mut().dataset.name = "other".into();
+    h.get_by_label("open").click();
+    h.step();
+    assert_eq!(h.state().left.rerun.file, "mine.rrd", "a name the person typed stays");
 }
 
 #[test]
@@ -313,6 +345,10 @@ fn pitlane_run_headless_replays_a_key_script_through_the_window_and_saves_what_i
     assert!((117..=120).contains(&first.len()), "{} frames", first.len());
     assert!(first.iter().any(|f| f.class == ActionClass::Left as i64), "the left turn was recorded");
     assert!(image::open(&shot).is_ok());
+    // Without --dataset an offscreen run records into recordings/headless, never the window's dataset.
+    crate::ok(&["run", "--headless", "--seed", "4", "--frames", "30", "--record", "--recordings", &dir_s]);
+    assert_eq!(Dataset::open(&dir.join("headless")).unwrap().episodes.len(), 1);
+    assert!(!dir.join("window").exists(), "the person's dataset is untouched");
     let bad = crate::fails(&["run", "--headless", "--frames", "1", "--recordings", &dir_s, "--keys", &dir.join("missing.keys").display().to_string()]);
     assert!(bad.contains("cannot read the key script"), "{bad}");
     let bad = crate::fails(&["run", "--headless", "--driver", "autopilot", "--frames", "1", "--recordings", &dir_s, "--model", &keys.display().to_string()]);
