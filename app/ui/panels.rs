@@ -342,10 +342,21 @@ pub fn grid_row(ui: &mut Ui, name: &str, value: String) {
 /// The seven sensors as rows of a grid.
 pub fn sensor_rows(ui: &mut Ui, sensors: &crate::sim::Sensors) {
     let crate::sim::Sensors { speed, wheel_omega: [fl, fr, rl, rr], steering, gyro } = *sensors;
-    grid_row(ui, "speed", format!("{speed:6.1} m/s"));
+    // World units per second, as Gymnasium's indicator bar ("true speed"): the car is 5 units
+    // long, and Box2D's motion cap of 2 units a step makes 100 units/s the top speed.
+    grid_row(ui, "speed", format!("{speed:6.1} units/s"));
     grid_row(ui, "ABS front", format!("{fl:6.1} {fr:6.1} rad/s"));
     grid_row(ui, "ABS rear", format!("{rl:6.1} {rr:6.1} rad/s"));
-    grid_row(ui, "steering", format!("{:+6.1}°", steering.to_degrees()));
+    // The front wheels' angle, positive turned left: said in words, as the chart's steer of −1 is
+    // full left.
+    let side = if steering > 1e-3 {
+        "left"
+    } else if steering < -1e-3 {
+        "right"
+    } else {
+        ""
+    };
+    grid_row(ui, "steering", format!("{:5.1}° {side}", steering.abs().to_degrees()));
     grid_row(ui, "gyro", format!("{gyro:+6.2} rad/s"));
 }
 

@@ -468,3 +468,21 @@ fn the_window_opens_on_a_dataset_another_process_writes_and_says_so() {
     drop(writer);
     assert!(app.dataset.recorder().is_ok(), "once the other writer is gone, recording works");
 }
+
+#[test]
+fn the_hud_says_which_way_the_wheels_turn_and_what_speed_is_in() {
+    let dir = scratch("window-hud");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 3), SIZE);
+    h.key_down(Key::ArrowUp);
+    h.key_down(Key::ArrowLeft);
+    frames(&mut h, 30);
+    assert!(h.state().session.last_step().unwrap().sensors.steering > 0.0, "left turns the wheels to positive angles");
+    h.get_by_label_contains("° left");
+    h.get_by_label_contains("units/s");
+    h.key_up(Key::ArrowLeft);
+    h.key_down(Key::ArrowRight);
+    frames(&mut h, 40);
+    h.get_by_label_contains("° right");
+    h.key_up(Key::ArrowRight);
+    h.key_up(Key::ArrowUp);
+}
