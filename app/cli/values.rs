@@ -26,16 +26,14 @@ macro_rules! flag_values {
 /// parser rather than `ValueEnum`).
 pub fn obs_mode() -> impl TypedValueParser<Value = crate::render::ObsMode> {
     use crate::render::ObsMode;
-    clap::builder::PossibleValuesParser::new([
-        PossibleValue::new("exact").help("Gymnasium's 1000x800 pygame pipeline, byte for byte"),
-        PossibleValue::new("fast").help("drawn straight at 96x96 with anti-aliasing (≈ the reference, much faster)"),
-        PossibleValue::new("off").help("no observation (all black): physics and rewards only"),
-    ])
-    .map(|name| match name.as_str() {
-        "exact" => ObsMode::Exact,
-        "fast" => ObsMode::Fast,
-        _ => ObsMode::Off,
-    })
+    let help = |mode| match mode {
+        ObsMode::Exact => "Gymnasium's 1000x800 pygame pipeline, byte for byte",
+        ObsMode::Fast => "drawn straight at 96x96 with anti-aliasing (≈ the reference, much faster)",
+        ObsMode::Off => "no observation (all black): physics and rewards only",
+    };
+    clap::builder::PossibleValuesParser::new(ObsMode::ALL.map(|m| PossibleValue::new(m.name()).help(help(m))))
+        // The parser above only lets the modes' own names through.
+        .map(|name| ObsMode::from_name(&name).unwrap_or_default())
 }
 
 flag_values!(crate::ui::Mode {

@@ -30,14 +30,11 @@ fn env_config(lap_complete_percent: f64, domain_randomize: bool, continuous: boo
 }
 
 fn obs_mode(name: &str) -> PyResult<ObsMode> {
-    match name {
-        "exact" => Ok(ObsMode::Exact),
-        "fast" => Ok(ObsMode::Fast),
-        "off" => Ok(ObsMode::Off),
-        other => Err(PyValueError::new_err(format!(
-            "obs_mode {other:?} is not one of \"exact\" (Gymnasium's pixels, byte for byte), \"fast\" (drawn at 96x96, close to them) or \"off\" (black: physics only)"
-        ))),
-    }
+    ObsMode::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "obs_mode {name:?} is not one of \"exact\" (Gymnasium's pixels, byte for byte), \"fast\" (drawn at 96x96, close to them) or \"off\" (black: physics only)"
+        ))
+    })
 }
 
 fn step_error(error: StepError) -> PyErr {
@@ -56,6 +53,17 @@ fn reset_randomize(env: &Env, randomize: Option<bool>) -> bool {
 fn frame<'py>(py: Python<'py>, pixels: Vec<u8>, h: usize, w: usize) -> PyResult<Bound<'py, PyArray3<u8>>> {
     // The array owns the Vec the renderer filled: no copy.
     pixels.into_pyarray(py).reshape([h, w, 3])
+}
+
+/// `env`'s 600x400 frame of Gymnasium's `render()` in `rgb_array` mode, `(400, 600, 3)`, drawn by
+/// `video` (made on the first call).
+fn video_frame<'py>(py: Python<'py>, video: &mut Option<Box<ExactRenderer>>, env: &Env) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    let Some(world) = env.world() else {
+        return Err(PyRuntimeError::new_err("render() before the first reset(): call reset() first"));
+    };
+    let video = video.get_or_insert_with(Default::default);
+    let pixels = py.detach(|| video.video_frame(world));
+    frame(py, pixels, VIDEO_H, VIDEO_W)
 }
 
 /// One CarRacing-v3 env. Python's `pitlane.CarRacing` is the Gymnasium face of it.
@@ -103,12 +111,7 @@ impl World {
 
     /// The 600x400 RGB frame of Gymnasium's `render()` in `rgb_array` mode, `(400, 600, 3)`.
     fn render_rgb<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        let Some(world) = self.env.world() else {
-            return Err(PyRuntimeError::new_err("render() before the first reset(): call reset() first"));
-        };
-        let video = self.video.get_or_insert_with(Default::default);
-        let pixels = py.detach(|| video.video_frame(world));
-        frame(py, pixels, VIDEO_H, VIDEO_W)
+        video_frame(py, &mut self.video, &self.env)
     }
 
     /// The track of the last reset as Gymnasium's `env.unwrapped.track`: `(alpha, beta, x, y)` per point.
@@ -217,6 +220,15 @@ impl VecWorld {
         }
     }
 
+    /// Env i takes `actions[i]`, or resets if its episode ended on the previous step
+    /// (next-step autoreset: the action is ignored).
+    fn step_all<'py>(&mut self, py: Python<'py>, actions: &[Action]) -> PyResult<VecTuple<'py>> {
+        self.check_reset()?;
+        self.run(py, |i, slot, obs| {
+            Ok(if slot.autoreset { Outcome::of(slot.env.reset(None), obs, true) } else { Outcome::of(slot.env.step(actions[i])?, obs, false) })
+        })
+    }
+
     /// Runs `one` on every env in parallel, each writing its observation into its slot of a new
     /// `(n, 96, 96, 3)` array, and gathers the rest into arrays.
     fn run<'py>(&mut self, py: Python<'py>, one: impl Fn(usize, &mut Slot, &mut [u8]) -> Result<Outcome, StepError> + Sync) -> PyResult<VecTuple<'py>> {
@@ -322,15 +334,8 @@ impl VecWorld {
                 return Err(PyValueError::new_err(format!("env {i}'s action component {k} ({name}) is {v}: actions must be finite numbers")));
             }
         }
-        self.check_reset()?;
-        self.run(py, |i, slot, obs| {
-            let row = actions.row(i);
-            Ok(if slot.autoreset {
-                Outcome::of(slot.env.reset(None), obs, true)
-            } else {
-                Outcome::of(slot.env.step(Action::Continuous([row[0], row[1], row[2]]))?, obs, false)
-            })
-        })
+        let actions: Vec<Action> = actions.rows().into_iter().map(|row| Action::Continuous([row[0], row[1], row[2]])).collect();
+        self.step_all(py, &actions)
     }
 
     /// [`VecWorld::step_continuous`] for `continuous = False`: `actions` is `(n,)` int64.
@@ -340,10 +345,7 @@ impl VecWorld {
             return Err(PyValueError::new_err(format!("actions have shape {:?}: a batch of discrete actions is ({n},)", actions.shape())));
         }
         let actions: Vec<Action> = actions.as_array().iter().map(|&a| discrete(a)).collect::<PyResult<_>>()?;
-        self.check_reset()?;
-        self.run(py, |i, slot, obs| {
-            Ok(if slot.autoreset { Outcome::of(slot.env.reset(None), obs, true) } else { Outcome::of(slot.env.step(actions[i])?, obs, false) })
-        })
+        self.step_all(py, &actions)
     }
 
     /// Env `index`'s 600x400 frame, as [`World::render_rgb`].
@@ -352,12 +354,7 @@ impl VecWorld {
         let Some(slot) = self.slots.get(index) else {
             return Err(PyValueError::new_err(format!("env {index} of {n}: indices run from 0 to {}", n - 1)));
         };
-        let Some(world) = slot.env.world() else {
-            return Err(PyRuntimeError::new_err("render() before the first reset(): call reset() first"));
-        };
-        let video = self.video.get_or_insert_with(Default::default);
-        let pixels = py.detach(|| video.video_frame(world));
-        frame(py, pixels, VIDEO_H, VIDEO_W)
+        video_frame(py, &mut self.video, &slot.env)
     }
 
     #[getter]

@@ -21,6 +21,24 @@ pub enum ObsMode {
     Off,
 }
 
+impl ObsMode {
+    pub const ALL: [ObsMode; 3] = [ObsMode::Exact, ObsMode::Fast, ObsMode::Off];
+
+    /// The name on the command line, in settings files (serde) and in Python's `obs_mode=`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObsMode::Exact => "exact",
+            ObsMode::Fast => "fast",
+            ObsMode::Off => "off",
+        }
+    }
+
+    /// The mode called `name`, if one is.
+    pub fn from_name(name: &str) -> Option<ObsMode> {
+        ObsMode::ALL.into_iter().find(|m| m.name() == name)
+    }
+}
+
 pub fn observer(mode: ObsMode) -> Box<dyn Observer> {
     match mode {
         ObsMode::Exact => Box::new(raster::ExactRenderer::default()),
