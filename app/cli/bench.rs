@@ -15,6 +15,24 @@ pub enum BenchCommand {
     /// episodes of real observations), beside re-reading every data file for the statistics
     /// (what each save did before they were kept per episode).
     Save(BenchSaveArgs),
+    /// Frame times of the real window rendered offscreen (egui_kittest + wgpu, lavapipe where
+    /// there is no GPU): the UI pass and the render, median and p95, per size and mode.
+    Window(BenchWindowArgs),
+}
+
+#[derive(clap::Args)]
+pub struct BenchWindowArgs {
+    /// Window sizes, WxH points, comma-separated.
+    #[arg(long, default_value = "1600x950,1280x800,900x600")]
+    pub sizes: String,
+    /// Modes to drive in, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "manual,autopilot")]
+    pub modes: Vec<crate::ui::Mode>,
+    /// Timed frames per size and mode (after 20 to warm up).
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(clap::Args)]
@@ -55,6 +73,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Train(a) => bench_train(a),
         BenchCommand::Env(a) => super::sim::bench_env(a),
         BenchCommand::Save(a) => bench_save(a.episodes, a.frames, &a.out, a.keep),
+        BenchCommand::Window(a) => bench_window(a),
     }
 }
 
@@ -141,4 +160,45 @@ fn walk_size(dir: &Path) -> u64 {
         .flatten()
         .map(|e| if e.path().is_dir() { walk_size(&e.path()) } else { e.metadata().map_or(0, |m| m.len()) })
         .sum()
+}
+
+/// `pitlane bench window`: the window's frame time, offscreen.
+fn bench_window(BenchWindowArgs { sizes, modes, frames, json }: BenchWindowArgs) -> anyhow::Result<()> {
+    if frames == 0 {
+        anyhow::bail!("--frames must be at least 1");
+    }
+    let sizes = sizes.split(',').map(super::parse_size).collect::<anyhow::Result<Vec<_>>>()?;
+    let scratch = std::env::temp_dir().join(format!("pitlane-bench-window-{}", std::process::id()));
+    let mut results = Vec::new();
+    let mut floors = Vec::new();
+    for &(w, h) in &sizes {
+        let [empty, full] = crate::ui::bench::renderer_floor([w as f32, h as f32], frames.min(60))?;
+        if !json {
+            println!(
+                "{w:>4}x{h:<4} renderer floor: an empty frame {:.2} / {:.2} ms, one rectangle over the whole window {:.2} / {:.2} ms (median / p95)",
+                empty.median, empty.p95, full.median, full.p95
+            );
+        }
+        floors.push(serde_json::json!({"size": [w, h], "empty_ms": empty, "one_fill_ms": full}));
+        for &mode in &modes {
+            let options = crate::ui::Options {
+                recordings: scratch.clone(),
+                dataset: "bench".into(),
+                seed: Some(3),
+                mode,
+                wait_for_input: false,
+                ..crate::ui::Options::default()
+            };
+            let r = crate::ui::bench::frame_times(options, [w as f32, h as f32], frames)?;
+            if !json {
+                println!("{}", r.line());
+            }
+            results.push(r);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
+    if json {
+        println!("{}", serde_json::json!({"floor": floors, "window": results}));
+    }
+    Ok(())
 }

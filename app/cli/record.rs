@@ -134,7 +134,7 @@ pub fn record(o: RecordArgs) -> anyhow::Result<()> {
     let ended = session.run(o.episodes, |session, tick| {
         match tick {
             Tick::Stepped | Tick::Ended(_) => bar.inc(1),
-            Tick::Paused => {}
+            Tick::Paused | Tick::Crashed => {}
         }
         if let Tick::Ended(end) = tick {
             if end.ending.keep() {

@@ -19,6 +19,7 @@
 //! deadzone = 0.12
 //! [record]
 //! erase_seconds = 3.0      # what the erase key/button drops
+//! crashes = "ask"          # a recorded episode that leaves the playfield: ask, keep, discard
 //! [expert]                 # the scripted expert's tuning (drive::expert::ExpertConfig)
 //! lateral_accel = 180.0
 //! ```
@@ -46,11 +47,14 @@ pub struct Config {
 pub struct RecordSettings {
     /// Seconds the erase key (E, pad West) drops from the open episode.
     pub erase_seconds: f64,
+    /// What becomes of a recorded episode that ends by leaving the playfield (the window asks by
+    /// default; headless recording keeps it).
+    pub crashes: crate::drive::session::Crashes,
 }
 
 impl Default for RecordSettings {
     fn default() -> Self {
-        RecordSettings { erase_seconds: 3.0 }
+        RecordSettings { erase_seconds: 3.0, crashes: crate::drive::session::Crashes::Ask }
     }
 }
 

@@ -111,6 +111,20 @@ impl<S: Sink> Sink for SharedSink<S> {
     }
 }
 
+/// What becomes of an episode that ends by leaving the playfield.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Crashes {
+    /// Ended and kept, as any other ending (headless recording).
+    #[default]
+    Keep,
+    /// Ended and thrown away.
+    Discard,
+    /// Held open for the driver's answer: Save keeps it (ending `off_playfield`), Discard
+    /// throws it away, ReRecord drives the seed again. Nothing steps meanwhile.
+    Ask,
+}
+
 /// Real time for a person; as fast as possible for headless runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Pacing {
@@ -133,6 +147,8 @@ pub enum Tick {
     Paused,
     Stepped,
     Ended(EpisodeEnd),
+    /// The car left the playfield and [`Crashes::Ask`] holds the episode for an answer.
+    Crashed,
 }
 
 struct Open {
@@ -140,6 +156,8 @@ struct Open {
     last: Step,
     frames: u32,
     score: f64,
+    /// Left the playfield, held for the driver's answer ([`Crashes::Ask`]).
+    crashed: bool,
 }
 
 pub struct Session {
@@ -152,6 +170,7 @@ pub struct Session {
     pub paused: bool,
     /// Steps after which an episode is cut (the env truncates at 1000 anyway).
     pub max_steps: u32,
+    pub crashes: Crashes,
     open: Option<Open>,
     /// Wall-clock deadline of the next real-time step.
     next_due: Option<Instant>,
@@ -165,7 +184,20 @@ impl Session {
             Seeds::From(first) => first,
             Seeds::Random => 0,
         };
-        Session { env, driver, sinks, pacing, seeds, next_seed, paused: false, max_steps: u32::MAX, open: None, next_due: None, requests: Vec::new() }
+        Session {
+            env,
+            driver,
+            sinks,
+            pacing,
+            seeds,
+            next_seed,
+            paused: false,
+            max_steps: u32::MAX,
+            crashes: Crashes::Keep,
+            open: None,
+            next_due: None,
+            requests: Vec::new(),
+        }
     }
 
     pub fn driver(&self) -> &dyn Driver {
@@ -203,6 +235,11 @@ impl Session {
         self.env.world()
     }
 
+    /// The open episode left the playfield and waits for keep / discard ([`Crashes::Ask`]).
+    pub fn crashed(&self) -> bool {
+        self.open.as_ref().is_some_and(|o| o.crashed)
+    }
+
     /// The seed and frame count of the open episode.
     pub fn open_episode(&self) -> Option<(u64, u32)> {
         self.open.as_ref().map(|o| (o.seed, o.frames))
@@ -235,7 +272,7 @@ impl Session {
         for sink in &mut self.sinks {
             sink.episode_start(&start)?;
         }
-        self.open = Some(Open { seed, last, frames: 0, score: 0.0 });
+        self.open = Some(Open { seed, last, frames: 0, score: 0.0, crashed: false });
         self.next_due = None;
         Ok(())
     }
@@ -267,14 +304,15 @@ impl Session {
         if self.open.is_none() {
             self.start_episode(None)?;
         }
-        if self.paused {
+        if self.crashed() || self.paused {
             if self.pacing == Pacing::RealTime {
                 // Poll the driver at the step rate instead of spinning.
                 std::thread::sleep(Duration::from_secs_f64(DT));
             }
             // The driver may still unpause (or save, discard) while paused.
             let controls = self.driver.take_controls();
-            return self.handle_controls(controls).map(|ended| ended.map_or(Tick::Paused, Tick::Ended));
+            let waiting = if self.crashed() { Tick::Crashed } else { Tick::Paused };
+            return self.handle_controls(controls).map(|ended| ended.map_or(waiting, Tick::Ended));
         }
         self.pace();
         let Some(open) = self.open.as_mut() else {
@@ -319,6 +357,14 @@ impl Session {
             None
         };
         open.last = step;
+        let ending = match (ending, self.crashes) {
+            (Some(Ending::OffPlayfield), Crashes::Ask) => {
+                open.crashed = true;
+                return Ok(Tick::Crashed);
+            }
+            (Some(Ending::OffPlayfield), Crashes::Discard) => Some(Ending::Discarded),
+            (ending, _) => ending,
+        };
         if let Some(ending) = ending {
             return self.end_episode(ending).map(Tick::Ended);
         }
@@ -333,8 +379,12 @@ impl Session {
     }
 
     fn handle_controls(&mut self, controls: Vec<Control>) -> anyhow::Result<Option<EpisodeEnd>> {
+        let crashed = self.crashed();
         for control in controls {
             match control {
+                // A held crash is answered (erasing its last seconds first, if wanted), not resumed.
+                Control::TogglePause | Control::Pause if crashed => {}
+                Control::Save if crashed => return self.end_episode(Ending::OffPlayfield).map(Some),
                 Control::TogglePause => self.paused = !self.paused,
                 Control::Pause => self.paused = true,
                 Control::NextMode | Control::ToggleRecording => self.requests.push(control),

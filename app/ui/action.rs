@@ -20,6 +20,9 @@ pub enum UiAction {
     ToggleRecording,
     /// An episode control for the drive loop: save, discard, re-record, erase.
     Episode(Control),
+    /// What becomes of a recorded episode that leaves the playfield (from now on; `Discard`
+    /// also answers a question open now).
+    SetCrashes(crate::drive::session::Crashes),
     /// Seconds the erase control drops.
     SetEraseSeconds(f64),
     ToggleHelp,

@@ -35,37 +35,94 @@ use std::time::Instant;
 /// How many 50 Hz steps a frame owes.
 #[derive(Clone, Copy, Debug)]
 pub enum Clock {
-    /// Wall-clock time: as many steps as have come due since the last frame.
-    RealTime { owed: f64, last: Option<Instant> },
+    /// Wall-clock time: as many steps as have come due since the last frame, so a slow frame
+    /// costs pictures, never simulated time.
+    RealTime { owed: f64, last: Option<Instant>, skipped: f64 },
     /// A fixed number of steps per frame (offscreen runs and tests: reproducible).
     Fixed(u32),
 }
 
 impl Clock {
     pub fn real_time() -> Clock {
-        Clock::RealTime { owed: 0.0, last: None }
+        Clock::RealTime { owed: 0.0, last: None, skipped: 0.0 }
     }
 
-    /// After a stall (a dragged window, a slow frame) the simulation skips ahead at most this
-    /// many steps rather than racing to catch up.
-    const MAX_CATCH_UP: f64 = 5.0;
+    /// A gap longer than this between frames is a stall (the window dragged or hidden, the
+    /// machine suspended), not a slow frame: its time is skipped rather than driven all at once.
+    /// Nor are more steps owed than this, should the steps themselves be slower than real time.
+    pub const STALL: f64 = 1.0;
 
     /// The steps to run this frame.
     pub fn steps_due(&mut self) -> u32 {
         match self {
             Clock::Fixed(n) => *n,
-            Clock::RealTime { owed, last } => {
+            Clock::RealTime { owed, last, skipped } => {
                 let now = Instant::now();
                 let elapsed = last.map_or(0.0, |l| (now - l).as_secs_f64());
                 *last = Some(now);
-                *owed = (*owed + elapsed).min(Self::MAX_CATCH_UP * DT);
+                if elapsed > Self::STALL {
+                    *skipped += elapsed;
+                } else {
+                    *owed += elapsed;
+                    if *owed > Self::STALL {
+                        *skipped += *owed - Self::STALL;
+                        *owed = Self::STALL;
+                    }
+                }
                 let steps = (*owed / DT).floor();
                 *owed -= steps * DT;
                 steps as u32
             }
         }
     }
+
+    /// Seconds of wall-clock time skipped after stalls, since the start.
+    pub fn skipped(&self) -> f64 {
+        match self {
+            Clock::RealTime { skipped, .. } => *skipped,
+            Clock::Fixed(_) => 0.0,
+        }
+    }
 }
+
+/// How the window keeps up: frame times and simulated time against wall-clock time over the last
+/// [`Pace::WINDOW`] frames, for the indicator in the top bar.
+#[derive(Clone, Debug, Default)]
+pub struct Pace {
+    /// (wall-clock seconds of the frame, seconds simulated in it, the simulation was running).
+    frames: std::collections::VecDeque<(f64, f64, bool)>,
+    last: Option<Instant>,
+}
+
+impl Pace {
+    const WINDOW: usize = 60;
+
+    fn frame(&mut self, simulated: f64, running: bool) {
+        let now = Instant::now();
+        if let Some(last) = self.last.replace(now) {
+            if self.frames.len() == Self::WINDOW {
+                self.frames.pop_front();
+            }
+            self.frames.push_back(((now - last).as_secs_f64(), simulated, running));
+        }
+    }
+
+    /// Median frame time, milliseconds.
+    pub fn frame_ms(&self) -> Option<f64> {
+        let mut times: Vec<f64> = self.frames.iter().map(|f| f.0).collect();
+        times.sort_by(f64::total_cmp);
+        times.get(times.len() / 2).map(|t| t * 1e3)
+    }
+
+    /// Simulated seconds per wall-clock second while running (1.0: real time).
+    pub fn real_time(&self) -> Option<f64> {
+        let (wall, sim) = self.frames.iter().filter(|f| f.2).fold((0.0, 0.0), |(w, s), f| (w + f.0, s + f.1));
+        (wall > 0.2).then(|| sim / wall)
+    }
+}
+
+/// Seconds without a new tile after which the window says the autopilot is stuck.
+pub const STUCK_SECONDS: f64 = 2.0;
 
 /// How the window starts.
 #[derive(Clone, Debug)]
@@ -86,6 +143,10 @@ pub struct Options {
     pub record: bool,
     /// The episode review mode opens (`None`: the last one).
     pub review: Option<i64>,
+    /// Hold the simulation at the start line until the person drives (or presses Space): at
+    /// launch, and in Manual mode after every new episode (N, a seed, re-record, an episode's
+    /// end). Off for scripted runs.
+    pub wait_for_input: bool,
 }
 
 impl Default for Options {
@@ -101,6 +162,7 @@ impl Default for Options {
             clock: Clock::real_time(),
             record: false,
             review: None,
+            wait_for_input: true,
         }
     }
 }
@@ -115,11 +177,20 @@ pub struct App {
     /// The mode review was entered from, which leaving it with M returns to.
     before_review: Mode,
     clock: Clock,
+    pub pace: Pace,
+    /// Seconds skipped after stalls that the person was told of.
+    told_skipped: f64,
     pub config: Config,
     pub split: Split,
     pub policy: Option<Arc<Policy>>,
     /// Run exactly one step while paused.
     step_once: bool,
+    wait_for_input: bool,
+    /// The simulation waits at the start line for the person's first input.
+    pub waiting: bool,
+    /// The open episode's tiles and frame count when it last visited a new tile (or was handed
+    /// to the autopilot): how the window sees that the autopilot is stuck.
+    progress: (u64, usize, u32),
     pub notices: Vec<Notice>,
     pub top_bar: TopBar,
     pub left: LeftPanel,
@@ -131,7 +202,7 @@ pub struct App {
 
 impl App {
     pub fn new(options: Options) -> anyhow::Result<App> {
-        let Options { recordings, dataset, model, config, seed, mode, obs, clock, record, review } = options;
+        let Options { recordings, dataset, model, config, seed, mode, obs, clock, record, review, wait_for_input } = options;
         let cockpit = Rc::new(RefCell::new(Cockpit::new(config.gamepad, config.record.erase_seconds)));
         let board = Plugboard::shared();
         let mut notices = Vec::new();
@@ -162,10 +233,15 @@ impl App {
             mode: Mode::Manual,
             before_review: Mode::Manual,
             clock,
+            pace: Pace::default(),
+            told_skipped: 0.0,
             config,
             split: Split::Full,
             policy,
             step_once: false,
+            wait_for_input,
+            waiting: false,
+            progress: (0, 0, 0),
             notices,
             top_bar: TopBar::default(),
             left: LeftPanel { autopilot: AutopilotPanel::new(&model_path, &recordings), rerun: RerunPanel::new(&recordings, &dataset.name) },
@@ -182,7 +258,24 @@ impl App {
         if record {
             app.toggle_recording();
         }
+        if wait_for_input {
+            app.wait();
+        }
         Ok(app)
+    }
+
+    /// Holds the simulation at the start line until the first input.
+    fn wait(&mut self) {
+        self.waiting = true;
+        self.session.paused = true;
+    }
+
+    /// The person's first input: the simulation starts.
+    fn go(&mut self) {
+        if self.waiting {
+            self.waiting = false;
+            self.session.paused = false;
+        }
     }
 
     pub fn notice(&mut self, text: impl Into<String>) {
@@ -292,6 +385,12 @@ impl App {
             UiAction::NewEpisode(seed) => self.new_episode(seed),
             UiAction::ToggleRecording => self.toggle_recording(),
             UiAction::Episode(control) => self.cockpit.borrow_mut().keyboard.push(control),
+            UiAction::SetCrashes(crashes) => {
+                self.config.record.crashes = crashes;
+                if crashes == crate::drive::session::Crashes::Discard && self.session.crashed() {
+                    self.cockpit.borrow_mut().keyboard.push(Control::Discard);
+                }
+            }
             UiAction::SetEraseSeconds(seconds) => {
                 self.config.record.erase_seconds = seconds;
                 self.cockpit.borrow_mut().set_erase_seconds(seconds);
@@ -330,8 +429,13 @@ impl App {
         if armed {
             self.board.borrow_mut().armed = false;
             if recording {
-                match self.session.end_episode(Ending::Saved) {
-                    Ok(end) => self.notice(format!("recording stopped; saving seed {} ({} frames)", end.seed, end.frames)),
+                // Only what is recorded is saved: an episode whose frames were all erased, or
+                // that has not moved yet, is not.
+                let recorded = self.board.borrow().live.recorded.len();
+                let ending = if recorded == 0 { Ending::Discarded } else { Ending::Saved };
+                match self.session.end_episode(ending) {
+                    Ok(end) if recorded == 0 => self.notice(format!("recording stopped; seed {} had no recorded frames, so nothing was saved", end.seed)),
+                    Ok(end) => self.notice(format!("recording stopped; saving seed {} ({recorded} frames)", end.seed)),
                     Err(err) => self.error(format!("{err:#}")),
                 }
             }
@@ -348,6 +452,7 @@ impl App {
         if let Err(err) = self.session.start_episode(seed) {
             self.error(format!("{err:#}"));
         }
+        self.wait_in_manual();
     }
 
     /// Records into another dataset of `recordings/` (the open recording is saved first).
@@ -374,10 +479,29 @@ impl App {
         if let Err(err) = self.session.start_episode(seed) {
             self.error(format!("{err:#}"));
         }
+        self.wait_in_manual();
     }
 
-    /// Saved episodes and failures reported by the recorder's thread.
+    /// A new episode in Manual mode waits for the person (the autopilot and the expert go on).
+    fn wait_in_manual(&mut self) {
+        if self.wait_for_input && self.mode == Mode::Manual {
+            self.wait();
+        }
+    }
+
+    /// Saved episodes and failures reported by the recorder's thread, and what erasing took.
     fn drain_reports(&mut self) {
+        let erased = std::mem::take(&mut self.board.borrow_mut().erased);
+        for e in erased {
+            self.notice(format!(
+                "erased the last {} frames ({:.1} s, reward {:+.1}): {} frames ({:.1} s) recorded",
+                e.frames,
+                f64::from(e.frames) * DT,
+                -e.reward,
+                e.left,
+                f64::from(e.left) * DT
+            ));
+        }
         self.dataset.drain(&mut self.notices);
         self.notices.extend(self.board.borrow_mut().errors.drain(..).map(|text| Notice { text, error: true }));
     }
@@ -422,6 +546,9 @@ impl App {
                 continue;
             }
             if let Some(key) = pitlane_key(key) {
+                if pressed && matches!(key, Key::Left | Key::Right | Key::Up | Key::Down) {
+                    self.go();
+                }
                 self.cockpit.borrow_mut().keyboard.key(key, pressed);
             }
         }
@@ -435,9 +562,16 @@ impl App {
     /// Runs the steps that came due.
     fn drive(&mut self) {
         if self.mode == Mode::Review {
+            self.pace.frame(0.0, false);
             return;
         }
         let mut steps = self.clock.steps_due();
+        let skipped = self.clock.skipped();
+        if skipped - self.told_skipped >= 0.5 {
+            self.told_skipped = skipped;
+            self.error(format!("the window stalled (dragged, hidden or the machine busy): the simulation skipped {skipped:.1} s in all rather than race"));
+        }
+        let mut stepped = 0u32;
         let step_once = std::mem::take(&mut self.step_once) && self.session.paused;
         if step_once {
             self.session.paused = false;
@@ -452,10 +586,29 @@ impl App {
                 Err(err) => self.error(format!("{err:#}")),
             }
         }
+        // Only a recorded crash is worth a question.
+        self.session.crashes = if self.board.borrow().armed { self.config.record.crashes } else { crate::drive::session::Crashes::Keep };
+        let running = !self.session.paused && !self.session.crashed();
         for _ in 0..steps {
             match self.session.tick() {
-                Ok(Tick::Ended(end)) => self.ended(&end),
-                Ok(Tick::Paused | Tick::Stepped) => {}
+                Ok(Tick::Ended(end)) => {
+                    stepped += u32::from(end.frames > 0);
+                    self.ended(&end);
+                    // The next episode (or the same seed again) starts at the line: wait there.
+                    self.wait_in_manual();
+                    if self.waiting {
+                        break;
+                    }
+                }
+                Ok(Tick::Stepped) => stepped += 1,
+                Ok(Tick::Crashed) => {
+                    stepped += 1;
+                    if let Some((seed, frames)) = self.session.open_episode() {
+                        self.notice(format!("seed {seed}: the car left the playfield after {frames} frames; keep the episode or discard it?"));
+                    }
+                    break;
+                }
+                Ok(Tick::Paused) => {}
                 Err(err) => {
                     self.error(format!("driving stopped: {err:#}"));
                     self.session.paused = true;
@@ -466,6 +619,12 @@ impl App {
         if step_once {
             self.session.paused = true;
         }
+        self.pace.frame(f64::from(stepped) * DT, running && !step_once);
+        if !self.session.paused {
+            // Space (or the pad's Start) resumed: that was the first input.
+            self.waiting = false;
+        }
+        self.track_progress();
         for request in self.session.take_requests() {
             match request {
                 Control::NextMode => self.apply(UiAction::SetMode(self.mode.next())),
@@ -476,6 +635,26 @@ impl App {
         if let Some(assists) = self.session.driver_mut().assists_mut() {
             assists.settings = self.config.assists;
         }
+    }
+
+    /// Frames since the autopilot last reached a new tile, counted from when it was handed the
+    /// car; the person driving, or another episode, starts the count again.
+    fn track_progress(&mut self) {
+        let (Some((seed, frames)), Some(step)) = (self.session.open_episode(), self.session.last_step()) else { return };
+        let tiles = step.info.tiles_visited;
+        let (s, t, _) = self.progress;
+        let person = self.board.borrow().live.intervention;
+        if s != seed || tiles != t || frames == 0 || person || self.mode != Mode::Autopilot {
+            self.progress = (seed, tiles, frames);
+        }
+    }
+
+    /// Seconds the autopilot has driven without reaching a new tile, once that is
+    /// [`STUCK_SECONDS`] or more.
+    pub fn stuck(&self) -> Option<f64> {
+        let frames = self.session.open_episode()?.1;
+        let seconds = f64::from(frames.saturating_sub(self.progress.2)) * DT;
+        (self.mode == Mode::Autopilot && seconds >= STUCK_SECONDS).then_some(seconds)
     }
 
     /// One frame of the window: input, the steps that came due, then the panels, each handed
@@ -494,8 +673,12 @@ impl App {
             mode: self.mode,
             paused: self.session.paused,
             armed,
-            recorded: recording.then(|| f64::from(self.session.open_episode().map_or(0, |(_, f)| f)) * DT),
+            // What the recorder holds: the frames driven less those erased.
+            recorded: recording.then(|| self.board.borrow().live.recorded.len() as f64 * DT),
             erase_seconds: self.config.record.erase_seconds,
+            // Offscreen, frames are not shown in time: there is no pace to show.
+            frame_ms: if matches!(self.clock, Clock::RealTime { .. }) { self.pace.frame_ms() } else { None },
+            real_time: if matches!(self.clock, Clock::RealTime { .. }) { self.pace.real_time() } else { None },
         };
         actions.extend(self.top_bar.ui(ui, &top));
         panels::notices(ui, &self.notices);
@@ -508,17 +691,46 @@ impl App {
                 gamepad: self.cockpit.borrow().gamepad_status(),
                 streaming: board.streaming(),
                 recordings: &self.dataset.recordings,
+                stuck: self.stuck(),
             };
             actions.extend(self.left.ui(ui, &view, &mut self.config.assists));
         }
-        actions.extend(self.dataset.ui(ui));
-        egui::CentralPanel::default_margins().show(ui, |ui| match (self.mode, &mut self.review) {
-            (Mode::Review, Some(review)) => review.ui(ui),
-            (Mode::Review, None) => super::review::placeholder(ui),
+        actions.extend(self.dataset.ui(ui, self.config.record.crashes));
+        // The central panel paints its background itself, around the world view.
+        let fill = ui.visuals().panel_fill;
+        let frame = egui::Frame::central_panel(ui.style()).fill(egui::Color32::TRANSPARENT);
+        egui::CentralPanel::default_margins().frame(frame).show(ui, |ui| {
+            let background = ui.painter().add(egui::Shape::Noop);
+            let view = self.central(ui);
+            ui.painter().set(background, panels::background_around(ui.clip_rect(), view, fill));
+        });
+        if self.session.crashed() {
+            actions.extend(panels::crash_question(&ctx, self.session.score().unwrap_or(0.0), self.session.open_episode().map_or(0, |(_, f)| f)));
+        }
+        self.help.ui(&ctx);
+        for action in actions {
+            self.apply(action);
+        }
+        if matches!(self.clock, Clock::RealTime { .. }) {
+            ctx.request_repaint();
+        }
+    }
+
+    /// The central panel: review, or the driving view; returns the world view's rectangle.
+    fn central(&mut self, ui: &mut egui::Ui) -> egui::Rect {
+        match (self.mode, &mut self.review) {
+            (Mode::Review, Some(review)) => {
+                review.ui(ui);
+                egui::Rect::NOTHING
+            }
+            (Mode::Review, None) => {
+                super::review::placeholder(ui);
+                egui::Rect::NOTHING
+            }
             _ => {
                 let (Some(world), Some(step)) = (self.session.world(), self.session.last_step()) else {
                     ui.label("starting");
-                    return;
+                    return egui::Rect::NOTHING;
                 };
                 let board = self.board.borrow();
                 let info = DriveInfo {
@@ -527,18 +739,14 @@ impl App {
                     live: &board.live,
                     gray: self.mode == Mode::Autopilot && self.policy.as_ref().is_some_and(|p| p.meta.spec.input == crate::learn::nets::InputMode::Gray),
                     score: self.session.score().unwrap_or(0.0),
+                    recorded_score: board.recording().then(|| board.live.recorded_reward()),
                     seed: self.session.open_episode().map_or(0, |(s, _)| s),
                     paused: self.session.paused,
+                    waiting: self.waiting,
+                    stuck: self.stuck(),
                 };
-                self.driving.ui(ui, &info);
+                self.driving.ui(ui, &info)
             }
-        });
-        self.help.ui(&ctx);
-        for action in actions {
-            self.apply(action);
-        }
-        if matches!(self.clock, Clock::RealTime { .. }) {
-            ctx.request_repaint();
         }
     }
 

@@ -20,7 +20,28 @@ pub struct EpisodeSummary {
     pub frames: i64,
     pub score: f64,
     pub ending: String,
+    /// The driver the episode started with (as its metadata says).
     pub driver: String,
+    /// Frames driven by each source (human, expert, autopilot): an episode goes on across a mode
+    /// switch, and every frame says who drove it.
+    pub sources: [usize; 3],
+}
+
+impl EpisodeSummary {
+    /// Who drove: `human`, or the mix, largest share first (`autopilot 70% · human 30%`).
+    pub fn drivers(&self) -> String {
+        let total: usize = self.sources.iter().sum();
+        if total == 0 {
+            return self.driver.clone();
+        }
+        let mut shares: Vec<(usize, &str)> =
+            self.sources.iter().zip(crate::drive::Source::NAMES).filter(|(n, _)| **n > 0).map(|(n, name)| (*n, name)).collect();
+        shares.sort_by_key(|s| std::cmp::Reverse(s.0));
+        if shares.len() == 1 {
+            return shares[0].1.to_string();
+        }
+        shares.iter().map(|(n, name)| format!("{name} {:.0}%", 100.0 * *n as f64 / total as f64)).collect::<Vec<_>>().join(" · ")
+    }
 }
 
 pub struct DatasetPanel {
@@ -84,12 +105,20 @@ impl DatasetPanel {
             None => return Ok(panel),
         };
         panel.raw = dataset.class_histogram()?;
+        let sources = dataset.whole_numbers_per_episode("source")?;
         panel.episodes = dataset
             .episodes
             .iter()
-            .map(|row| {
+            .zip(sources)
+            .map(|(row, frames)| {
                 let meta = row.meta.clone().unwrap_or_default();
-                EpisodeSummary { index: row.index, seed: meta.seed, frames: row.length, score: meta.score, ending: meta.ending, driver: meta.driver }
+                let mut sources = [0; 3];
+                for source in frames {
+                    if let Some(n) = usize::try_from(source).ok().and_then(|s| sources.get_mut(s)) {
+                        *n += 1;
+                    }
+                }
+                EpisodeSummary { index: row.index, seed: meta.seed, frames: row.length, score: meta.score, ending: meta.ending, driver: meta.driver, sources }
             })
             .collect();
         Ok(panel)
@@ -126,6 +155,7 @@ impl DatasetPanel {
                         score: saved.score,
                         ending: saved.ending,
                         driver: saved.driver,
+                        sources: saved.sources,
                     });
                 }
                 Report::Failed(why) => notices.push(Notice {
@@ -199,7 +229,8 @@ fn short(class: ActionClass) -> &'static str {
 
 impl DatasetPanel {
     /// The right-hand panel: the dataset's name, balance charts and the episode list.
-    pub fn ui(&mut self, ui: &mut Ui) -> Option<UiAction> {
+    /// `crashes`: the setting for recorded episodes that leave the playfield, shown here.
+    pub fn ui(&mut self, ui: &mut Ui, crashes: crate::drive::session::Crashes) -> Option<UiAction> {
         let mut action = None;
         egui::Panel::right("dataset").resizable(true).default_size(300.0).show(ui, |ui| {
             ui.heading("Dataset");
@@ -213,6 +244,7 @@ impl DatasetPanel {
             });
             let n = self.episodes.len();
             ui.label(format!("{n} episode{} in {}", if n == 1 { "" } else { "s" }, self.root.display()));
+            action = super::panels::crashes_ui(ui, crashes).or(action.take());
             ui.separator();
             ui.label("Action classes (Table 1 of the paper)");
             histogram_plot(ui, "balance_raw", "raw", &self.raw, egui::Color32::from_rgb(90, 140, 220), 120.0);
@@ -230,7 +262,7 @@ impl DatasetPanel {
                         ui.label(e.seed.to_string());
                         ui.label(e.frames.to_string());
                         ui.label(format!("{:.1}", e.score)).on_hover_text(&e.ending);
-                        ui.label(&e.driver);
+                        ui.label(e.drivers());
                         if ui.small_button("review").clicked() {
                             action = Some(UiAction::Review(e.index));
                         }

@@ -8,6 +8,7 @@
 
 pub mod action;
 pub mod app;
+pub mod bench;
 pub mod dataset;
 pub mod panels;
 pub mod plugboard;
@@ -113,6 +114,7 @@ pub fn run_headless(
     size: [f32; 2],
 ) -> anyhow::Result<HeadlessReport> {
     options.clock = Clock::Fixed(1);
+    options.wait_for_input = false;
     let app = App::new(options)?;
     let saved_before = app.dataset.episodes.len();
     let mut harness = harness(app, size);

@@ -28,7 +28,15 @@ pub struct TopBarView {
     /// Seconds recorded of the open episode, while recording.
     pub recorded: Option<f64>,
     pub erase_seconds: f64,
+    /// Median frame time, ms.
+    pub frame_ms: Option<f64>,
+    /// Simulated seconds per wall-clock second while driving (`None`: not measured, or a fixed
+    /// number of steps per frame, as offscreen).
+    pub real_time: Option<f64>,
 }
+
+/// Below this share of real time the top bar warns that the simulation is behind.
+pub const BEHIND: f64 = 0.98;
 
 /// Mode, pause/step/new episode, the seed field, recording controls, help.
 #[derive(Default)]
@@ -75,9 +83,30 @@ impl TopBar {
                 if ui.button("help").on_hover_text("F1").clicked() {
                     action = Some(UiAction::ToggleHelp);
                 }
+                pace(ui, view);
             });
         });
         action
+    }
+}
+
+/// Frame time, and whether the simulation keeps real time.
+fn pace(ui: &mut Ui, view: &TopBarView) {
+    let Some(ms) = view.frame_ms else { return };
+    let fps = format!("{ms:.0} ms/frame ({:.0} fps)", 1e3 / ms.max(1e-3));
+    let hover = "The simulation runs 50 steps per wall-clock second whatever the frame rate: a slow frame draws fewer pictures, never slower driving.";
+    match view.real_time {
+        Some(r) if r < BEHIND => {
+            ui.label(RichText::new(format!("{fps} · BEHIND real time: {:.0}%", 100.0 * r)).color(RECORDING).strong()).on_hover_text(
+                "The steps themselves are slower than real time here (or the window stalled): the simulation skips ahead rather than run in slow motion. A smaller window, or --render fast, helps.",
+            );
+        }
+        Some(r) => {
+            ui.label(format!("{fps} · real time {:.0}%", 100.0 * r)).on_hover_text(hover);
+        }
+        None => {
+            ui.label(fps).on_hover_text(hover);
+        }
     }
 }
 
@@ -111,6 +140,34 @@ fn recording_controls(ui: &mut Ui, view: &TopBarView) -> Option<UiAction> {
     action
 }
 
+/// The question a recorded episode that left the playfield waits on: keep, discard, drive the
+/// seed again (with the keys and pad buttons that answer it too), or always discard.
+pub fn crash_question(ctx: &egui::Context, score: f64, frames: u32) -> Option<UiAction> {
+    let mut action = None;
+    egui::Window::new("The car left the playfield").collapsible(false).resizable(false).anchor(egui::Align2::CENTER_CENTER, [0.0, 0.0]).show(ctx, |ui| {
+        ui.label(format!(
+            "{frames} frames recorded ({:.1} s), score {score:.1}. Keep this episode in the dataset?",
+            f64::from(frames) * crate::sim::consts::DT
+        ));
+        ui.horizontal(|ui| {
+            if ui.button("keep it").on_hover_text("Enter / pad A").clicked() {
+                action = Some(UiAction::Episode(Control::Save));
+            }
+            if ui.button("discard it").on_hover_text("Backspace / pad B").clicked() {
+                action = Some(UiAction::Episode(Control::Discard));
+            }
+            if ui.button("drive it again").on_hover_text("R / pad Y: the same seed, recorded from the line").clicked() {
+                action = Some(UiAction::Episode(Control::ReRecord));
+            }
+        });
+        if ui.button("always discard episodes that leave the playfield").on_hover_text("[record] crashes = \"discard\" in pitlane.toml does the same").clicked()
+        {
+            action = Some(UiAction::SetCrashes(crate::drive::session::Crashes::Discard));
+        }
+    });
+    action
+}
+
 /// The last messages, at the bottom of the window.
 pub fn notices(ui: &mut Ui, notices: &[Notice]) {
     egui::Panel::bottom("notices").show(ui, |ui| {
@@ -134,6 +191,8 @@ pub struct LeftView<'a> {
     pub streaming: bool,
     /// Where to look for checkpoints beside the bundled models.
     pub recordings: &'a Path,
+    /// Seconds the autopilot has gone without reaching a new tile, when it is stuck.
+    pub stuck: Option<f64>,
 }
 
 /// The left panel: the autopilot (in its mode), the assists, the gamepad, Rerun.
@@ -162,6 +221,21 @@ impl LeftPanel {
         });
         action
     }
+}
+
+/// The setting for recorded episodes that leave the playfield.
+pub fn crashes_ui(ui: &mut Ui, now: crate::drive::session::Crashes) -> Option<UiAction> {
+    use crate::drive::session::Crashes;
+    let mut chosen = now;
+    ui.horizontal(|ui| {
+        ui.label("leaving the playfield:");
+        for (crashes, name) in [(Crashes::Ask, "ask"), (Crashes::Keep, "keep"), (Crashes::Discard, "discard")] {
+            ui.radio_value(&mut chosen, crashes, name);
+        }
+    })
+    .response
+    .on_hover_text("what becomes of a recorded episode that ends by leaving the playfield ([record] crashes in pitlane.toml)");
+    (chosen != now).then_some(UiAction::SetCrashes(chosen))
 }
 
 fn assists_ui(ui: &mut Ui, a: &mut AssistSettings) {
@@ -231,6 +305,17 @@ impl AutopilotPanel {
         action_bars(ui, live.action);
         if live.intervention {
             ui.label(RichText::new("the person is driving (intervention frames)").color(RECORDING));
+        }
+        if let Some(seconds) = view.stuck {
+            ui.label(RichText::new(format!("stuck: no new tile for {seconds:.1} s")).color(RECORDING).strong());
+            ui.horizontal(|ui| {
+                if ui.button("take the wheel").on_hover_text("Manual mode: the person drives on from here").clicked() {
+                    action = Some(UiAction::SetMode(Mode::Manual));
+                }
+                if ui.button("new episode").on_hover_text("N").clicked() {
+                    action = Some(UiAction::NewEpisode(None));
+                }
+            });
         }
         ui.label(format!("{} frames taken over this episode", live.interventions));
         action
@@ -368,8 +453,14 @@ pub struct DriveInfo<'a> {
     /// The autopilot sees luma: show the observation that way.
     pub gray: bool,
     pub score: f64,
+    /// The reward of the frames recorded, while recording (less than `score` after erasing).
+    pub recorded_score: Option<f64>,
     pub seed: u64,
     pub paused: bool,
+    /// Held at the start line until the person's first input.
+    pub waiting: bool,
+    /// Seconds the autopilot has gone without reaching a new tile, when it is stuck.
+    pub stuck: Option<f64>,
 }
 
 /// The driving view: the world, and beside it the observation, the HUD and the minimap.
@@ -380,7 +471,8 @@ pub struct DrivingView {
 }
 
 impl DrivingView {
-    pub fn ui(&mut self, ui: &mut Ui, info: &DriveInfo) {
+    /// Returns the world view's rectangle.
+    pub fn ui(&mut self, ui: &mut Ui, info: &DriveInfo) -> egui::Rect {
         let DriveInfo { world, step, live, gray, .. } = *info;
         let image = if gray {
             let mut luma = Vec::new();
@@ -398,11 +490,17 @@ impl DrivingView {
             None => self.obs_texture.insert(ui.ctx().load_texture("obs", image, egui::TextureOptions::NEAREST)).clone(),
         };
         let side = 300.0;
+        let mut view = egui::Rect::NOTHING;
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
                 self.world_view.controls(ui);
                 let size = ui.available_size() - egui::vec2(side + 12.0, 170.0);
-                self.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
+                view = self.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
+                if info.waiting {
+                    banner(ui, view, "Waiting for you: drive (arrows / WASD) or press Space to start", Color32::from_black_alpha(190));
+                } else if let Some(seconds) = info.stuck {
+                    banner(ui, view, &format!("The autopilot is stuck: no new tile for {seconds:.1} s"), Color32::from_rgba_unmultiplied(150, 20, 20, 210));
+                }
                 action_history(ui, live, ui.available_width() - side - 12.0);
             });
             ui.vertical(|ui| {
@@ -412,15 +510,61 @@ impl DrivingView {
                 egui::Grid::new("hud").num_columns(2).show(ui, |ui| {
                     sensor_rows(ui, &step.sensors);
                     grid_row(ui, "reward", format!("{:7.1}", info.score));
+                    if let Some(recorded) = info.recorded_score {
+                        grid_row(ui, "recorded", format!("{recorded:7.1}"));
+                    }
                     grid_row(ui, "tiles", format!("{} / {}", step.info.tiles_visited, world.tiles.len()));
                     grid_row(ui, "lap time", format!("{:6.2} s", f64::from(live.frames) * crate::sim::consts::DT));
+                    if let Some(limit) = world.config.max_episode_steps {
+                        // The env truncates the episode at its limit (Gymnasium's TimeLimit).
+                        let left = limit.saturating_sub(world.elapsed_steps);
+                        ui.label("steps left");
+                        let text = RichText::new(format!("{left:4} of {limit} ({:.1} s)", f64::from(left) * crate::sim::consts::DT)).monospace();
+                        ui.label(if f64::from(left) * crate::sim::consts::DT < 5.0 { text.color(RECORDING) } else { text })
+                            .on_hover_text("the episode is cut (truncated) when no steps are left, as Gymnasium's CarRacing-v3 is");
+                        ui.end_row();
+                    }
                     grid_row(ui, "seed", info.seed.to_string());
-                    grid_row(ui, "driver", format!("{}{}", live.source.map_or("-", |s| s.name()), if info.paused { " (paused)" } else { "" }));
+                    let state = if info.waiting {
+                        " (waiting for you to start)"
+                    } else if info.paused {
+                        " (paused)"
+                    } else {
+                        ""
+                    };
+                    grid_row(ui, "driver", format!("{}{state}", live.source.map_or("-", |s| s.name())));
                 });
                 world_view::minimap(ui, world, &live.trail, side.min(ui.available_height()).max(80.0));
             });
         });
+        view
     }
+}
+
+/// A message over the world view (waiting at the start line, a stuck autopilot).
+fn banner(ui: &Ui, view: egui::Rect, text: &str, fill: Color32) {
+    let painter = ui.painter_at(view);
+    let at = view.center_top() + egui::vec2(0.0, view.height() * 0.2);
+    let galley = painter.layout(text.to_string(), egui::FontId::proportional(20.0), Color32::WHITE, view.width() - 40.0);
+    let rect = egui::Align2::CENTER_CENTER.anchor_size(at, galley.size()).expand(10.0);
+    painter.rect_filled(rect, 6.0, fill);
+    painter.galley(rect.min + egui::vec2(10.0, 10.0), galley, Color32::WHITE);
+}
+
+/// The panel's background as up to four rectangles of `outer` around `hole` (the world view,
+/// which paints every pixel of its own): on a software renderer every pixel painted twice costs.
+pub fn background_around(outer: egui::Rect, hole: egui::Rect, fill: Color32) -> egui::Shape {
+    let hole = hole.intersect(outer);
+    if !hole.is_positive() {
+        return egui::Shape::rect_filled(outer, 0.0, fill);
+    }
+    let rects = [
+        egui::Rect::from_x_y_ranges(outer.x_range(), outer.top()..=hole.top()),
+        egui::Rect::from_x_y_ranges(outer.x_range(), hole.bottom()..=outer.bottom()),
+        egui::Rect::from_x_y_ranges(outer.left()..=hole.left(), hole.y_range()),
+        egui::Rect::from_x_y_ranges(hole.right()..=outer.right(), hole.y_range()),
+    ];
+    egui::Shape::Vec(rects.into_iter().filter(|r| r.is_positive()).map(|r| egui::Shape::rect_filled(r, 0.0, fill)).collect())
 }
 
 /// Steer, gas and brake over the last ten seconds.

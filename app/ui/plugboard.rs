@@ -30,6 +30,24 @@ pub struct Live {
     pub interventions: u32,
     /// `[steer, gas, brake]` of the last [`HISTORY`] steps, oldest first.
     pub history: std::collections::VecDeque<[f64; 3]>,
+    /// The rewards of the frames the recorder holds (erasing drops the last ones).
+    pub recorded: Vec<f64>,
+}
+
+impl Live {
+    /// The reward of the frames recorded (after erasing).
+    pub fn recorded_reward(&self) -> f64 {
+        self.recorded.iter().sum()
+    }
+}
+
+/// What one erase took from the recording.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Erased {
+    pub frames: u32,
+    pub reward: f64,
+    /// Frames the recording holds afterwards.
+    pub left: u32,
 }
 
 /// Steps of action history the window plots (10 s).
@@ -52,6 +70,8 @@ pub struct Plugboard {
     start: Option<EpisodeStart>,
     /// Errors of unplugged sinks, for the window.
     pub errors: Vec<String>,
+    /// Erases carried out since the window last looked.
+    pub erased: Vec<Erased>,
 }
 
 impl Plugboard {
@@ -137,6 +157,7 @@ impl Sink for Plugboard {
     }
 
     fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()> {
+        let recording = self.recording();
         let live = &mut self.live;
         let hull = frame.world.car.hull_pose();
         live.trail.push([hull.x as f32, hull.y as f32]);
@@ -151,11 +172,22 @@ impl Sink for Plugboard {
             live.history.pop_front();
         }
         live.history.push_back(frame.action);
+        if recording {
+            live.recorded.push(frame.reward);
+        }
         self.each("frame", |sink, open, _| if *open { sink.frame(frame) } else { Ok(()) });
         Ok(())
     }
 
     fn erase_last(&mut self, frames: u32) -> anyhow::Result<()> {
+        if self.recording() {
+            // As the recorder does: the last `frames`, or all there are.
+            let recorded = &mut self.live.recorded;
+            let before = recorded.len();
+            let keep = before.saturating_sub(frames as usize);
+            let reward = recorded.drain(keep..).sum();
+            self.erased.push(Erased { frames: (before - keep) as u32, reward, left: keep as u32 });
+        }
         self.each("erase", |sink, open, _| if *open { sink.erase_last(frames) } else { Ok(()) });
         Ok(())
     }

@@ -15,8 +15,16 @@ use std::time::{Duration, Instant};
 const SIZE: [f32; 2] = [1500.0, 900.0];
 
 fn app(recordings: &Path, mode: Mode, seed: u64) -> App {
-    App::new(Options { recordings: recordings.to_path_buf(), dataset: "kt".into(), seed: Some(seed), mode, clock: Clock::Fixed(1), ..Options::default() })
-        .unwrap()
+    App::new(Options {
+        recordings: recordings.to_path_buf(),
+        dataset: "kt".into(),
+        seed: Some(seed),
+        mode,
+        clock: Clock::Fixed(1),
+        wait_for_input: false,
+        ..Options::default()
+    })
+    .unwrap()
 }
 
 fn frames(h: &mut Harness<'_, App>, n: usize) {
@@ -403,11 +411,19 @@ fn an_episode_cut_short_by_a_crash_comes_back_when_the_window_opens_again() {
 }
 
 #[test]
-fn the_real_time_clock_runs_50_steps_a_second_and_skips_ahead_after_a_stall() {
+fn the_real_time_clock_drives_every_step_that_came_due_and_skips_only_a_stall() {
     let mut clock = Clock::real_time();
     assert_eq!(clock.steps_due(), 0, "nothing is due at the first frame");
+    // A slow frame (a software renderer at a large size): its steps are all driven, so the
+    // simulation keeps wall-clock time and only pictures are lost.
     std::thread::sleep(Duration::from_millis(250));
-    assert_eq!(clock.steps_due(), 5, "12 steps came due, but a stall is not raced through");
+    let due = clock.steps_due();
+    assert!((12..=14).contains(&due), "12 steps came due in 250 ms: {due}");
+    assert_eq!(clock.skipped(), 0.0);
+    // A stall (the window dragged, the machine suspended) is skipped, and counted.
+    std::thread::sleep(Duration::from_millis(1100));
+    assert_eq!(clock.steps_due(), 0, "a stall is not raced through");
+    assert!(clock.skipped() > 1.0);
     let mut fixed = Clock::Fixed(3);
     assert_eq!((fixed.steps_due(), fixed.steps_due()), (3, 3));
 }
@@ -485,4 +501,218 @@ fn the_hud_says_which_way_the_wheels_turn_and_what_speed_is_in() {
     h.get_by_label_contains("° right");
     h.key_up(Key::ArrowRight);
     h.key_up(Key::ArrowUp);
+}
+
+fn waiting_app(recordings: &Path, mode: Mode, seed: u64) -> App {
+    App::new(Options { recordings: recordings.to_path_buf(), dataset: "kt".into(), seed: Some(seed), mode, clock: Clock::Fixed(1), ..Options::default() })
+        .unwrap()
+}
+
+#[test]
+fn the_simulation_waits_at_the_start_line_for_the_first_input_and_says_so() {
+    let dir = scratch("window-wait");
+    let mut h = ui::harness(waiting_app(&dir, Mode::Manual, 4), SIZE);
+    frames(&mut h, 20);
+    assert!(h.state().waiting);
+    assert_eq!(h.state().session.open_episode().map(|(_, f)| f), Some(0), "nothing is driven (or recorded) before the person starts");
+    h.get_by_label_contains("waiting for you to start");
+    // The first driving key starts the simulation, and drives.
+    hold(&mut h, Key::ArrowUp, 30);
+    assert!(!h.state().waiting);
+    assert!(h.state().session.open_episode().unwrap().1 >= 30);
+    assert!(h.state().session.last_step().unwrap().sensors.speed > 1.0);
+    // A new episode (N) waits again; Space starts it too.
+    h.key_press(Key::N);
+    frames(&mut h, 10);
+    assert!(h.state().waiting && h.state().session.open_episode().unwrap().1 == 0);
+    h.key_press(Key::Space);
+    frames(&mut h, 10);
+    assert!(!h.state().waiting && h.state().session.open_episode().unwrap().1 > 5, "{:?}", h.state().notices);
+    // Recording restarts the episode at the line: it waits for the person once more.
+    h.key_press(Key::C);
+    frames(&mut h, 10);
+    assert!(h.state().waiting && h.state().board.borrow().recording());
+    assert_eq!(h.state().board.borrow().live.recorded.len(), 0, "the wait is not recorded");
+}
+
+#[test]
+fn a_mode_switch_keeps_the_episode_and_every_frame_and_the_episode_list_say_who_drove() {
+    let dir = scratch("window-mix");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 7), SIZE);
+    h.key_press(Key::C);
+    h.step();
+    hold(&mut h, Key::ArrowUp, 29);
+    let human = h.state().session.open_episode().unwrap().1 as usize;
+    h.get_by_label("Autopilot").click();
+    frames(&mut h, 71);
+    h.key_press(Key::Enter);
+    h.step();
+    wait_for_episodes(&mut h, 1);
+    let saved = h.state().dataset.episodes[0].clone();
+    let total = saved.frames as usize;
+    let [people, _, autopilot] = saved.sources;
+    assert_eq!(people + autopilot, total);
+    // (A click lands a few frames after it is made.)
+    assert!((human..=human + 4).contains(&people), "{people} human frames of {total} (the person drove {human})");
+    let shares = saved.drivers();
+    assert!(shares.starts_with("autopilot ") && shares.contains(" · human "), "{shares}");
+    h.step();
+    h.get_by_label(&shares);
+    // The frames on disk say the same, and so does the list read back from disk.
+    let dataset = Dataset::open(&dir.join("kt")).unwrap();
+    let frames = dataset.read_episode(&dataset.episodes[0]).unwrap();
+    assert_eq!(frames.iter().filter(|f| f.source == Source::Human as i64).count(), people);
+    assert_eq!(frames.iter().filter(|f| f.source == Source::Autopilot as i64).count(), autopilot);
+    assert!(frames[..people].iter().all(|f| f.source == Source::Human as i64), "the person drove first");
+    let reopened = ui::dataset::DatasetPanel::open(&dir, "kt", &mut Vec::new()).unwrap();
+    assert_eq!(reopened.episodes[0].drivers(), shares);
+}
+
+/// Holds the gas until the car leaves the playfield (the question opens), at most `limit` frames.
+fn drive_off_the_playfield(h: &mut Harness<'_, App>, limit: usize) {
+    h.key_down(Key::ArrowUp);
+    for _ in 0..limit {
+        h.step();
+        if h.state().session.crashed() {
+            break;
+        }
+    }
+    h.key_up(Key::ArrowUp);
+    h.step();
+    assert!(h.state().session.crashed(), "the car did not leave the playfield in {limit} frames");
+}
+
+#[test]
+fn a_recorded_episode_that_leaves_the_playfield_asks_to_keep_or_discard_it() {
+    let dir = scratch("window-crash");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 2), SIZE);
+    h.key_press(Key::C);
+    h.step();
+    drive_off_the_playfield(&mut h, 3000);
+    h.get_by_label("keep it");
+    h.get_by_label_contains("Keep this episode in the dataset?");
+    // Nothing moves while the question is open, and Space does not resume.
+    let at = h.state().session.open_episode().unwrap().1;
+    h.key_press(Key::Space);
+    frames(&mut h, 5);
+    assert_eq!(h.state().session.open_episode().unwrap().1, at);
+    h.get_by_label("discard it").click();
+    frames(&mut h, 3);
+    assert!(!h.state().session.crashed());
+    assert!(h.state().dataset.episodes.is_empty(), "discarded: {:?}", h.state().notices);
+    // Again, kept with Enter this time: saved as having left the playfield.
+    drive_off_the_playfield(&mut h, 3000);
+    let driven = h.state().session.open_episode().unwrap().1 as i64;
+    h.key_press(Key::Enter);
+    h.step();
+    wait_for_episodes(&mut h, 1);
+    let saved = &h.state().dataset.episodes[0];
+    assert_eq!((saved.frames, saved.ending.as_str()), (driven, "off_playfield"));
+    // "Always discard": the next crash ends without a question and saves nothing.
+    h.state_mut().apply(ui::UiAction::SetCrashes(pitlane::drive::session::Crashes::Discard));
+    h.key_down(Key::ArrowUp);
+    let mut ended = false;
+    for _ in 0..3000 {
+        h.step();
+        assert!(!h.state().session.crashed());
+        if h.state().notices.iter().any(|n| n.text.contains("Discarded")) {
+            ended = true;
+            break;
+        }
+    }
+    assert!(ended, "{:?}", h.state().notices);
+    frames(&mut h, 5);
+    assert_eq!(h.state().dataset.episodes.len(), 1);
+}
+
+#[test]
+fn erasing_says_what_went_and_rec_and_the_recorded_score_follow_and_the_steps_left_are_shown() {
+    let dir = scratch("window-erase");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 3), SIZE);
+    h.state_mut().apply(ui::UiAction::SetEraseSeconds(1.0));
+    h.key_press(Key::C);
+    h.step();
+    hold(&mut h, Key::ArrowUp, 120);
+    let before = h.state().board.borrow().live.recorded.len();
+    h.get_by_label(&format!("REC {:.1} s", before as f64 * 0.02));
+    h.get_by_label_contains(&format!("{:4} of 1000", 1000 - h.state().session.open_episode().unwrap().1));
+    h.key_press(Key::E);
+    h.step();
+    // The frame of the key press is driven (and recorded) before the erase; the notice says
+    // what was left, and REC counts the frames the recorder holds.
+    let after = h.state().board.borrow().live.recorded.len();
+    let notice = h.state().notices.last().unwrap().text.clone();
+    let left = before + 1 - 50;
+    assert!(
+        notice.starts_with("erased the last 50 frames (1.0 s, reward ") && notice.ends_with(&format!(": {left} frames ({:.1} s) recorded", left as f64 * 0.02)),
+        "{notice}"
+    );
+    assert!((left..=left + 1).contains(&after), "{after} frames recorded after erasing 50 of {before}");
+    h.get_by_label(&format!("REC {:.1} s", after as f64 * 0.02));
+    let recorded = h.state().board.borrow().live.recorded_reward();
+    let score = h.state().session.score().unwrap();
+    assert!(recorded < score, "the recorded score lost the erased tiles: {recorded} vs {score}");
+    h.get_by_label("recorded");
+    // What is saved is what REC said (and the frame of the Enter press).
+    h.key_press(Key::Enter);
+    h.step();
+    wait_for_episodes(&mut h, 1);
+    assert_eq!(h.state().dataset.episodes[0].frames as usize, after + 1);
+}
+
+#[test]
+fn a_stuck_autopilot_is_shown_with_a_way_to_take_the_wheel() {
+    let dir = scratch("window-stuck");
+    let mut h = ui::harness(app(&dir, Mode::Autopilot, 7), SIZE);
+    // The model steers, the person works the pedals and gives no gas: the car stays put.
+    h.get_by_label("model steers, person works gas/brake").click();
+    frames(&mut h, 40);
+    // The person brakes it to a stop (the pedals are theirs: no take-over); two seconds after its
+    // last new tile the window says it is stuck.
+    h.key_down(Key::ArrowDown);
+    let (mut tiles, mut last_new) = (0, 0);
+    let mut shown = None;
+    for frame in 0..600 {
+        h.step();
+        let now = h.state().session.last_step().unwrap().info.tiles_visited;
+        if now != tiles {
+            (tiles, last_new) = (now, frame);
+        }
+        if h.state().stuck().is_some() {
+            shown = Some(frame);
+            break;
+        }
+    }
+    let speed = h.state().session.last_step().unwrap().sensors.speed;
+    let shown = shown
+        .unwrap_or_else(|| panic!("no new tile for over two seconds, and the window did not say so: tiles {tiles} (last new at {last_new}), speed {speed}"));
+    assert!((98..=102).contains(&(shown - last_new)), "said {} frames after the last new tile", shown - last_new);
+    h.key_up(Key::ArrowDown);
+    h.step();
+    h.get_by_label_contains("stuck: no new tile for");
+    h.get_by_label("take the wheel").click();
+    h.step();
+    assert_eq!(h.state().mode, Mode::Manual);
+    assert!(h.state().stuck().is_none());
+}
+
+#[test]
+fn the_top_bar_shows_the_frame_time_and_that_the_simulation_keeps_real_time() {
+    let dir = scratch("window-pace");
+    let options =
+        Options { recordings: dir.clone(), dataset: "kt".into(), seed: Some(3), clock: Clock::real_time(), wait_for_input: false, ..Options::default() };
+    let mut h = ui::harness(App::new(options).unwrap(), SIZE);
+    h.step();
+    let started = Instant::now();
+    let frames_at = h.state().session.open_episode().unwrap().1;
+    while started.elapsed() < Duration::from_millis(800) {
+        h.step();
+        std::thread::sleep(Duration::from_millis(30));
+    }
+    h.step();
+    let driven = h.state().session.open_episode().unwrap().1 - frames_at;
+    let due = started.elapsed().as_secs_f64() * 50.0;
+    assert!((driven as f64 - due).abs() <= 3.0, "{driven} steps in {due:.1} steps' time: the simulation keeps wall-clock time");
+    h.get_by_label_contains("ms/frame");
+    h.get_by_label_contains("real time");
 }

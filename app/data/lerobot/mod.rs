@@ -149,13 +149,18 @@ impl Dataset {
 
     /// `action.class` of every frame, per episode (without decoding images).
     pub fn classes(&self) -> Result<Vec<Vec<i64>>> {
+        self.whole_numbers_per_episode("action.class")
+    }
+
+    /// A whole-number column (`action.class`, `source`) of every frame, per episode.
+    pub fn whole_numbers_per_episode(&self, column: &str) -> Result<Vec<Vec<i64>>> {
         let mut out = Vec::with_capacity(self.episodes.len());
         for episode in &self.episodes {
             let path = self.episode_path(episode);
-            let columns = read::read_columns(&path, &["action.class", "episode_index"])?;
-            let class = read::whole_numbers(&columns, "action.class", &path)?;
+            let columns = read::read_columns(&path, &[column, "episode_index"])?;
+            let values = read::whole_numbers(&columns, column, &path)?;
             let ep = read::whole_numbers(&columns, "episode_index", &path)?;
-            out.push(class.iter().zip(ep).filter(|(_, e)| *e == episode.index).map(|(c, _)| *c).collect());
+            out.push(values.iter().zip(ep).filter(|(_, e)| *e == episode.index).map(|(c, _)| *c).collect());
         }
         Ok(out)
     }

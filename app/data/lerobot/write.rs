@@ -12,6 +12,11 @@
 //! no episode refers to, which the next [`Writer::open`] removes. One killed after it leaves
 //! meta files behind the index, which the next open rewrites, and a journal whose episode the
 //! index already holds, which [`recover_journal`] then deletes instead of saving again.
+//!
+//! Deleting episodes ([`Writer::delete_episodes`]) commits the same way: the episodes after the
+//! first deleted one are renumbered (their `episode_index` and `index` columns change), so each
+//! is written again to a new file past the last one; the new index, referring to them, is the
+//! commit; the files no episode refers to any more are removed after it, or by the next open.
 
 use super::read::{EPISODE_ID, IMAGE_HISTOGRAM, read_episodes, stats_column};
 use super::schema::{self, Dtype, EPISODES_PATH, FEATURES, FPS, INFO_PATH, STATS_PATH, TASK, TASKS_PATH};
@@ -131,17 +136,16 @@ impl Writer {
     fn repair(&mut self) -> Result<Repair> {
         let root = self.dataset.root.clone();
         let mut repair = Repair::default();
-        let last = self.dataset.episodes.iter().map(|e| (e.chunk, e.file)).max();
         let referenced: std::collections::HashSet<(i64, i64)> = self.dataset.episodes.iter().map(|e| (e.chunk, e.file)).collect();
         let mut dirs = vec![root.join("meta"), root.join("meta/episodes/chunk-000")];
         for chunk in list_dir(&root.join("data"))? {
             let Some(c) = parse_numbered(&chunk, "chunk-", "") else { continue };
             let dir = root.join("data").join(&chunk);
             for name in list_dir(&dir)? {
-                // An uncommitted save's file sits where the next episode's would: past the last one.
+                // An uncommitted save's file sits where the next episode's would, past the last
+                // one; a delete leaves the files it replaced anywhere. No episode refers to either.
                 if let Some(f) = parse_numbered(&name, "file-", ".parquet")
                     && !referenced.contains(&(c, f))
-                    && last.is_none_or(|last| (c, f) > last)
                 {
                     let path = dir.join(&name);
                     files::remove_file(&path)?;
@@ -305,6 +309,106 @@ impl Writer {
         });
         let upgraded = upgraded.collect();
         Ok((row, Pending { upgraded, info, stats_tmp, info_tmp, index_tmp }))
+    }
+
+    /// Deletes these episodes (by `episode_index`); the others are renumbered from 0 in order,
+    /// as lerobot's `delete_episodes` does, and `stats.json` and `info.json` describe what is
+    /// left. One commit, the index rename: before it the dataset is as it was, after it the
+    /// episodes are gone. Returns the rows deleted.
+    pub fn delete_episodes(&mut self, indices: &[i64], mut progress: impl FnMut(usize, usize)) -> Result<Vec<EpisodeRow>> {
+        let root = self.dataset.root.clone();
+        let total = self.dataset.episodes.len() as i64;
+        if let Some(bad) = indices.iter().find(|&&k| !(0..total).contains(&k)) {
+            return Err(invalid(&root, format!("has no episode {bad} (its episodes are 0 to {})", total - 1)));
+        }
+        if indices.is_empty() {
+            return Ok(Vec::new());
+        }
+        let gone: std::collections::BTreeSet<i64> = indices.iter().copied().collect();
+        if gone.len() as i64 == total {
+            return Err(invalid(&root, "deleting every episode would leave no dataset: remove the folder instead"));
+        }
+        let first = gone.first().copied().unwrap_or(total);
+        let filled: Vec<EpisodeRow> = self.dataset.filled_rows()?.into_iter().map(Cow::into_owned).collect();
+        let (deleted, kept): (Vec<EpisodeRow>, Vec<EpisodeRow>) = filled.into_iter().partition(|e| gone.contains(&e.index));
+        // Renumbered episodes go to files past every file there is now.
+        let mut next = self.dataset.episodes.iter().map(|e| (e.chunk, e.file)).max().unwrap_or((0, -1));
+        let mut written = Vec::new();
+        let mut rows = Vec::with_capacity(kept.len());
+        let moving = kept.iter().filter(|e| e.index > first).count();
+        let result = (|| -> Result<()> {
+            let mut from = 0;
+            for (i, old) in kept.iter().enumerate() {
+                let index = i as i64;
+                if old.index == index {
+                    rows.push(old.clone());
+                    from = old.to;
+                    continue;
+                }
+                let frames: Vec<FrameRecord> = self.dataset.read_episode(old)?;
+                next = if (next.1 + 1) as u64 >= schema::CHUNKS_SIZE { (next.0 + 1, 0) } else { (next.0, next.1 + 1) };
+                let path = data_path(&root, next.0, next.1);
+                let bytes = parquet_bytes(&path, &frames_batch(&frames, index, from).map_err(arrow(&path))?)?;
+                written.push(files::temp_name(&path));
+                let tmp = files::write_temp(&path, &bytes)?;
+                files::rename_new(&tmp, &path)?;
+                written.push(path);
+                let length = frames.len() as i64;
+                rows.push(EpisodeRow {
+                    index,
+                    length,
+                    chunk: next.0,
+                    file: next.1,
+                    from,
+                    to: from + length,
+                    meta: old.meta.clone(),
+                    image_histogram: old.image_histogram.clone(),
+                    stats: Some(stats::of_frames(&frames, index, from)),
+                });
+                from += length;
+                progress(rows.iter().filter(|r| r.index >= first).count(), moving);
+            }
+            Ok(())
+        })();
+        let prepared = result.and_then(|()| {
+            let refs: Vec<&EpisodeRow> = rows.iter().collect();
+            let (stats, info) = self.meta_files(&refs);
+            written.push(files::temp_name(&root.join(STATS_PATH)));
+            let stats_tmp = files::write_temp(&root.join(STATS_PATH), &pretty(&stats))?;
+            written.push(files::temp_name(&root.join(INFO_PATH)));
+            let info_tmp = files::write_temp(&root.join(INFO_PATH), &pretty(&info))?;
+            let index_path = root.join(EPISODES_PATH);
+            let index_bytes = parquet_bytes(&index_path, &episodes_batch(&refs).map_err(arrow(&index_path))?)?;
+            written.push(files::temp_name(&index_path));
+            let index_tmp = files::write_temp(&index_path, &index_bytes)?;
+            Ok((info, stats_tmp, info_tmp, index_tmp))
+        });
+        let (info, stats_tmp, info_tmp, index_tmp) = match prepared {
+            Ok(p) => p,
+            Err(err) => {
+                self.roll_back(&written);
+                return Err(err);
+            }
+        };
+        // The commit.
+        let index_path = root.join(EPISODES_PATH);
+        if let Err(err) = files::rename(&index_tmp, &index_path) {
+            let committed = !files::killed() && read_episodes(&index_path).is_ok_and(|r| r.len() == rows.len());
+            if !committed {
+                self.roll_back(&written);
+                return Err(err.into());
+            }
+        }
+        let replaced: Vec<PathBuf> = deleted.iter().chain(kept.iter().filter(|e| e.index > first)).map(|e| data_path(&root, e.chunk, e.file)).collect();
+        self.dataset.episodes = rows;
+        files::rename(&stats_tmp, &root.join(STATS_PATH))?;
+        files::rename(&info_tmp, &root.join(INFO_PATH))?;
+        self.dataset.info = info;
+        // (What is not removed now, the next open removes: no episode refers to it.)
+        for path in replaced {
+            files::remove_file(&path)?;
+        }
+        Ok(deleted)
     }
 
     /// Removes what a failed save wrote (best effort: the next open removes what is left). A

@@ -186,11 +186,30 @@ pub fn build(world: &World, shapes: &CarShapes, scene: &mut Scene) {
 /// The draw list for `world` seen through `cam` (shapes off the surface are left out).
 pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut Scene) {
     scene.clear();
-    let car = &world.car;
-    let palette = &world.palette;
+    push_ground(world, scene, |p| cam.project(p), true);
+    push_car(world, shapes, cam, scene);
+}
 
+/// The ground alone — playfield, grass and road, in drawing order — in world metres, none left
+/// out: what does not move, for a view that draws it once and moves it with the camera.
+pub fn build_ground(world: &World, scene: &mut Scene) {
+    scene.clear();
+    push_ground(world, scene, |p| p, false);
+}
+
+/// The car, the indicator panel and the reward text through `cam` (what [`build_ground`] leaves
+/// out).
+pub fn build_car(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut Scene) {
+    scene.clear();
+    push_car(world, shapes, cam, scene);
+}
+
+/// Background, grass squares and road tiles, each point through `project`; with `cull`, the
+/// shapes `project` puts off the surface are left out.
+fn push_ground(world: &World, scene: &mut Scene, project: impl Fn([f64; 2]) -> [f64; 2], cull: bool) {
+    let palette = &world.palette;
     let b = PLAYFIELD;
-    let field = [[b, b], [b, -b], [-b, -b], [-b, b]].map(|p| cam.project(p));
+    let field = [[b, b], [b, -b], [-b, -b], [-b, b]].map(&project);
     scene.push(Layer::World, field, color_u8(palette.bg), Fill::AntiAliased);
 
     let g = GRASS_DIM;
@@ -198,27 +217,30 @@ pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut S
     for x in (-20..20).step_by(2) {
         for y in (-20..20).step_by(2) {
             let (x, y) = (f64::from(x), f64::from(y));
-            let quad = [[g * x + g, g * y], [g * x, g * y], [g * x, g * y + g], [g * x + g, g * y + g]].map(|p| cam.project(p));
-            if visible(&quad) {
+            let quad = [[g * x + g, g * y], [g * x, g * y], [g * x, g * y + g], [g * x + g, g * y + g]].map(&project);
+            if !cull || visible(&quad) {
                 scene.push(Layer::World, quad, grass, Fill::AntiAliased);
             }
         }
     }
 
     let road_start = scene.world.len();
-    for (i, poly) in world.track.road_polys.iter().enumerate() {
-        let quad = poly.quad.map(|p| cam.project(p));
-        if visible(&quad) {
+    for poly in &world.track.road_polys {
+        let quad = poly.quad.map(&project);
+        if !cull || visible(&quad) {
             let color = match poly.tile {
                 Some(t) => world.tiles[t].color,
-                None => world.track.road_polys[i].color,
+                None => poly.color,
             };
             scene.push(Layer::World, quad, color_u8(color), Fill::AntiAliased);
         }
     }
-
     scene.road = road_start..scene.world.len();
+}
 
+/// The wheels (with their turning stripes), the hull, then the indicators and reward text.
+fn push_car(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut Scene) {
+    let car = &world.car;
     for wi in 0..4 {
         let (pos, rot) = car.wheel_transform(wi);
         let (cos, sin) = rot;
