@@ -6,6 +6,8 @@
 #   - `pitlane dataset check` agrees with lerobot on every dataset of the corpus test (good and
 #     damaged ones, `tests/lerobot_verdict.py`): any disagreement fails;
 #   - stats.json equals lerobot's own `aggregate_stats` of the per-episode statistics;
+#   - `pitlane dataset delete` gives what lerobot-edit-dataset's delete_episodes gives from the
+#     same dataset (`tests/lerobot_delete_compare.py`), and the result loads in lerobot;
 #   - Rerun 0.36.3 (`rerun DIR`) imports the recording with one image chunk per episode, and
 #     `rerun rrd verify` accepts the .rrd the telemetry test wrote.
 # Runs after `cargo test` (it reads the kill test's dataset from target/tmp). The venvs live
@@ -103,5 +105,14 @@ check lerobot_loads_a_save_recovered_after_a_kill loadcheck faulted "$faulted"
 check stats_json_is_lerobots_aggregate "$venv_lerobot/bin/python" tests/lerobot_stats.py "$work/demo"
 check check_agrees_with_lerobot_on_the_corpus corpus_agrees
 check rerun_imports_expert_demo rerun_import
+delete_like_lerobot() {
+    cp -r "$work/demo" "$work/deleted-by-pitlane"
+    "$pitlane" dataset delete "$work/deleted-by-pitlane" --episode 1
+    (cd "$work" && HF_HUB_OFFLINE=1 "$venv_lerobot/bin/lerobot-edit-dataset" --repo_id local/demo --root "$work/demo" \
+        --new_root "$work/deleted-by-lerobot" --operation.type delete_episodes --operation.episode_indices "[1]")
+    HF_HUB_OFFLINE=1 "$venv_lerobot/bin/python" tests/lerobot_delete_compare.py "$work/deleted-by-pitlane" "$work/deleted-by-lerobot" | grep DELETE_SAME
+    loadcheck deleted "$work/deleted-by-pitlane"
+}
+check delete_matches_lerobot_edit_dataset delete_like_lerobot
 echo "compat: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -1,4 +1,4 @@
-//! `pitlane dataset info | check | recover`.
+//! `pitlane dataset info | check | recover | delete`.
 
 use crate::data::codec::ActionClass;
 use crate::data::journal;
@@ -121,6 +121,17 @@ pub enum DatasetCommand {
     Check(CheckArgs),
     /// Complete an interrupted save, then keep (--keep) or delete (--discard) the unfinished episode of a crashed recording.
     Recover(RecoverArgs),
+    /// Delete episodes; the others are renumbered from 0 and the statistics updated, as
+    /// lerobot-edit-dataset's delete_episodes does (but in place, in one commit).
+    Delete(DeleteArgs),
+}
+
+#[derive(clap::Args)]
+pub struct DeleteArgs {
+    pub dir: PathBuf,
+    /// The episode to delete (its episode_index, as `dataset info` lists it); repeat for more.
+    #[arg(long = "episode", required = true)]
+    pub episodes: Vec<i64>,
 }
 
 #[derive(clap::Args)]
@@ -158,5 +169,43 @@ pub fn run(command: DatasetCommand) -> anyhow::Result<()> {
             }
         }
         DatasetCommand::Recover(a) => recover(&a.dir, a.keep),
+        DatasetCommand::Delete(a) => delete(&a.dir, &a.episodes),
     }
+}
+
+/// `pitlane dataset delete DIR --episode K …`.
+pub fn delete(root: &Path, episodes: &[i64]) -> anyhow::Result<()> {
+    if !root.join("meta/info.json").exists() {
+        anyhow::bail!("{} is not a dataset (no meta/info.json): check the path", root.display());
+    }
+    let (mut writer, repair) = lerobot::Writer::open(root)?;
+    if !repair.is_empty() {
+        println!("{}: {repair}", root.display());
+    }
+    // The episodes after the first deleted one are written again, renumbered: a bar when many.
+    let bar = indicatif::ProgressBar::hidden();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("renumbering the episodes after it [{bar:30}] {pos}/{len}")
+            .map_or_else(|_| indicatif::ProgressStyle::default_bar(), |s| s.progress_chars("=> ")),
+    );
+    let deleted = writer.delete_episodes(episodes, |done, total| {
+        if bar.is_hidden() && total > 20 {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            bar.set_length(total as u64);
+        }
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    let frames: i64 = deleted.iter().map(|e| e.length).sum();
+    let list: Vec<String> = deleted.iter().map(|e| e.index.to_string()).collect();
+    let dataset = writer.dataset();
+    println!(
+        "deleted episode{} {} ({frames} frames) from {}: {} episodes, {} frames left",
+        if deleted.len() == 1 { "" } else { "s" },
+        list.join(", "),
+        root.display(),
+        dataset.episodes.len(),
+        dataset.total_frames()
+    );
+    Ok(())
 }

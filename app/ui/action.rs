@@ -34,6 +34,8 @@ pub enum UiAction {
     OpenDataset(String),
     /// Review this episode of the dataset.
     Review(i64),
+    /// Delete this episode of the dataset (confirmed in the list).
+    DeleteEpisode(i64),
     /// A field held something that is not a value: why, shown as an error.
     Invalid(String),
 }

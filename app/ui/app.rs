@@ -408,6 +408,7 @@ impl App {
                 self.open_review(episode);
                 self.set_mode(Mode::Review);
             }
+            UiAction::DeleteEpisode(episode) => self.delete_episode(episode),
             UiAction::Invalid(why) => self.error(why),
         }
     }
@@ -472,6 +473,44 @@ impl App {
                 self.review = None;
             }
             Err(err) => self.error(format!("{err:#}")),
+        }
+    }
+
+    /// Deletes a saved episode (the later ones are renumbered). The recorder holds the dataset
+    /// while it records, so that has to stop first; otherwise it is let go for the delete and
+    /// taken again after.
+    pub fn delete_episode(&mut self, episode: i64) {
+        self.dataset.confirm_delete = None;
+        if self.board.borrow().recording() {
+            return self.error("stop recording first: the recorder holds the dataset while it records (C)");
+        }
+        let armed = self.board.borrow().armed;
+        self.board.borrow_mut().unplug_recorder();
+        self.drain_reports();
+        let root = self.dataset.root.clone();
+        let deleted = crate::data::lerobot::Writer::open(&root).and_then(|(mut writer, _)| writer.delete_episodes(&[episode], |_, _| {}));
+        match deleted {
+            Ok(rows) => {
+                let frames: i64 = rows.iter().map(|r| r.length).sum();
+                self.notice(format!("deleted episode {episode} ({frames} frames) from {}; the later episodes are renumbered", self.dataset.name));
+            }
+            Err(err) => self.error(format!("cannot delete episode {episode}: {err}")),
+        }
+        match DatasetPanel::open(&self.dataset.recordings, &self.dataset.root_name(), &mut self.notices) {
+            Ok(panel) => self.dataset = panel,
+            Err(err) => self.error(format!("{err:#}")),
+        }
+        if self.review.as_ref().is_some_and(|r| r.episode >= episode) {
+            self.review = None;
+        }
+        if armed {
+            match self.dataset.recorder() {
+                Ok(recorder) => self.board.borrow_mut().plug_recorder(recorder),
+                Err(err) => {
+                    self.board.borrow_mut().armed = false;
+                    self.error(format!("recording stopped: {err:#}"));
+                }
+            }
         }
     }
 
@@ -679,6 +718,10 @@ impl App {
             // Offscreen, frames are not shown in time: there is no pace to show.
             frame_ms: if matches!(self.clock, Clock::RealTime { .. }) { self.pace.frame_ms() } else { None },
             real_time: if matches!(self.clock, Clock::RealTime { .. }) { self.pace.real_time() } else { None },
+            small: {
+                let size = ctx.content_rect().size();
+                size.x < super::LAYOUT_MIN[0] || size.y < super::LAYOUT_MIN[1]
+            },
         };
         actions.extend(self.top_bar.ui(ui, &top));
         panels::notices(ui, &self.notices);

@@ -53,6 +53,8 @@ pub struct DatasetPanel {
     /// Frames per class over the saved episodes.
     pub raw: ClassHistogram,
     reports: Option<Receiver<Report>>,
+    /// The episode whose delete button was pressed, waiting for "yes".
+    pub confirm_delete: Option<i64>,
 }
 
 impl DatasetPanel {
@@ -71,6 +73,7 @@ impl DatasetPanel {
             episodes: Vec::new(),
             raw: [0; ActionClass::COUNT],
             reports: None,
+            confirm_delete: None,
         };
         if !crate::data::lerobot::written_by_pitlane(&root) {
             return Ok(panel);
@@ -194,6 +197,8 @@ pub fn class_chart(
         .allow_zoom(false)
         .allow_scroll(false)
         .allow_boxed_zoom(false)
+        // Room for the counts' digits, so the y axis keeps its numbers.
+        .y_axis_min_width(34.0)
         .show_grid([false, true])
         .include_y(0.0)
         .include_y(y_max)
@@ -232,18 +237,18 @@ impl DatasetPanel {
     /// `crashes`: the setting for recorded episodes that leave the playfield, shown here.
     pub fn ui(&mut self, ui: &mut Ui, crashes: crate::drive::session::Crashes) -> Option<UiAction> {
         let mut action = None;
-        egui::Panel::right("dataset").resizable(true).default_size(300.0).show(ui, |ui| {
+        egui::Panel::right("dataset").resizable(true).default_size(270.0).min_size(220.0).show(ui, |ui| {
             ui.heading("Dataset");
             ui.horizontal(|ui| {
                 let label = ui.label("recordings/");
-                let field = ui.add(egui::TextEdit::singleline(&mut self.name).desired_width(120.0)).labelled_by(label.id);
+                let field = ui.add(egui::TextEdit::singleline(&mut self.name).desired_width(130.0)).labelled_by(label.id);
                 let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
                 if ui.button("open").clicked() || enter {
                     action = Some(UiAction::OpenDataset(self.name.clone()));
                 }
             });
             let n = self.episodes.len();
-            ui.label(format!("{n} episode{} in {}", if n == 1 { "" } else { "s" }, self.root.display()));
+            ui.add(egui::Label::new(format!("{n} episode{} in {}", if n == 1 { "" } else { "s" }, self.root.display())).wrap());
             action = super::panels::crashes_ui(ui, crashes).or(action.take());
             ui.separator();
             ui.label("Action classes (Table 1 of the paper)");
@@ -251,24 +256,35 @@ impl DatasetPanel {
             histogram_plot(ui, "balance_balanced", "balanced (½ of Accelerate dropped)", &self.balanced(), egui::Color32::from_rgb(60, 170, 90), 120.0);
             ui.separator();
             ui.label("Episodes");
-            egui::ScrollArea::vertical().id_salt("episodes").show(ui, |ui| {
-                egui::Grid::new("episode_list").striped(true).num_columns(6).show(ui, |ui| {
-                    for title in ["#", "seed", "frames", "score", "driver", ""] {
-                        ui.strong(title);
+            if let Some(e) = self.confirm_delete.and_then(|k| self.episodes.iter().find(|e| e.index == k)) {
+                let (index, question) = (e.index, format!("delete #{} (seed {}, {} frames)?", e.index, e.seed, e.frames));
+                ui.horizontal_wrapped(|ui| {
+                    ui.label(egui::RichText::new(question).strong());
+                    if ui.button("yes, delete").clicked() {
+                        action = Some(UiAction::DeleteEpisode(index));
                     }
-                    ui.end_row();
-                    for e in self.episodes.iter().rev() {
-                        ui.label(e.index.to_string());
-                        ui.label(e.seed.to_string());
-                        ui.label(e.frames.to_string());
-                        ui.label(format!("{:.1}", e.score)).on_hover_text(&e.ending);
-                        ui.label(e.drivers());
+                    if ui.button("no").clicked() {
+                        self.confirm_delete = None;
+                    }
+                });
+            }
+            // One entry per episode, newest first, on two lines (the numbers, then who drove), so
+            // a wide driver mix never widens the panel.
+            egui::ScrollArea::vertical().id_salt("episodes").show(ui, |ui| {
+                for e in self.episodes.iter().rev() {
+                    ui.horizontal(|ui| {
                         if ui.small_button("review").clicked() {
                             action = Some(UiAction::Review(e.index));
                         }
-                        ui.end_row();
-                    }
-                });
+                        if ui.small_button("delete").on_hover_text("remove this episode from the dataset (the later ones are renumbered)").clicked() {
+                            self.confirm_delete = Some(e.index);
+                        }
+                        ui.label(egui::RichText::new(format!("#{} seed {}", e.index, e.seed)).strong());
+                        ui.label(format!("{} frames, score {:.1}", e.frames, e.score)).on_hover_text(&e.ending);
+                    });
+                    ui.add(egui::Label::new(egui::RichText::new(e.drivers()).small()).wrap());
+                    ui.separator();
+                }
             });
         });
         action

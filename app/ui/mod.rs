@@ -64,6 +64,12 @@ pub struct Notice {
 /// The window's size at start, in points.
 pub const WINDOW_SIZE: [f32; 2] = [1600.0, 950.0];
 
+/// The smallest size the layout is made for: below it the top bar says panels may be cut.
+pub const LAYOUT_MIN: [f32; 2] = [1280.0, 720.0];
+
+/// The window cannot be made smaller than this.
+pub const WINDOW_MIN: [f32; 2] = [960.0, 600.0];
+
 /// Whether there is a display to open a window on.
 pub fn has_display() -> bool {
     ["DISPLAY", "WAYLAND_DISPLAY"].iter().any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()))
@@ -80,7 +86,7 @@ pub fn run_window(options: Options) -> anyhow::Result<()> {
     }
     let app = App::new(options)?;
     let native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size(WINDOW_SIZE).with_title("Pitlane"),
+        viewport: egui::ViewportBuilder::default().with_inner_size(WINDOW_SIZE).with_min_inner_size(WINDOW_MIN).with_title("Pitlane"),
         renderer: eframe::Renderer::Wgpu,
         ..Default::default()
     };

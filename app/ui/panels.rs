@@ -33,6 +33,8 @@ pub struct TopBarView {
     /// Simulated seconds per wall-clock second while driving (`None`: not measured, or a fixed
     /// number of steps per frame, as offscreen).
     pub real_time: Option<f64>,
+    /// The window is smaller than the layout is made for.
+    pub small: bool,
 }
 
 /// Below this share of real time the top bar warns that the simulation is behind.
@@ -84,6 +86,10 @@ impl TopBar {
                     action = Some(UiAction::ToggleHelp);
                 }
                 pace(ui, view);
+                if view.small {
+                    let [w, h] = super::LAYOUT_MIN;
+                    ui.label(RichText::new(format!("the window is below {w}x{h}: some panels are cut")).color(RECORDING));
+                }
             });
         });
         action
@@ -205,13 +211,19 @@ impl LeftPanel {
     /// `assists` are edited in place: they act at once.
     pub fn ui(&mut self, ui: &mut Ui, view: &LeftView, assists: &mut AssistSettings) -> Option<UiAction> {
         let mut action = None;
-        egui::Panel::left("controls").resizable(true).default_size(290.0).show(ui, |ui| {
+        egui::Panel::left("controls").resizable(true).default_size(250.0).min_size(200.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
                 if view.mode == Mode::Autopilot {
                     action = self.autopilot.ui(ui, view);
                     ui.separator();
                 }
-                assists_ui(ui, assists);
+                // Under the autopilot the assists only serve a take-over: folded away at first,
+                // so the panel fits.
+                let autopilot = view.mode == Mode::Autopilot;
+                egui::CollapsingHeader::new(RichText::new("Assists").heading())
+                    .id_salt(("assists", autopilot))
+                    .default_open(!autopilot)
+                    .show(ui, |ui| assists_ui(ui, assists));
                 ui.separator();
                 ui.heading("Gamepad");
                 ui.label(&view.gamepad);
@@ -227,8 +239,8 @@ impl LeftPanel {
 pub fn crashes_ui(ui: &mut Ui, now: crate::drive::session::Crashes) -> Option<UiAction> {
     use crate::drive::session::Crashes;
     let mut chosen = now;
-    ui.horizontal(|ui| {
-        ui.label("leaving the playfield:");
+    ui.horizontal_wrapped(|ui| {
+        ui.label("a recorded episode leaving the playfield:");
         for (crashes, name) in [(Crashes::Ask, "ask"), (Crashes::Keep, "keep"), (Crashes::Discard, "discard")] {
             ui.radio_value(&mut chosen, crashes, name);
         }
@@ -239,7 +251,6 @@ pub fn crashes_ui(ui: &mut Ui, now: crate::drive::session::Crashes) -> Option<Ui
 }
 
 fn assists_ui(ui: &mut Ui, a: &mut AssistSettings) {
-    ui.heading("Assists");
     ui.label("for the person at the wheel; they act at once");
     ui.checkbox(&mut a.brake_boost.enabled, "stronger brakes");
     ui.add_enabled(a.brake_boost.enabled, egui::Slider::new(&mut a.brake_boost.gain, 1.0..=3.0).text("brake ×"));
@@ -268,12 +279,12 @@ impl AutopilotPanel {
     fn ui(&mut self, ui: &mut Ui, view: &LeftView) -> Option<UiAction> {
         let mut action = None;
         ui.heading("Autopilot");
-        ui.horizontal(|ui| {
-            ui.add(egui::TextEdit::singleline(&mut self.model_path).desired_width(150.0).hint_text("checkpoint .safetensors"));
-            if ui.button("load").clicked() {
-                action = Some(UiAction::LoadModel(PathBuf::from(self.model_path.trim())));
-            }
-        });
+        // A path is long: the field takes the panel's width, and its tooltip the whole path.
+        let path = self.model_path.clone();
+        ui.add(egui::TextEdit::singleline(&mut self.model_path).desired_width(ui.available_width()).hint_text("checkpoint .safetensors")).on_hover_text(path);
+        if ui.button("load").clicked() {
+            action = Some(UiAction::LoadModel(PathBuf::from(self.model_path.trim())));
+        }
         egui::ComboBox::from_label("checkpoints").selected_text(format!("{} found", self.checkpoints.len())).show_ui(ui, |ui| {
             for path in &self.checkpoints {
                 if ui.selectable_label(path.display().to_string() == self.model_path, path.display().to_string()).clicked() {
@@ -400,14 +411,13 @@ impl RerunPanel {
         ui.heading("Rerun");
         ui.add_enabled_ui(!streaming, |ui| {
             ui.radio_value(&mut self.target, RerunChoice::Spawn, "spawn a viewer");
-            ui.horizontal(|ui| {
-                let radio = ui.radio_value(&mut self.target, RerunChoice::Connect, "connect");
-                ui.add(egui::TextEdit::singleline(&mut self.url).desired_width(140.0)).labelled_by(radio.id);
-            });
-            ui.horizontal(|ui| {
-                let radio = ui.radio_value(&mut self.target, RerunChoice::Save, "save .rrd");
-                ui.add(egui::TextEdit::singleline(&mut self.file).desired_width(140.0)).labelled_by(radio.id);
-            });
+            // Each field on its own line, the panel's width, the whole text in its tooltip.
+            let radio = ui.radio_value(&mut self.target, RerunChoice::Connect, "connect");
+            let url = self.url.clone();
+            ui.add(egui::TextEdit::singleline(&mut self.url).desired_width(ui.available_width())).labelled_by(radio.id).on_hover_text(url);
+            let radio = ui.radio_value(&mut self.target, RerunChoice::Save, "save .rrd");
+            let file = self.file.clone();
+            ui.add(egui::TextEdit::singleline(&mut self.file).desired_width(ui.available_width())).labelled_by(radio.id).on_hover_text(file);
         });
         if streaming {
             ui.button("stop streaming").clicked().then_some(UiAction::StopRerun)
@@ -464,10 +474,17 @@ pub struct DriveInfo<'a> {
 }
 
 /// The driving view: the world, and beside it the observation, the HUD and the minimap.
-#[derive(Default)]
 pub struct DrivingView {
     pub world_view: WorldView,
     obs_texture: Option<egui::TextureHandle>,
+    /// Where the observation was drawn last (the layout tests compare it with the world view).
+    pub obs_rect: egui::Rect,
+}
+
+impl Default for DrivingView {
+    fn default() -> Self {
+        DrivingView { world_view: WorldView::default(), obs_texture: None, obs_rect: egui::Rect::NOTHING }
+    }
 }
 
 impl DrivingView {
@@ -489,12 +506,14 @@ impl DrivingView {
             }
             None => self.obs_texture.insert(ui.ctx().load_texture("obs", image, egui::TextureOptions::NEAREST)).clone(),
         };
-        let side = 300.0;
+        // The world view is the largest element: the column beside it takes a share of the
+        // width, between what its grid needs and 300 points.
+        let side = (ui.available_width() * 0.28).clamp(210.0, 300.0);
         let mut view = egui::Rect::NOTHING;
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
                 self.world_view.controls(ui);
-                let size = ui.available_size() - egui::vec2(side + 12.0, 170.0);
+                let size = ui.available_size() - egui::vec2(side + 12.0, 190.0);
                 view = self.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
                 if info.waiting {
                     banner(ui, view, "Waiting for you: drive (arrows / WASD) or press Space to start", Color32::from_black_alpha(190));
@@ -506,7 +525,8 @@ impl DrivingView {
             ui.vertical(|ui| {
                 ui.set_width(side);
                 ui.label(if gray { "observation (96x96, as the grayscale model sees it)" } else { "observation (96x96, what the model sees)" });
-                ui.add(egui::Image::new((texture.id(), egui::vec2(288.0, 288.0))));
+                let image = ui.add(egui::Image::new((texture.id(), egui::Vec2::splat((side - 12.0).min(288.0)))));
+                self.obs_rect = image.rect;
                 egui::Grid::new("hud").num_columns(2).show(ui, |ui| {
                     sensor_rows(ui, &step.sensors);
                     grid_row(ui, "reward", format!("{:7.1}", info.score));
@@ -519,9 +539,11 @@ impl DrivingView {
                         // The env truncates the episode at its limit (Gymnasium's TimeLimit).
                         let left = limit.saturating_sub(world.elapsed_steps);
                         ui.label("steps left");
-                        let text = RichText::new(format!("{left:4} of {limit} ({:.1} s)", f64::from(left) * crate::sim::consts::DT)).monospace();
-                        ui.label(if f64::from(left) * crate::sim::consts::DT < 5.0 { text.color(RECORDING) } else { text })
-                            .on_hover_text("the episode is cut (truncated) when no steps are left, as Gymnasium's CarRacing-v3 is");
+                        let seconds = f64::from(left) * crate::sim::consts::DT;
+                        let text = RichText::new(format!("{left:4} of {limit}")).monospace();
+                        ui.label(if seconds < 5.0 { text.color(RECORDING) } else { text }).on_hover_text(format!(
+                            "{seconds:.1} s left: the episode is cut (truncated) when no steps are left, as Gymnasium's CarRacing-v3 is"
+                        ));
                         ui.end_row();
                     }
                     grid_row(ui, "seed", info.seed.to_string());
@@ -571,10 +593,19 @@ pub fn background_around(outer: egui::Rect, hole: egui::Rect, fill: Color32) -> 
 fn action_history(ui: &mut Ui, live: &Live, width: f32) {
     let first = (live.frames as usize).saturating_sub(live.history.len());
     let series = |k: usize| -> Vec<[f64; 2]> { live.history.iter().enumerate().map(|(i, a)| [(first + i) as f64 * crate::sim::consts::DT, a[k]]).collect() };
+    // The legend above the plot, not over the newest data.
+    let colours = [("steer", Color32::from_rgb(230, 90, 80)), ("gas", Color32::from_rgb(90, 170, 240)), ("brake", Color32::from_rgb(230, 200, 80))];
+    ui.horizontal(|ui| {
+        ui.label("last 10 s:");
+        for (name, colour) in colours {
+            ui.label(RichText::new(name).color(colour).strong());
+        }
+        ui.label("(steer -1 is full left)");
+    });
     egui_plot::Plot::new("action_history")
         .height(150.0)
         .width(width.max(200.0))
-        .legend(egui_plot::Legend::default())
+        .y_axis_min_width(28.0)
         .include_y(-1.0)
         .include_y(1.0)
         .allow_drag(false)
@@ -582,9 +613,9 @@ fn action_history(ui: &mut Ui, live: &Live, width: f32) {
         .allow_scroll(false)
         .x_axis_label("s")
         .show(ui, |plot| {
-            plot.line(egui_plot::Line::new("steer", series(0)));
-            plot.line(egui_plot::Line::new("gas", series(1)));
-            plot.line(egui_plot::Line::new("brake", series(2)));
+            for (k, (name, colour)) in colours.into_iter().enumerate() {
+                plot.line(egui_plot::Line::new(name, series(k)).color(colour));
+            }
         });
 }
 

@@ -48,6 +48,8 @@ pub struct WorldView {
     scene: Scene,
     shapes: CarShapes,
     ground: Option<Ground>,
+    /// Where the view was drawn last.
+    pub last_rect: egui::Rect,
 }
 
 impl Default for WorldView {
@@ -59,6 +61,7 @@ impl Default for WorldView {
             scene: Scene::default(),
             shapes: CarShapes::default(),
             ground: None,
+            last_rect: egui::Rect::NOTHING,
         }
     }
 }
@@ -157,6 +160,7 @@ impl WorldView {
         let aspect = WINDOW_W as f32 / WINDOW_H as f32;
         let size = if size.x / size.y > aspect { Vec2::new(size.y * aspect, size.y) } else { Vec2::new(size.x, size.x / aspect) };
         let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
+        self.last_rect = rect;
         let px = f64::from(rect.width()) / WINDOW_W as f64;
         let hull = world.car.hull_pose();
         if self.camera != CameraMode::Free {

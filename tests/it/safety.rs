@@ -497,3 +497,102 @@ fn episodes_stored_without_statistics_get_them_at_the_next_save() {
     assert_eq!(stored, ds.compute_stats_from_frames().unwrap(), "stats.json is the frames' statistics");
     assert_ne!(stored, from_frames, "and includes the new episode");
 }
+
+/// Three episodes of 12, 8 and 5 frames (seeds 4, 5, 6).
+fn three_episodes(name: &str) -> PathBuf {
+    let root = written(name);
+    let (mut w, _) = Writer::open(&root).unwrap();
+    w.append(meta(6), &(0..5).map(|i| frame(i + 50)).collect::<Vec<_>>()).unwrap();
+    root
+}
+
+/// Each episode's seed and frames, in order.
+fn episodes_of(root: &Path) -> Vec<(u64, Vec<FrameRecord>)> {
+    let ds = Dataset::open(root).unwrap();
+    ds.episodes.iter().map(|e| (e.meta.as_ref().unwrap().seed, ds.read_episode(e).unwrap())).collect()
+}
+
+#[test]
+fn deleting_an_episode_renumbers_the_rest_and_is_all_or_nothing_at_every_operation() {
+    let base = three_episodes("delete-base");
+    let before = episodes_of(&base);
+    let clean = scratch("delete-clean").join("ds");
+    copy_dir(&base, &clean);
+    files::inject(None);
+    let (mut w, _) = Writer::open(&clean).unwrap();
+    let deleted = w.delete_episodes(&[0], |_, _| {}).unwrap();
+    let operations = files::operations();
+    drop(w);
+    assert_eq!(deleted.iter().map(|e| (e.index, e.length)).collect::<Vec<_>>(), vec![(0, 12)]);
+    let after = episodes_of(&clean);
+    assert_eq!(after, before[1..].to_vec(), "the other episodes, frame for frame, in order");
+    let ds = Dataset::open(&clean).unwrap();
+    assert_eq!(ds.episodes.iter().map(|e| (e.index, e.from, e.to)).collect::<Vec<_>>(), vec![(0, 0, 8), (1, 8, 13)], "renumbered from 0, contiguous");
+    assert_eq!(ds.info["total_episodes"], 2);
+    assert_eq!(ds.info["total_frames"], 13);
+    let stored: serde_json::Value = serde_json::from_slice(&std::fs::read(clean.join("meta/stats.json")).unwrap()).unwrap();
+    assert_eq!(stored, ds.compute_stats_from_frames().unwrap(), "stats.json describes what is left, as its frames say");
+    assert_eq!(stored["index"]["max"][0], 12.0);
+    let report = lerobot::check(&clean);
+    assert!(report.errors.is_empty() && report.warnings.is_empty(), "{report:?}");
+    // The files the delete replaced are gone: one data file per episode.
+    let data_files = walk_files(&clean.join("data")).len();
+    assert_eq!(data_files, 2);
+
+    // Interrupted at each of its operations (full disk, kill): the next open finds the
+    // dataset either as it was or with the episode deleted, never anything between, and
+    // nothing left over.
+    eprintln!("fault injection: a delete has {operations} filesystem operations");
+    for kind in [FaultKind::NoSpace, FaultKind::Kill] {
+        for at in 0..operations {
+            let root = scratch("delete-fault").join("ds");
+            copy_dir(&base, &root);
+            let (mut w, _) = Writer::open(&root).unwrap();
+            files::inject(Some(Fault { kind, at }));
+            let result = w.delete_episodes(&[0], |_, _| {});
+            files::inject(None);
+            drop(w);
+            let what = format!("{kind:?} at operation {at}");
+            let (_w, _repair) = Writer::open(&root).unwrap();
+            let now = episodes_of(&root);
+            assert!(now == before || now == after[..], "{what}: {} episodes", now.len());
+            if result.is_err() && kind == FaultKind::NoSpace && now == before {
+                assert_eq!(snapshot(&root), snapshot(&base), "{what}: a delete that failed leaves the dataset as it was");
+            }
+            let report = lerobot::check(&root);
+            assert!(report.errors.is_empty(), "{what}: {report:?}");
+            assert_eq!(walk_files(&root.join("data")).len(), now.len(), "{what}: no data file is left over");
+        }
+    }
+    // What cannot be deleted is refused, with the dataset untouched.
+    let (mut w, _) = Writer::open(&clean).unwrap();
+    let err = w.delete_episodes(&[2], |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("has no episode 2 (its episodes are 0 to 1)"), "{err}");
+    let err = w.delete_episodes(&[0, 1], |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("remove the folder instead"), "{err}");
+    drop(w);
+    assert_eq!(episodes_of(&clean), after);
+}
+
+#[test]
+fn pitlane_dataset_delete_removes_an_episode_from_the_command_line() {
+    let root = three_episodes("delete-cli");
+    let out = ok(&["dataset", "delete", root.to_str().unwrap(), "--episode", "1"]);
+    assert!(out.contains("deleted episode 1 (8 frames)") && out.contains("2 episodes, 17 frames left"), "{out}");
+    assert_eq!(episodes_of(&root).iter().map(|(seed, _)| *seed).collect::<Vec<_>>(), vec![4, 6]);
+    let err = fails(&["dataset", "delete", root.to_str().unwrap(), "--episode", "7"]);
+    assert!(err.contains("has no episode 7"), "{err}");
+}
+
+fn walk_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            out.extend(walk_files(&path));
+        } else {
+            out.push(path);
+        }
+    }
+    out
+}

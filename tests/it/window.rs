@@ -670,10 +670,11 @@ fn a_stuck_autopilot_is_shown_with_a_way_to_take_the_wheel() {
     // The person brakes it to a stop (the pedals are theirs: no take-over); two seconds after its
     // last new tile the window says it is stuck.
     h.key_down(Key::ArrowDown);
-    let (mut tiles, mut last_new) = (0, 0);
+    let (mut tiles, mut last_new) = (0, 0u32);
     let mut shown = None;
-    for frame in 0..600 {
+    for _ in 0..600 {
         h.step();
+        let frame = h.state().session.open_episode().unwrap().1;
         let now = h.state().session.last_step().unwrap().info.tiles_visited;
         if now != tiles {
             (tiles, last_new) = (now, frame);
@@ -686,7 +687,8 @@ fn a_stuck_autopilot_is_shown_with_a_way_to_take_the_wheel() {
     let speed = h.state().session.last_step().unwrap().sensors.speed;
     let shown = shown
         .unwrap_or_else(|| panic!("no new tile for over two seconds, and the window did not say so: tiles {tiles} (last new at {last_new}), speed {speed}"));
-    assert!((98..=102).contains(&(shown - last_new)), "said {} frames after the last new tile", shown - last_new);
+    // (Within a frame: the harness may run the window twice in one step.)
+    assert!((99..=101).contains(&(shown - last_new)), "said {} frames after the last new tile", shown - last_new);
     h.key_up(Key::ArrowDown);
     h.step();
     h.get_by_label_contains("stuck: no new tile for");
@@ -715,4 +717,95 @@ fn the_top_bar_shows_the_frame_time_and_that_the_simulation_keeps_real_time() {
     assert!((driven as f64 - due).abs() <= 3.0, "{driven} steps in {due:.1} steps' time: the simulation keeps wall-clock time");
     h.get_by_label_contains("ms/frame");
     h.get_by_label_contains("real time");
+}
+
+#[test]
+fn a_saved_episode_is_deleted_from_the_episode_list_after_a_yes_and_the_charts_follow() {
+    use crate::dataset::{frame, meta};
+    let dir = scratch("window-delete");
+    {
+        let (mut w, _) = pitlane::data::lerobot::Writer::open(&dir.join("kt")).unwrap();
+        w.append(meta(4), &(0..12).map(frame).collect::<Vec<_>>()).unwrap();
+        w.append(meta(5), &(0..8).map(frame).collect::<Vec<_>>()).unwrap();
+    }
+    let mut h = ui::harness(app(&dir, Mode::Manual, 3), SIZE);
+    h.step();
+    assert_eq!(h.state().dataset.raw.iter().sum::<u64>(), 20);
+    // Rows are listed newest first: the last delete button is episode 0's.
+    let buttons = h.get_all_by_label("delete").count();
+    assert_eq!(buttons, 2);
+    let rects: Vec<_> = h.get_all_by_label("delete").map(|n| n.rect()).collect();
+    h.get_all_by_label("delete").last().unwrap().click();
+    h.step();
+    h.step();
+    assert_eq!(h.state().dataset.confirm_delete, Some(0), "{rects:?}");
+    h.get_by_label("delete #0 (seed 4, 12 frames)?");
+    h.get_by_label("yes, delete").click();
+    frames(&mut h, 3);
+    let app = h.state();
+    assert_eq!(app.dataset.episodes.iter().map(|e| (e.index, e.seed, e.frames)).collect::<Vec<_>>(), vec![(0, 5, 8)], "{:?}", app.notices);
+    assert_eq!(app.dataset.raw.iter().sum::<u64>(), 8, "the class charts count what is left");
+    assert!(app.notices.iter().any(|n| n.text.starts_with("deleted episode 0 (12 frames)")));
+    h.get_by_label("raw: 8 frames");
+    let dataset = Dataset::open(&dir.join("kt")).unwrap();
+    assert_eq!(dataset.episodes.len(), 1);
+    // Recording still works into the same dataset, as the next episode.
+    h.key_press(Key::C);
+    h.step();
+    hold(&mut h, Key::ArrowUp, 20);
+    h.key_press(Key::Enter);
+    h.step();
+    wait_for_episodes(&mut h, 2);
+    assert_eq!(h.state().dataset.episodes[1].index, 1);
+}
+
+#[test]
+fn the_layout_holds_at_three_sizes_with_the_world_view_the_largest_and_nothing_cut_off() {
+    for (size, mode) in
+        [([1280.0, 720.0], Mode::Manual), ([1600.0, 950.0], Mode::Autopilot), ([1920.0, 1080.0], Mode::Manual), ([1280.0, 720.0], Mode::Autopilot)]
+    {
+        let what = format!("{size:?} {mode:?}");
+        let dir = scratch(&format!("window-layout-{}-{}", size[0], mode.name()));
+        let mut h = ui::harness(app(&dir, mode, 7), size);
+        h.key_press(Key::C);
+        frames(&mut h, 150);
+        let window = egui::Rect::from_min_size(egui::Pos2::ZERO, size.into());
+        let inside = |rect: egui::Rect, name: &str| assert!(window.contains_rect(rect), "{what}: {name} at {rect:?} is cut off by the window");
+        let mut labels =
+            vec!["Manual", "Autopilot", "Expert", "Review", "stop recording", "help", "speed", "steering", "steps left", "reward", "Episodes", "camera"];
+        labels.extend(if mode == Mode::Autopilot {
+            vec!["load", "rescan", "model drives (any input takes over)"]
+        } else {
+            vec!["stream the session", "stronger brakes"]
+        });
+        for label in labels {
+            let nodes: Vec<_> = h.get_all_by_label(label).collect();
+            assert!(!nodes.is_empty(), "{what}: no {label}");
+            for node in nodes {
+                inside(node.rect(), label);
+            }
+        }
+        inside(h.get_by_label_contains("REC").rect(), "REC");
+        inside(h.get_by_label_contains("raw: ").rect(), "the raw chart's title");
+        inside(h.get_by_label_contains("balanced (").rect(), "the balanced chart's title");
+        // Every text field is shown whole, and wide enough to read (long paths have tooltips).
+        for field in h.get_all_by_role(egui::accesskit::Role::TextInput) {
+            let rect = field.rect();
+            if rect.top() < window.bottom() {
+                inside(rect, "a text field");
+                assert!(rect.width() >= 80.0, "{what}: a text field {} wide", rect.width());
+            }
+        }
+        let app = h.state();
+        let (view, obs) = (app.driving.world_view.last_rect, app.driving.obs_rect);
+        inside(view, "the world view");
+        assert!(view.area() > 2.0 * obs.area(), "{what}: the world view {view:?} is the largest element, not the observation {obs:?}");
+        assert!(view.width() >= 0.35 * size[0], "{what}: the world view is {} of the window's {} points wide", view.width(), size[0]);
+        assert!(h.query_by_label_contains("some panels are cut").is_none(), "{what}");
+    }
+    // Below the size the layout is made for, the window says so.
+    let dir = scratch("window-layout-small");
+    let mut h = ui::harness(app(&dir, Mode::Manual, 7), [1000.0, 640.0]);
+    frames(&mut h, 2);
+    h.get_by_label_contains("the window is below 1280x720: some panels are cut");
 }
