@@ -197,8 +197,9 @@ pub fn class_chart(
         .allow_zoom(false)
         .allow_scroll(false)
         .allow_boxed_zoom(false)
-        // Room for the counts' digits, so the y axis keeps its numbers.
-        .y_axis_min_width(34.0)
+        // Room for the counts' digits, and labels allowed closer than egui_plot's default, so a
+        // short chart keeps the numbers of its y axis.
+        .custom_y_axes(vec![egui_plot::AxisHints::new_y().min_thickness(34.0).label_spacing(12.0..=40.0)])
         .show_grid([false, true])
         .include_y(0.0)
         .include_y(y_max)
