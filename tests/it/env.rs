@@ -161,3 +161,36 @@ fn random_driving_never_produces_nan_or_panics() {
     }
     assert!(episodes >= 5, "random driving ends episodes ({episodes})");
 }
+
+#[test]
+fn the_tile_grid_finds_every_tile_a_car_part_touches_in_the_order_of_a_scan() {
+    use pitlane::sim::contact::{Convex, Grid, touching};
+    let mut rng = pitlane::sim::rng::Pcg64::from_seed(3);
+    let mut checked = 0;
+    for seed in 0..12 {
+        let mut env = pitlane::render::new_env(pitlane::sim::EnvConfig::default(), pitlane::render::ObsMode::Off);
+        env.reset(Some(seed));
+        let world = env.world().unwrap();
+        let shapes: Vec<&Convex> = world.tiles.iter().map(|t| &t.shape).collect();
+        let grid = Grid::new(shapes.iter().copied(), 8.0);
+        for _ in 0..400 {
+            // A car-sized box somewhere near a random tile (or far off the track), at any angle.
+            let near = &shapes[(rng.uniform(0.0, shapes.len() as f64) as usize).min(shapes.len() - 1)];
+            let (cx, cy) = if rng.uniform(0.0, 1.0) < 0.9 {
+                (near.center[0] + rng.uniform(-12.0, 12.0), near.center[1] + rng.uniform(-12.0, 12.0))
+            } else {
+                (rng.uniform(-400.0, 400.0), rng.uniform(-400.0, 400.0))
+            };
+            let (w, h, a) = (rng.uniform(0.2, 2.0), rng.uniform(0.2, 3.0), rng.uniform(0.0, 6.3));
+            let corners = [[-w, -h], [w, -h], [w, h], [-w, h]].map(|[x, y]| [cx + x * a.cos() - y * a.sin(), cy + x * a.sin() + y * a.cos()]);
+            let part = Convex::new(corners.to_vec());
+            let scan: Vec<usize> = (0..shapes.len()).filter(|&t| touching(&part, shapes[t])).collect();
+            let mut near = Vec::new();
+            grid.candidates(&part, &mut near);
+            let found: Vec<usize> = near.into_iter().filter(|&t| touching(&part, shapes[t])).collect();
+            assert_eq!(found, scan, "seed {seed}, a part at ({cx:.1}, {cy:.1})");
+            checked += usize::from(!scan.is_empty());
+        }
+    }
+    assert!(checked > 1000, "only {checked} of the parts touched a tile");
+}

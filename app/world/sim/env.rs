@@ -132,9 +132,14 @@ pub struct World {
     new_lap: bool,
     /// Tiles the hull touches (recolouring only).
     hull_tiles: Vec<usize>,
+    /// The tiles near a point, for the contacts.
+    tile_grid: super::contact::Grid,
     /// Env steps since reset (the TimeLimit counter).
     pub elapsed_steps: u32,
 }
+
+/// Grid cells for the tile contacts, in world units: about a tile's length.
+const TILE_GRID_CELL: f64 = 8.0;
 
 /// Turns the world into the 96x96 observation; `render` implements it. (`Sync` so that an env can
 /// sit in a Python object, which any thread may hold.)
@@ -203,7 +208,8 @@ impl Env {
                 let poly = &track.road_polys[p];
                 Tile { visited: false, color: poly.color, shape: Convex::new(poly.quad.to_vec()) }
             })
-            .collect();
+            .collect::<Vec<Tile>>();
+        let tile_grid = super::contact::Grid::new(tiles.iter().map(|t| &t.shape), TILE_GRID_CELL);
         let start = track.points[0];
         let car = Car::new(start.beta, start.x, start.y, self.config.solver);
         self.world = Some(World {
@@ -218,6 +224,7 @@ impl Env {
             tile_visited_count: 0,
             new_lap: false,
             hull_tiles: Vec::new(),
+            tile_grid,
             elapsed_steps: 0,
         });
         self.advance(None)
@@ -323,12 +330,12 @@ impl World {
         let hull_pose = self.car.hull_pose();
         let hull_parts: Vec<Convex> =
             super::car::hull_polys().iter().map(|poly| Convex::new(transform(poly, hull_pose.x, hull_pose.y, hull_pose.angle))).collect();
-        let mut now: Vec<usize> = Vec::new();
-        for tile in 0..n {
-            if hull_parts.iter().any(|part| touching(part, &self.tiles[tile].shape)) {
-                now.push(tile);
-            }
+        // The tiles near the car, in ascending order as a scan of all of them would visit them.
+        let mut near = Vec::new();
+        for part in &hull_parts {
+            self.tile_grid.candidates(part, &mut near);
         }
+        let now: Vec<usize> = near.iter().copied().filter(|&tile| hull_parts.iter().any(|part| touching(part, &self.tiles[tile].shape))).collect();
         for &tile in now.iter().chain(&self.hull_tiles) {
             // Begin and end contacts both recolour the tile.
             if now.contains(&tile) != self.hull_tiles.contains(&tile) {
@@ -340,7 +347,9 @@ impl World {
         for wi in 0..4 {
             let pose = self.car.wheel_pose(wi);
             let wheel = Convex::new(transform(&super::car::wheel_poly(), pose.x, pose.y, pose.angle));
-            let touched: Vec<usize> = (0..n).filter(|&t| touching(&wheel, &self.tiles[t].shape)).collect();
+            near.clear();
+            self.tile_grid.candidates(&wheel, &mut near);
+            let touched: Vec<usize> = near.iter().copied().filter(|&t| touching(&wheel, &self.tiles[t].shape)).collect();
             let before = std::mem::take(&mut self.car.wheels[wi].tiles);
             for &tile in &touched {
                 if before.contains(&tile) {
