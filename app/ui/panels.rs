@@ -123,18 +123,16 @@ fn recording_controls(ui: &mut Ui, view: &TopBarView) -> Option<UiAction> {
         action = Some(UiAction::ToggleRecording);
     }
     ui.add_enabled_ui(view.mode != Mode::Review, |ui| {
-        if ui.button("save").on_hover_text("Enter / pad A").clicked() {
-            action = Some(UiAction::Episode(Control::Save));
-        }
-        if ui.button("discard").on_hover_text("Backspace / pad B").clicked() {
-            action = Some(UiAction::Episode(Control::Discard));
-        }
-        if ui.button("re-record").on_hover_text("R / pad Y: the same seed again").clicked() {
-            action = Some(UiAction::Episode(Control::ReRecord));
-        }
-        if ui.button("erase last").on_hover_text("E / pad X: drop the last seconds from the recording").clicked() {
-            action = Some(UiAction::Episode(Control::EraseLast(view.erase_seconds)));
-        }
+        action = episode_buttons(
+            ui,
+            &[
+                ("save", "Enter / pad A", Control::Save),
+                ("discard", "Backspace / pad B", Control::Discard),
+                ("re-record", "R / pad Y: the same seed again", Control::ReRecord),
+                ("erase last", "E / pad X: drop the last seconds from the recording", Control::EraseLast(view.erase_seconds)),
+            ],
+        )
+        .or(action.take());
         let mut seconds = view.erase_seconds;
         if ui.add(egui::DragValue::new(&mut seconds).range(0.5..=30.0).speed(0.1).suffix(" s")).on_hover_text("seconds the erase key drops").changed() {
             action = Some(UiAction::SetEraseSeconds(seconds));
@@ -142,6 +140,17 @@ fn recording_controls(ui: &mut Ui, view: &TopBarView) -> Option<UiAction> {
     });
     if let Some(seconds) = view.recorded {
         ui.label(RichText::new(format!("REC {seconds:.1} s")).color(RECORDING).strong());
+    }
+    action
+}
+
+/// A row of buttons, each sending an episode control (its key and pad button in its tooltip).
+fn episode_buttons(ui: &mut Ui, buttons: &[(&str, &str, Control)]) -> Option<UiAction> {
+    let mut action = None;
+    for &(label, keys, control) in buttons {
+        if ui.button(label).on_hover_text(keys).clicked() {
+            action = Some(UiAction::Episode(control));
+        }
     }
     action
 }
@@ -156,15 +165,14 @@ pub fn crash_question(ctx: &egui::Context, score: f64, frames: u32) -> Option<Ui
             f64::from(frames) * crate::sim::consts::DT
         ));
         ui.horizontal(|ui| {
-            if ui.button("keep it").on_hover_text("Enter / pad A").clicked() {
-                action = Some(UiAction::Episode(Control::Save));
-            }
-            if ui.button("discard it").on_hover_text("Backspace / pad B").clicked() {
-                action = Some(UiAction::Episode(Control::Discard));
-            }
-            if ui.button("drive it again").on_hover_text("R / pad Y: the same seed, recorded from the line").clicked() {
-                action = Some(UiAction::Episode(Control::ReRecord));
-            }
+            action = episode_buttons(
+                ui,
+                &[
+                    ("keep it", "Enter / pad A", Control::Save),
+                    ("discard it", "Backspace / pad B", Control::Discard),
+                    ("drive it again", "R / pad Y: the same seed, recorded from the line", Control::ReRecord),
+                ],
+            );
         });
         if ui.button("always discard episodes that leave the playfield").on_hover_text("[record] crashes = \"discard\" in pitlane.toml does the same").clicked()
         {

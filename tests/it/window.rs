@@ -584,7 +584,7 @@ fn drive_off_the_playfield(h: &mut Harness<'_, App>, limit: usize) {
 
 #[test]
 fn a_recorded_episode_that_leaves_the_playfield_asks_to_keep_or_discard_it() {
-    let dir = scratch("window-crash");
+    let dir = scratch("window-leaves-playfield");
     let mut h = ui::harness(app(&dir, Mode::Manual, 2), SIZE);
     h.key_press(Key::C);
     h.step();

@@ -295,14 +295,7 @@ impl Writer {
             written.push(tasks.clone());
             files::write_atomic(&tasks, &parquet_bytes(&tasks, &tasks_batch().map_err(arrow(&tasks))?)?)?;
         }
-        written.push(files::temp_name(&root.join(STATS_PATH)));
-        let stats_tmp = files::write_temp(&root.join(STATS_PATH), &pretty(&stats))?;
-        written.push(files::temp_name(&root.join(INFO_PATH)));
-        let info_tmp = files::write_temp(&root.join(INFO_PATH), &pretty(&info))?;
-        let index_path = root.join(EPISODES_PATH);
-        let index_bytes = parquet_bytes(&index_path, &episodes_batch(&episodes).map_err(arrow(&index_path))?)?;
-        written.push(files::temp_name(&index_path));
-        let index_tmp = files::write_temp(&index_path, &index_bytes)?;
+        let (stats_tmp, info_tmp, index_tmp) = self.meta_temps(&episodes, &stats, &info, written)?;
         let upgraded = filled.into_iter().enumerate().filter_map(|(k, r)| match r {
             Cow::Owned(r) => Some((k, r)),
             Cow::Borrowed(_) => None,
@@ -373,14 +366,7 @@ impl Writer {
         let prepared = result.and_then(|()| {
             let refs: Vec<&EpisodeRow> = rows.iter().collect();
             let (stats, info) = self.meta_files(&refs);
-            written.push(files::temp_name(&root.join(STATS_PATH)));
-            let stats_tmp = files::write_temp(&root.join(STATS_PATH), &pretty(&stats))?;
-            written.push(files::temp_name(&root.join(INFO_PATH)));
-            let info_tmp = files::write_temp(&root.join(INFO_PATH), &pretty(&info))?;
-            let index_path = root.join(EPISODES_PATH);
-            let index_bytes = parquet_bytes(&index_path, &episodes_batch(&refs).map_err(arrow(&index_path))?)?;
-            written.push(files::temp_name(&index_path));
-            let index_tmp = files::write_temp(&index_path, &index_bytes)?;
+            let (stats_tmp, info_tmp, index_tmp) = self.meta_temps(&refs, &stats, &info, &mut written)?;
             Ok((info, stats_tmp, info_tmp, index_tmp))
         });
         let (info, stats_tmp, info_tmp, index_tmp) = match prepared {
@@ -409,6 +395,22 @@ impl Writer {
             files::remove_file(&path)?;
         }
         Ok(deleted)
+    }
+
+    /// `stats.json`, `info.json` and the episode index of a dataset of `rows`, written and synced
+    /// under temporary names (each on `written` first, to be removed if what follows fails):
+    /// what a commit renames into place.
+    fn meta_temps(&self, rows: &[&EpisodeRow], stats: &Value, info: &Value, written: &mut Vec<PathBuf>) -> Result<(PathBuf, PathBuf, PathBuf)> {
+        let root = &self.dataset.root;
+        written.push(files::temp_name(&root.join(STATS_PATH)));
+        let stats_tmp = files::write_temp(&root.join(STATS_PATH), &pretty(stats))?;
+        written.push(files::temp_name(&root.join(INFO_PATH)));
+        let info_tmp = files::write_temp(&root.join(INFO_PATH), &pretty(info))?;
+        let index_path = root.join(EPISODES_PATH);
+        let index_bytes = parquet_bytes(&index_path, &episodes_batch(rows).map_err(arrow(&index_path))?)?;
+        written.push(files::temp_name(&index_path));
+        let index_tmp = files::write_temp(&index_path, &index_bytes)?;
+        Ok((stats_tmp, info_tmp, index_tmp))
     }
 
     /// Removes what a failed save wrote (best effort: the next open removes what is left). A
