@@ -645,6 +645,7 @@ impl Help {
                     let bound = crate::drive::teleop::BINDINGS.iter().map(|b| (b.what.to_string(), b.keyboard.join(" / "), b.pad.to_string()));
                     // The window's own keys, which drive nothing.
                     let window = [
+                        ("start at the line (the window waits for it)", "a driving key / Space", "Start"),
                         ("one step while paused", ".", ""),
                         ("new seed", "N", ""),
                         ("review: frame, second, ends", "Left Right, PgUp PgDn, Home End", ""),
