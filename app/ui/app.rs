@@ -121,6 +121,15 @@ impl Pace {
     }
 }
 
+/// The open episode's seed, its tiles visited, and the frame at which that count last changed
+/// (or the autopilot was handed the car).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Progress {
+    seed: u64,
+    tiles: usize,
+    frame: u32,
+}
+
 /// Seconds without a new tile after which the window says the autopilot is stuck.
 pub const STUCK_SECONDS: f64 = 2.0;
 
@@ -188,9 +197,8 @@ pub struct App {
     wait_for_input: bool,
     /// The simulation waits at the start line for the person's first input.
     pub waiting: bool,
-    /// The open episode's tiles and frame count when it last visited a new tile (or was handed
-    /// to the autopilot): how the window sees that the autopilot is stuck.
-    progress: (u64, usize, u32),
+    /// Where the autopilot last made progress: how the window sees that it is stuck.
+    progress: Progress,
     pub notices: Vec<Notice>,
     pub top_bar: TopBar,
     pub left: LeftPanel,
@@ -241,7 +249,7 @@ impl App {
             step_once: false,
             wait_for_input,
             waiting: false,
-            progress: (0, 0, 0),
+            progress: Progress::default(),
             notices,
             top_bar: TopBar::default(),
             left: LeftPanel { autopilot: AutopilotPanel::new(&model_path, &recordings), rerun: RerunPanel::new(&recordings, &dataset.name) },
@@ -681,10 +689,10 @@ impl App {
     fn track_progress(&mut self) {
         let (Some((seed, frames)), Some(step)) = (self.session.open_episode(), self.session.last_step()) else { return };
         let tiles = step.info.tiles_visited;
-        let (s, t, _) = self.progress;
         let person = self.board.borrow().live.intervention;
-        if s != seed || tiles != t || frames == 0 || person || self.mode != Mode::Autopilot {
-            self.progress = (seed, tiles, frames);
+        let p = self.progress;
+        if p.seed != seed || p.tiles != tiles || frames == 0 || person || self.mode != Mode::Autopilot {
+            self.progress = Progress { seed, tiles, frame: frames };
         }
     }
 
@@ -692,7 +700,7 @@ impl App {
     /// [`STUCK_SECONDS`] or more.
     pub fn stuck(&self) -> Option<f64> {
         let frames = self.session.open_episode()?.1;
-        let seconds = f64::from(frames.saturating_sub(self.progress.2)) * DT;
+        let seconds = f64::from(frames.saturating_sub(self.progress.frame)) * DT;
         (self.mode == Mode::Autopilot && seconds >= STUCK_SECONDS).then_some(seconds)
     }
 
@@ -708,6 +716,7 @@ impl App {
             let board = self.board.borrow();
             (board.armed, board.recording())
         };
+        let real_time = matches!(self.clock, Clock::RealTime { .. });
         let top = TopBarView {
             mode: self.mode,
             paused: self.session.paused,
@@ -716,8 +725,8 @@ impl App {
             recorded: recording.then(|| self.board.borrow().live.recorded.len() as f64 * DT),
             erase_seconds: self.config.record.erase_seconds,
             // Offscreen, frames are not shown in time: there is no pace to show.
-            frame_ms: if matches!(self.clock, Clock::RealTime { .. }) { self.pace.frame_ms() } else { None },
-            real_time: if matches!(self.clock, Clock::RealTime { .. }) { self.pace.real_time() } else { None },
+            frame_ms: real_time.then(|| self.pace.frame_ms()).flatten(),
+            real_time: real_time.then(|| self.pace.real_time()).flatten(),
             small: {
                 let size = ctx.content_rect().size();
                 size.x < super::LAYOUT_MIN[0] || size.y < super::LAYOUT_MIN[1]
@@ -754,7 +763,7 @@ impl App {
         for action in actions {
             self.apply(action);
         }
-        if matches!(self.clock, Clock::RealTime { .. }) {
+        if real_time {
             ctx.request_repaint();
         }
     }

@@ -211,11 +211,7 @@ impl Writer {
         }
         let root = self.dataset.root.clone();
         let index = self.dataset.episodes.len() as i64;
-        let (chunk, file) = match self.dataset.episodes.last() {
-            None => (0, 0),
-            Some(last) if (last.file + 1) as u64 >= schema::CHUNKS_SIZE => (last.chunk + 1, 0),
-            Some(last) => (last.chunk, last.file + 1),
-        };
+        let (chunk, file) = self.dataset.episodes.last().map_or((0, 0), |last| file_after((last.chunk, last.file)));
         let from = self.dataset.total_frames();
         let row = EpisodeRow {
             index,
@@ -268,20 +264,7 @@ impl Writer {
         let root = &self.dataset.root;
         let path = data_path(root, row.chunk, row.file);
         let batch = frames_batch(frames, row.index, row.from).map_err(arrow(&path))?;
-        let bytes = parquet_bytes(&path, &batch)?;
-        // Each file goes on the list before it is written: a write that fails half-way is
-        // removed too.
-        written.push(files::temp_name(&path));
-        let tmp = files::write_temp(&path, &bytes)?;
-        match files::rename_new(&tmp, &path) {
-            Err(err) if err.error.kind() == std::io::ErrorKind::AlreadyExists => return Err(err.into()),
-            // Renamed, perhaps, with the directory sync failing: it is ours to remove.
-            Err(err) => {
-                written.push(path.clone());
-                return Err(err.into());
-            }
-            Ok(()) => written.push(path.clone()),
-        }
+        write_new_file(&path, &parquet_bytes(&path, &batch)?, written)?;
         row.image_histogram = Some(super::image::histogram(frames.iter().map(|f| f.image_png.as_slice()), &path)?);
         // Episodes stored without statistics (older Pitlane, other tools) get them now, once, from
         // their data files; the others are used as stored.
@@ -330,7 +313,7 @@ impl Writer {
         let mut rows = Vec::with_capacity(kept.len());
         let moving = kept.iter().filter(|e| e.index > first).count();
         let result = (|| -> Result<()> {
-            let mut from = 0;
+            let (mut from, mut moved) = (0, 0);
             for (i, old) in kept.iter().enumerate() {
                 let index = i as i64;
                 if old.index == index {
@@ -339,13 +322,9 @@ impl Writer {
                     continue;
                 }
                 let frames: Vec<FrameRecord> = self.dataset.read_episode(old)?;
-                next = if (next.1 + 1) as u64 >= schema::CHUNKS_SIZE { (next.0 + 1, 0) } else { (next.0, next.1 + 1) };
+                next = file_after(next);
                 let path = data_path(&root, next.0, next.1);
-                let bytes = parquet_bytes(&path, &frames_batch(&frames, index, from).map_err(arrow(&path))?)?;
-                written.push(files::temp_name(&path));
-                let tmp = files::write_temp(&path, &bytes)?;
-                files::rename_new(&tmp, &path)?;
-                written.push(path);
+                write_new_file(&path, &parquet_bytes(&path, &frames_batch(&frames, index, from).map_err(arrow(&path))?)?, &mut written)?;
                 let length = frames.len() as i64;
                 rows.push(EpisodeRow {
                     index,
@@ -359,7 +338,8 @@ impl Writer {
                     stats: Some(stats::of_frames(&frames, index, from)),
                 });
                 from += length;
-                progress(rows.iter().filter(|r| r.index >= first).count(), moving);
+                moved += 1;
+                progress(moved, moving);
             }
             Ok(())
         })();
@@ -421,6 +401,32 @@ impl Writer {
         }
         for path in written.iter().rev() {
             let _ = files::remove_file(path);
+        }
+    }
+}
+
+/// The data file numbered after `(chunk, file)`: the next in its chunk, or the first of the next
+/// chunk.
+fn file_after((chunk, file): (i64, i64)) -> (i64, i64) {
+    if (file + 1) as u64 >= schema::CHUNKS_SIZE { (chunk + 1, 0) } else { (chunk, file + 1) }
+}
+
+/// Writes `bytes` as a new file at `path`, never over an existing one. Each path goes on
+/// `written` before it can exist, so a write that fails half-way is removed too; a file found in
+/// the way is not ours, and stays.
+fn write_new_file(path: &Path, bytes: &[u8], written: &mut Vec<PathBuf>) -> Result<()> {
+    written.push(files::temp_name(path));
+    let tmp = files::write_temp(path, bytes)?;
+    match files::rename_new(&tmp, path) {
+        Err(err) if err.error.kind() == std::io::ErrorKind::AlreadyExists => Err(err.into()),
+        // Renamed, perhaps, with the directory sync failing: it is ours to remove.
+        Err(err) => {
+            written.push(path.to_path_buf());
+            Err(err.into())
+        }
+        Ok(()) => {
+            written.push(path.to_path_buf());
+            Ok(())
         }
     }
 }

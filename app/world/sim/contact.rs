@@ -163,14 +163,8 @@ impl Grid {
         if self.cols == 0 {
             return;
         }
+        // (A shape beyond the grid's edge gets the edge cells' tiles: `touching` turns them down.)
         let (c0, c1, r0, r1) = self.span(shape.center, shape.radius);
-        // A shape wholly outside the grid's box reaches no tile.
-        let outside = |v: f64, min: f64, n: usize| v + shape.radius < min || v - shape.radius > min + self.cell * n as f64;
-        if outside(shape.center[0], self.min[0], self.cols) || outside(shape.center[1], self.min[1], self.rows) {
-            out.sort_unstable();
-            out.dedup();
-            return;
-        }
         for r in r0..=r1 {
             for c in c0..=c1 {
                 let k = r * self.cols + c;
