@@ -6,6 +6,7 @@ use crate::drive::config::Config;
 use crate::drive::eval::{self, EvalReport};
 use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::session::SharedSink;
+use crate::drive::takeover::Scenario;
 use crate::render::ObsMode;
 use crate::telemetry::sink::Telemetry;
 use anyhow::bail;
@@ -82,6 +83,11 @@ pub struct EvalArgs {
     /// Print {"mean", "std", "episodes": [{"seed", "score", "steps", "tiles", "lap_finished"}]}.
     #[arg(long)]
     pub json: bool,
+    /// A scripted person takes over in every episode and hands back: `all`, or some of
+    /// brake-to-stop, swerve, park-offroad, spin, late-brake (comma-separated). Reports the
+    /// recovery per scenario; episodes last 1500 steps unless --steps.
+    #[arg(long, value_name = "SCENARIOS")]
+    pub takeover: Option<String>,
 }
 
 /// The seeds and step limit of an evaluation.
@@ -120,7 +126,15 @@ pub fn eval_plan(protocol: Protocol, episodes: Option<usize>, seeds: Option<&str
 }
 
 pub fn eval_cmd(o: EvalArgs) -> anyhow::Result<()> {
-    let (seeds, steps) = eval_plan(o.protocol, o.episodes, o.seeds.as_deref(), o.steps)?;
+    let scenarios = o.takeover.as_deref().map(Scenario::parse_list).transpose()?;
+    if scenarios.is_some() && o.protocol == Protocol::Paper {
+        bail!("--takeover runs the Gymnasium protocol's seeds with longer episodes: drop --protocol paper");
+    }
+    let steps = match (&scenarios, o.steps) {
+        (Some(_), None) => Some(eval::TAKEOVER_STEPS),
+        (_, steps) => steps,
+    };
+    let (seeds, steps) = eval_plan(o.protocol, o.episodes, o.seeds.as_deref(), steps)?;
     let (config, _) = Config::load(o.config.as_deref())?;
     let policy = match o.driver {
         DriverKind::Autopilot => Some(std::sync::Arc::new(load_policy(o.model.as_deref())?)),
@@ -143,6 +157,9 @@ pub fn eval_cmd(o: EvalArgs) -> anyhow::Result<()> {
         Some(p) => format!("autopilot {}", p.path.display()),
         None => format!("--driver {}", o.driver.name()),
     };
+    if let Some(scenarios) = scenarios {
+        return takeover_cmd(&o, &what, &scenarios, &seeds, steps, obs, make);
+    }
     if !o.json {
         eprintln!("evaluating {what}: {} episode(s), {steps} steps each ({:?} protocol)", seeds.len(), o.protocol);
     }
@@ -166,6 +183,80 @@ pub fn eval_cmd(o: EvalArgs) -> anyhow::Result<()> {
         EvalReport::new(episodes)
     };
     print_report(&report, o.protocol, o.json)
+}
+
+/// `pitlane eval --takeover`: every scenario over every seed, then the table.
+fn takeover_cmd(
+    o: &EvalArgs,
+    what: &str,
+    scenarios: &[Scenario],
+    seeds: &[u64],
+    steps: u32,
+    obs: ObsMode,
+    make: impl Fn() -> Box<dyn Driver> + Sync,
+) -> anyhow::Result<()> {
+    if !o.json {
+        eprintln!("take-overs of {what}: {} scenario(s) × {} episode(s), {steps} steps each", scenarios.len(), seeds.len());
+    }
+    let mut reports = Vec::new();
+    for &scenario in scenarios {
+        let report = if o.rerun.is_empty() {
+            let bar = progress_bar(seeds.len() as u64, &format!("{} episodes", scenario.name()));
+            let report = eval::evaluate_takeover(scenario, seeds, steps, obs, &make, &|| bar.inc(1))?;
+            bar.finish_and_clear();
+            report
+        } else {
+            let streams = crate::telemetry::Streams::open(&o.rerun)?;
+            let telemetry = std::rc::Rc::new(std::cell::RefCell::new(Telemetry::new(streams, &format!("takeover-{}", scenario.name()), 0, Default::default(), 0)));
+            let mut episodes = Vec::new();
+            for &seed in seeds {
+                episodes.push(eval::takeover_episode_with(make(), scenario, seed, steps, obs, vec![Box::new(SharedSink(telemetry.clone()))])?);
+            }
+            let rrd = std::rc::Rc::try_unwrap(telemetry).ok().map(|t| t.into_inner().finish()).transpose()?.flatten();
+            if let Some(rrd) = rrd {
+                eprintln!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display());
+            }
+            eval::TakeoverReport::new(scenario, episodes)
+        };
+        reports.push(report);
+    }
+    if o.json {
+        println!("{}", serde_json::to_string(&serde_json::json!({ "steps": steps, "scenarios": reports }))?);
+        return Ok(());
+    }
+    print!("{}", takeover_table(&reports));
+    Ok(())
+}
+
+/// The per-scenario table of `pitlane eval --takeover`, with the seeds that did not recover.
+pub fn takeover_table(reports: &[eval::TakeoverReport]) -> String {
+    let mut out = format!(
+        "{:<14} {:>8} {:>11} {:>15} {:>9} {:>21} {:>15} {:>5}\n",
+        "scenario", "episodes", "handed back", "recovered", "wrong way", "back on road med/p90", "score", "laps"
+    );
+    let seconds = |s: Option<f64>| s.map_or("–".to_string(), |s| format!("{s:.1}"));
+    for r in reports {
+        out.push_str(&format!(
+            "{:<14} {:>8} {:>11} {:>15} {:>9} {:>21} {:>15} {:>5}\n",
+            r.scenario.name(),
+            r.episodes.len(),
+            r.handed_back,
+            format!("{} ({:.0}%)", r.recovered, 100.0 * r.recovery_rate),
+            r.wrong_way,
+            format!("{} / {} s", seconds(r.recover_seconds_median), seconds(r.recover_seconds_p90)),
+            format!("{:.1} ± {:.1}", r.mean, r.std),
+            r.laps_finished
+        ));
+    }
+    for r in reports {
+        let failed: Vec<String> = r.episodes.iter().filter(|e| !e.outcome.recovered).map(|e| e.score.seed.to_string()).collect();
+        if !failed.is_empty() {
+            let shown = failed.iter().take(20).cloned().collect::<Vec<_>>().join(" ");
+            let more = if failed.len() > 20 { format!(" and {} more", failed.len() - 20) } else { String::new() };
+            out.push_str(&format!("not recovered in {}: seeds {shown}{more}\n", r.scenario.name()));
+        }
+    }
+    out
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {

@@ -2,7 +2,8 @@
 //! truncated (1000 steps, or fewer when asked), score = the summed reward.
 
 use super::Driver;
-use super::session::{Ending, Pacing, Seeds, Session, Sink};
+use super::session::{Ending, Pacing, Seeds, Session, SharedSink, Sink};
+use super::takeover::{Judge, Outcome, Scenario, Takeover};
 use crate::render::{ObsMode, new_env};
 use crate::sim::env::EnvConfig;
 use rayon::prelude::*;
@@ -45,7 +46,11 @@ pub fn episode(driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: ObsMode)
 
 /// [`episode`] with sinks watching it (a Rerun stream, a recorder).
 pub fn episode_with(driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: ObsMode, sinks: Vec<Box<dyn Sink>>) -> anyhow::Result<EpisodeScore> {
-    let env = new_env(EnvConfig::default(), obs);
+    episode_in(EnvConfig::default(), driver, seed, max_steps, obs, sinks)
+}
+
+fn episode_in(config: EnvConfig, driver: Box<dyn Driver>, seed: u64, max_steps: u32, obs: ObsMode, sinks: Vec<Box<dyn Sink>>) -> anyhow::Result<EpisodeScore> {
+    let env = new_env(config, obs);
     let mut session = Session::new(env, driver, sinks, Pacing::AsFastAsPossible, Seeds::From(seed));
     session.max_steps = max_steps;
     let ended = session.run(1, |_, _| {})?;
@@ -80,4 +85,106 @@ pub fn evaluate(
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(EvalReport::new(episodes))
+}
+
+/// Steps of a take-over episode: the person's stop and the recovery take time that a clean
+/// lap (about 800 steps) does not need, so the env's time limit is raised to this.
+pub const TAKEOVER_STEPS: u32 = 1500;
+
+/// One take-over episode: the score and the verdict on the hand-back.
+#[derive(Clone, Debug, Serialize)]
+pub struct TakeoverEpisode {
+    #[serde(flatten)]
+    pub score: EpisodeScore,
+    #[serde(flatten)]
+    pub outcome: Outcome,
+}
+
+/// A scenario over many seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct TakeoverReport {
+    pub scenario: Scenario,
+    /// Recovered episodes over all episodes (an episode the person never got to hand back counts
+    /// as not recovered).
+    pub recovery_rate: f64,
+    pub handed_back: usize,
+    pub recovered: usize,
+    pub wrong_way: usize,
+    /// Median and 90th percentile of the seconds from hand-back to back on the road, over the
+    /// episodes that got there.
+    pub recover_seconds_median: Option<f64>,
+    pub recover_seconds_p90: Option<f64>,
+    pub mean: f64,
+    pub std: f64,
+    pub laps_finished: usize,
+    pub episodes: Vec<TakeoverEpisode>,
+}
+
+impl TakeoverReport {
+    pub fn new(scenario: Scenario, episodes: Vec<TakeoverEpisode>) -> TakeoverReport {
+        let scores = EvalReport::new(episodes.iter().map(|e| e.score.clone()).collect());
+        let count = |f: &dyn Fn(&TakeoverEpisode) -> bool| episodes.iter().filter(|e| f(e)).count();
+        let recovered = count(&|e| e.outcome.recovered);
+        let mut times: Vec<f64> = episodes.iter().filter_map(|e| e.outcome.recover_seconds).collect();
+        times.sort_by(f64::total_cmp);
+        let quantile = |q: f64| (!times.is_empty()).then(|| times[((times.len() - 1) as f64 * q).round() as usize]);
+        TakeoverReport {
+            scenario,
+            recovery_rate: recovered as f64 / episodes.len().max(1) as f64,
+            handed_back: count(&|e| e.outcome.handed_back_at.is_some()),
+            recovered,
+            wrong_way: count(&|e| e.outcome.wrong_way),
+            recover_seconds_median: quantile(0.5),
+            recover_seconds_p90: quantile(0.9),
+            mean: scores.mean,
+            std: scores.std,
+            laps_finished: scores.laps_finished,
+            episodes,
+        }
+    }
+}
+
+/// One episode of `driver` with the scripted person of `scenario` beside it, judged.
+pub fn takeover_episode(driver: Box<dyn Driver>, scenario: Scenario, seed: u64, max_steps: u32, obs: ObsMode) -> anyhow::Result<TakeoverEpisode> {
+    takeover_episode_with(driver, scenario, seed, max_steps, obs, Vec::new())
+}
+
+/// [`takeover_episode`] with sinks watching it (a Rerun stream).
+pub fn takeover_episode_with(
+    driver: Box<dyn Driver>,
+    scenario: Scenario,
+    seed: u64,
+    max_steps: u32,
+    obs: ObsMode,
+    mut sinks: Vec<Box<dyn Sink>>,
+) -> anyhow::Result<TakeoverEpisode> {
+    let judge = std::rc::Rc::new(std::cell::RefCell::new(Judge::default()));
+    let config = EnvConfig { max_episode_steps: Some(max_steps), ..EnvConfig::default() };
+    let driver = Box::new(Takeover::new(driver, vec![scenario]));
+    sinks.push(Box::new(SharedSink(judge.clone())));
+    let score = episode_in(config, driver, seed, max_steps, obs, sinks)?;
+    let Some(outcome) = judge.borrow_mut().outcome.take() else {
+        anyhow::bail!("the take-over episode of seed {seed} was not judged");
+    };
+    Ok(TakeoverEpisode { score, outcome })
+}
+
+/// [`evaluate`] with the person of `scenario` taking over in every episode.
+pub fn evaluate_takeover(
+    scenario: Scenario,
+    seeds: &[u64],
+    max_steps: u32,
+    obs: ObsMode,
+    make_driver: impl Fn() -> Box<dyn Driver> + Sync,
+    done: &(dyn Fn() + Sync),
+) -> anyhow::Result<TakeoverReport> {
+    let episodes = seeds
+        .par_iter()
+        .map(|&seed| {
+            let episode = takeover_episode(make_driver(), scenario, seed, max_steps, obs);
+            done();
+            episode
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(TakeoverReport::new(scenario, episodes))
 }

@@ -8,6 +8,7 @@
 //! well above it.
 
 use crate::data::codec::ActionClass;
+use crate::sim::consts::TRACK_WIDTH;
 use crate::sim::env::World;
 use crate::sim::track::TrackPoint;
 use serde::{Deserialize, Serialize};
@@ -60,6 +61,12 @@ const WHEEL_RATE: f64 = crate::sim::consts::STEER_MOTOR_SPEED;
 /// Below this speed (units/s) the class expert alternates turning with gas.
 const CRAWL: f64 = 10.0;
 
+/// Beyond the road's edge by this much (units), or with no wheel on the road, the car is off the
+/// road...
+const OFF_ROAD_MARGIN: f64 = 2.0;
+/// ...and pure pursuit looks only this far ahead (units).
+const OFF_ROAD_LOOKAHEAD: f64 = 0.0;
+
 struct Intent {
     steer: f64,
     speed: f64,
@@ -70,20 +77,20 @@ struct Intent {
 #[derive(Clone, Debug)]
 pub struct Expert {
     pub config: ExpertConfig,
-    /// Index of the centre-line point nearest the car, tracked from step to step.
-    nearest: Option<usize>,
+    /// The centre-line point nearest the car, tracked from step to step.
+    position: Locator,
     /// The class [`Expert::act_class`] chose last.
     last_class: Option<ActionClass>,
 }
 
 impl Expert {
     pub fn new(config: ExpertConfig) -> Expert {
-        Expert { config, nearest: None, last_class: None }
+        Expert { config, position: Locator::new(3, 5), last_class: None }
     }
 
     /// Forget the car's position (a new episode).
     pub fn reset(&mut self) {
-        self.nearest = None;
+        self.position.reset();
         self.last_class = None;
     }
 
@@ -142,11 +149,15 @@ impl Expert {
         let pose = world.car.hull_pose();
         let [vx, vy] = world.car.hull_linvel();
         let speed = vx.hypot(vy);
-        let i = self.locate(points, pose.x, pose.y);
+        let i = self.position.locate(points, pose.x, pose.y);
         let c = &self.config;
 
         // Pure pursuit: the first centre-line point at least `lookahead` away along the track.
-        let lookahead = c.lookahead_base + c.lookahead_per_speed * speed;
+        // Well off the road (a person left the car on the grass) it aims just ahead of the
+        // nearest point, so it drives back onto the road rather than along beside it.
+        let on_grass = world.car.wheels.iter().all(|w| w.tiles.is_empty());
+        let off_road = on_grass || points.get(i).is_some_and(|p| (p.x - pose.x).hypot(p.y - pose.y) > TRACK_WIDTH + OFF_ROAD_MARGIN);
+        let lookahead = if off_road { OFF_ROAD_LOOKAHEAD } else { c.lookahead_base + c.lookahead_per_speed * speed };
         let mut target = i;
         let mut along = 0.0;
         for k in 1..n {
@@ -158,9 +169,7 @@ impl Expert {
             }
         }
         let (tx, ty) = (points[target].x - pose.x, points[target].y - pose.y);
-        // The hull's forward axis is its local +y.
-        let heading = f64::atan2(pose.angle.cos(), -pose.angle.sin());
-        let error = wrap(f64::atan2(ty, tx) - heading);
+        let error = wrap(f64::atan2(ty, tx) - car_heading(world));
         // A positive error is to the left; the env's steer −1 is full left.
         let steer = (-c.steer_gain * error).clamp(-1.0, 1.0);
         Intent { steer, speed, plan: self.planned_speed(points, i, speed) }
@@ -186,17 +195,54 @@ impl Expert {
         allowed
     }
 
-    /// Nearest centre-line point, searched near the last one (whole track the first time).
-    fn locate(&mut self, points: &[TrackPoint], x: f64, y: f64) -> usize {
+}
+
+/// The centre-line point nearest a moving car, searched from `behind` points behind the last one
+/// to `ahead` points ahead of it (the whole track the first time): a car moves less than a point
+/// per step, and a track that passes near itself is not mistaken for where the car is.
+#[derive(Clone, Debug)]
+pub struct Locator {
+    nearest: Option<usize>,
+    behind: usize,
+    ahead: usize,
+}
+
+impl Locator {
+    pub fn new(behind: usize, ahead: usize) -> Locator {
+        Locator { nearest: None, behind, ahead }
+    }
+
+    /// Forget the last point (a new episode).
+    pub fn reset(&mut self) {
+        self.nearest = None;
+    }
+
+    pub fn locate(&mut self, points: &[TrackPoint], x: f64, y: f64) -> usize {
         let n = points.len();
         let d2 = |j: usize| (points[j].x - x).powi(2) + (points[j].y - y).powi(2);
         let best = match self.nearest {
-            None => (0..n).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).unwrap_or(0),
-            Some(last) => (0..40).map(|k| (last + n - 10 + k) % n).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).unwrap_or(last),
+            Some(last) if n > 0 => {
+                let window = (self.behind + self.ahead + 1).min(n);
+                (0..window).map(|k| (last + n - self.behind % n + k) % n).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).unwrap_or(last)
+            }
+            _ => (0..n).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).unwrap_or(0),
         };
         self.nearest = Some(best);
         best
     }
+}
+
+/// The road's direction at point `j` (towards the next point), radians.
+pub fn road_direction(points: &[TrackPoint], j: usize) -> f64 {
+    let n = points.len();
+    let (a, b) = (points[j % n], points[(j + 1) % n]);
+    (b.y - a.y).atan2(b.x - a.x)
+}
+
+/// The direction the car's nose points, radians (the hull's forward axis is its local +y).
+pub fn car_heading(world: &World) -> f64 {
+    let angle = world.car.hull_pose().angle;
+    f64::atan2(angle.cos(), -angle.sin())
 }
 
 fn dist(a: TrackPoint, b: TrackPoint) -> f64 {
@@ -204,14 +250,15 @@ fn dist(a: TrackPoint, b: TrackPoint) -> f64 {
 }
 
 /// Curvature at point `j` from the heading change to the next point (1/units).
-fn curvature(points: &[TrackPoint], j: usize) -> f64 {
+pub fn curvature(points: &[TrackPoint], j: usize) -> f64 {
     let n = points.len();
     let (a, b, c) = (points[(j + n - 1) % n], points[j], points[(j + 1) % n]);
     let turn = wrap((c.y - b.y).atan2(c.x - b.x) - (b.y - a.y).atan2(b.x - a.x));
     turn.abs() / (0.5 * (dist(a, b) + dist(b, c))).max(1e-9)
 }
 
-fn wrap(a: f64) -> f64 {
+/// `a` wrapped into [−π, π).
+pub fn wrap(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
     (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI
 }
@@ -236,7 +283,14 @@ impl super::Driver for ClassExpert {
         Ok(self.0.act_class(view.privileged_world()?).action())
     }
 
+    /// Its own class: where a person overrides it (a take-over), the frame is still labelled
+    /// with what the expert would have done.
+    fn label(&self) -> Option<ActionClass> {
+        self.0.last_class
+    }
+
     fn settings(&self) -> serde_json::Value {
         serde_json::json!({ "classes": true, "expert": self.0.config })
     }
 }
+

@@ -12,6 +12,7 @@ pub mod eval;
 pub mod expert;
 pub mod record;
 pub mod session;
+pub mod takeover;
 pub mod teleop;
 
 pub use crate::learn::policy::Decision;
@@ -84,6 +85,10 @@ pub trait Driver {
 
     /// A new episode starts (forget per-episode state).
     fn reset(&mut self) {}
+
+    /// The seed of the episode that starts, told after [`Driver::reset`]: a driver whose
+    /// randomness follows the episode (a scripted take-over) draws from it.
+    fn episode_seed(&mut self, _seed: u64) {}
 
     /// The action `[steer, gas, brake]` for the next step; `dt` is the simulated time it covers.
     fn act(&mut self, view: &View<'_>, dt: f64) -> anyhow::Result<[f64; 3]>;

@@ -267,6 +267,7 @@ impl Session {
             None => self.draw_seed(),
         };
         self.driver.reset();
+        self.driver.episode_seed(seed);
         let last = self.env.reset(Some(seed));
         let start = EpisodeStart { seed, source: self.driver.source(), driver_settings: self.driver.settings() };
         for sink in &mut self.sinks {

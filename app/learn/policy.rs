@@ -17,6 +17,13 @@ pub struct Decision {
     pub class: ActionClass,
 }
 
+impl Decision {
+    /// The probability of the class chosen: how sure the policy is.
+    pub fn confidence(&self) -> f32 {
+        self.probs[self.class.index()]
+    }
+}
+
 /// The autopilot that ships in `assets/models/` (used when no `--model` is named).
 pub fn bundled_model() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors")

@@ -320,10 +320,17 @@ impl AutopilotPanel {
         let chosen = decision.class;
         let colour = |c: ActionClass| if c == chosen { Color32::from_rgb(240, 160, 40) } else { Color32::from_rgb(90, 140, 220) };
         super::dataset::class_chart(ui, "policy_probs", "class probabilities", decision.probs.map(f64::from), colour, 130.0, 1.0);
-        ui.label(RichText::new(format!("chose {} ({:.0}%)", decision.class, 100.0 * decision.probs[decision.class.index()])).strong());
+        let confidence = decision.confidence();
+        ui.label(RichText::new(format!("chose {} ({:.0}%)", decision.class, 100.0 * confidence)).strong());
+        let sure = RichText::new(format!("confidence {:.0}%{}", 100.0 * confidence, if confidence < LOW_CONFIDENCE { ": unsure" } else { "" }));
+        ui.label(if confidence < LOW_CONFIDENCE { sure.color(RECORDING) } else { sure })
+            .on_hover_text("the probability of the class chosen; the action chart under the world view plots it over the last 10 s");
         action_bars(ui, live.action);
         if live.intervention {
             ui.label(RichText::new("the person is driving (intervention frames)").color(RECORDING));
+        }
+        if let Some(line) = hand_back_line(live) {
+            ui.label(line);
         }
         if let Some(seconds) = view.stuck {
             ui.label(RichText::new(format!("stuck: no new tile for {seconds:.1} s")).color(RECORDING).strong());
@@ -525,8 +532,8 @@ impl DrivingView {
                 view = self.world_view.show(ui, world, size.max(egui::vec2(200.0, 160.0)));
                 if info.waiting {
                     banner(ui, view, "Waiting for you: drive (arrows / WASD) or press Space to start", Color32::from_black_alpha(190));
-                } else if let Some(seconds) = info.stuck {
-                    banner(ui, view, &format!("The autopilot is stuck: no new tile for {seconds:.1} s"), Color32::from_rgba_unmultiplied(150, 20, 20, 210));
+                } else if let Some(text) = autopilot_warning(live, info.stuck) {
+                    banner(ui, view, &text, Color32::from_rgba_unmultiplied(150, 20, 20, 210));
                 }
                 action_history(ui, live, ui.available_width() - side - 12.0);
             });
@@ -571,6 +578,38 @@ impl DrivingView {
     }
 }
 
+/// Below this the autopilot panel calls the policy unsure.
+const LOW_CONFIDENCE: f32 = 0.5;
+
+/// What the world view warns of while the autopilot drives: a car that turned round after a
+/// hand-back, a failed recovery, a stuck autopilot.
+fn autopilot_warning(live: &Live, stuck: Option<f64>) -> Option<String> {
+    let recovery = &live.recovery;
+    let autopilot = live.source == Some(crate::drive::Source::Autopilot);
+    if autopilot && recovery.wrong_way() {
+        return Some("The autopilot is driving the wrong way since you handed back".to_string());
+    }
+    let seconds = stuck?;
+    Some(if recovery.recovering() {
+        format!("Recovery failed: no new tile for {seconds:.1} s since you handed back")
+    } else {
+        format!("The autopilot is stuck: no new tile for {seconds:.1} s")
+    })
+}
+
+/// The autopilot panel's line on the last hand-back: recovering, back on the road, the wrong way.
+fn hand_back_line(live: &Live) -> Option<RichText> {
+    let recovery = &live.recovery;
+    let since = f64::from(live.frames.saturating_sub(recovery.handed_back_at()?)) * crate::sim::consts::DT;
+    Some(if recovery.wrong_way() {
+        RichText::new("handed back: driving the wrong way").color(RECORDING).strong()
+    } else if let Some(after) = recovery.back_after() {
+        RichText::new(format!("handed back: on the road again after {after:.1} s"))
+    } else {
+        RichText::new(format!("handed back {since:.1} s ago: recovering")).color(Color32::from_rgb(230, 200, 80))
+    })
+}
+
 /// A message over the world view (waiting at the start line, a stuck autopilot).
 fn banner(ui: &Ui, view: egui::Rect, text: &str, fill: Color32) {
     let painter = ui.painter_at(view);
@@ -603,10 +642,17 @@ fn action_history(ui: &mut Ui, live: &Live, width: f32) {
     let series = |k: usize| -> Vec<[f64; 2]> { live.history.iter().enumerate().map(|(i, a)| [(first + i) as f64 * crate::sim::consts::DT, a[k]]).collect() };
     // The legend above the plot, not over the newest data.
     let colours = [("steer", Color32::from_rgb(230, 90, 80)), ("gas", Color32::from_rgb(90, 170, 240)), ("brake", Color32::from_rgb(230, 200, 80))];
+    // The policy's confidence, where a policy decided (gaps where a person or no policy drove).
+    let confidence_colour = Color32::from_rgb(190, 120, 230);
+    let confidence: Vec<[f64; 2]> =
+        live.confidence.iter().enumerate().filter(|(_, c)| c.is_finite()).map(|(i, &c)| [(first + i) as f64 * crate::sim::consts::DT, c]).collect();
     ui.horizontal(|ui| {
         ui.label("last 10 s:");
         for (name, colour) in colours {
             ui.label(RichText::new(name).color(colour).strong());
+        }
+        if !confidence.is_empty() {
+            ui.label(RichText::new("confidence").color(confidence_colour).strong());
         }
         ui.label("(steer -1 is full left)");
     });
@@ -623,6 +669,9 @@ fn action_history(ui: &mut Ui, live: &Live, width: f32) {
         .show(ui, |plot| {
             for (k, (name, colour)) in colours.into_iter().enumerate() {
                 plot.line(egui_plot::Line::new(name, series(k)).color(colour));
+            }
+            if !confidence.is_empty() {
+                plot.points(egui_plot::Points::new("confidence", confidence).color(confidence_colour).radius(1.2));
             }
         });
 }

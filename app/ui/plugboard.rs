@@ -30,6 +30,11 @@ pub struct Live {
     pub interventions: u32,
     /// `[steer, gas, brake]` of the last [`HISTORY`] steps, oldest first.
     pub history: std::collections::VecDeque<[f64; 3]>,
+    /// The policy's confidence in its class over the same steps (NaN where no policy decided).
+    pub confidence: std::collections::VecDeque<f64>,
+    /// The last hand-back from the person to the autopilot, judged as `pitlane eval --takeover`
+    /// judges it.
+    pub recovery: crate::drive::takeover::Recovery,
     /// The rewards of the frames the recorder holds (erasing drops the last ones).
     pub recorded: Vec<f64>,
 }
@@ -170,8 +175,11 @@ impl Sink for Plugboard {
         live.decision = frame.decision;
         if live.history.len() == HISTORY {
             live.history.pop_front();
+            live.confidence.pop_front();
         }
         live.history.push_back(frame.action);
+        live.confidence.push_back(frame.decision.map_or(f64::NAN, |d| f64::from(d.confidence())));
+        live.recovery.frame(frame.index, frame.intervention, frame.world);
         if recording {
             live.recorded.push(frame.reward);
         }

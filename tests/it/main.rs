@@ -17,6 +17,7 @@ mod rng;
 mod safety;
 mod telemetry;
 mod teleop;
+mod takeover;
 mod track;
 mod train;
 mod window;

@@ -125,6 +125,11 @@ fn the_autopilot_drives_shows_its_decision_and_a_person_takes_over_and_hands_bac
     h.key_up(Key::ArrowRight);
     frames(&mut h, 5);
     assert_eq!(h.state().board.borrow().live.source, Some(Source::Autopilot), "released: the autopilot drives again");
+    // The hand-back is judged as `pitlane eval --takeover` judges it, and the panel says so,
+    // beside the policy's confidence.
+    assert!(h.state().board.borrow().live.recovery.handed_back_at().is_some());
+    h.get_by_label_contains("handed back");
+    h.get_by_label_contains("confidence ");
     h.key_press(Key::Enter);
     h.step();
     wait_for_episodes(&mut h, 1);

@@ -1,0 +1,224 @@
+//! Take-overs: the scripted person of each scenario, the judge of a hand-back, `pitlane eval
+//! --takeover`, DAgger's labels under a take-over, and the recoveries of the class expert and
+//! the bundled autopilot.
+
+use crate::{fails, ok};
+use pitlane::data::codec::ActionClass;
+use pitlane::drive::autopilot::Autopilot;
+use pitlane::drive::dagger::DaggerDriver;
+use pitlane::drive::eval::{self, TakeoverEpisode};
+use pitlane::drive::expert::{ClassExpert, Expert, ExpertConfig, Locator, car_heading, road_direction, wrap};
+use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Sink};
+use pitlane::drive::takeover::Scenario;
+use pitlane::drive::{Driver, Source, View};
+use pitlane::learn::policy::{Policy, bundled_model};
+use pitlane::render::ObsMode;
+use pitlane::sim::env::World;
+use std::sync::{Arc, Mutex, OnceLock};
+
+fn policy() -> Arc<Policy> {
+    static POLICY: OnceLock<Arc<Policy>> = OnceLock::new();
+    POLICY.get_or_init(|| Arc::new(Policy::load(&bundled_model()).expect("the bundled model loads"))).clone()
+}
+
+/// What a frame showed of the car and who drove it.
+#[derive(Clone, Debug)]
+struct Seen {
+    intervention: bool,
+    source: Source,
+    action: [f64; 3],
+    class: ActionClass,
+    speed: f64,
+    on_road: bool,
+    /// The car's heading against the road's direction, radians.
+    heading_error: f64,
+}
+
+struct Watch {
+    frames: Arc<Mutex<Vec<Seen>>>,
+    position: Locator,
+}
+
+impl Sink for Watch {
+    fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
+        Ok(())
+    }
+    fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+        let w = f.world;
+        let pose = w.car.hull_pose();
+        let i = self.position.locate(&w.track.points, pose.x, pose.y);
+        let [vx, vy] = w.car.hull_linvel();
+        self.frames.lock().unwrap().push(Seen {
+            intervention: f.intervention,
+            source: f.source,
+            action: f.action,
+            class: f.class,
+            speed: vx.hypot(vy),
+            on_road: w.car.wheels.iter().any(|wheel| !wheel.tiles.is_empty()),
+            heading_error: wrap(car_heading(w) - road_direction(&w.track.points, i)),
+        });
+        Ok(())
+    }
+    fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+fn class_expert() -> Box<dyn Driver> {
+    Box::new(ClassExpert(Expert::new(ExpertConfig::default())))
+}
+
+/// One take-over episode of `driver`, every frame watched.
+fn watched(driver: Box<dyn Driver>, scenario: Scenario, seed: u64, obs: ObsMode) -> (Vec<Seen>, TakeoverEpisode) {
+    let frames = Arc::new(Mutex::new(Vec::new()));
+    let watch = Watch { frames: frames.clone(), position: Locator::new(3, 5) };
+    let episode = eval::takeover_episode_with(driver, scenario, seed, eval::TAKEOVER_STEPS, obs, vec![Box::new(watch)]).unwrap();
+    let frames = frames.lock().unwrap().clone();
+    (frames, episode)
+}
+
+/// The frames the person drove: one run, from its first to its last frame.
+fn person(frames: &[Seen]) -> std::ops::Range<usize> {
+    let first = frames.iter().position(|f| f.intervention).expect("the person took over");
+    let end = first + frames[first..].iter().position(|f| !f.intervention).expect("the person let go");
+    assert!(frames[end..].iter().all(|f| !f.intervention), "the person took over once");
+    first..end
+}
+
+#[test]
+fn each_person_does_what_its_scenario_says_and_the_expert_labels_their_frames() {
+    for seed in 0..3 {
+        for scenario in Scenario::ALL {
+            let (frames, episode) = watched(class_expert(), scenario, seed, ObsMode::Off);
+            let run = person(&frames);
+            let taken = &frames[run.clone()];
+            let at_hand_back = &frames[run.end - 1];
+            let what = format!("{} on seed {seed}", scenario.name());
+            assert_eq!(episode.outcome.handed_back_at, Some(run.end as u32), "{what}: the judge saw the hand-back");
+            assert!(taken.iter().all(|f| f.source == Source::Human), "{what}: the person's frames are the human's");
+            assert!(run.start >= 120, "{what}: not before the plan's earliest step");
+            let held = run.len() as f64 / 50.0;
+            match scenario {
+                Scenario::BrakeToStop => {
+                    assert!(taken.iter().all(|f| f.action[2] > 0.9), "{what}: braking throughout");
+                    let still = taken.iter().rev().take_while(|f| f.speed < 1.0).count() as f64 / 50.0;
+                    assert!((0.98..=3.04).contains(&still), "{what}: held {still} s at a standstill");
+                }
+                Scenario::Swerve => {
+                    assert!(taken[0].speed >= 40.0, "{what}: at speed");
+                    assert!((0.3..=1.0).contains(&held), "{what}: lock held {held} s");
+                    assert!(taken.iter().all(|f| f.action[0].abs() > 0.0 && f.action[1] == 0.0), "{what}: steering, no gas");
+                }
+                Scenario::ParkOffroad => {
+                    assert!(!at_hand_back.on_road && at_hand_back.speed < 1.0, "{what}: left standing on the grass");
+                }
+                Scenario::Spin => {
+                    assert!(taken[0].speed >= 40.0, "{what}: at speed");
+                    assert!(at_hand_back.heading_error.abs() >= 90f64.to_radians(), "{what}: handed back pointing {:.0}° off the road", at_hand_back.heading_error.to_degrees());
+                    assert!(at_hand_back.speed < 1.0, "{what}: stopped");
+                }
+                Scenario::LateBrake => {
+                    assert!(taken[0].speed >= 40.0, "{what}: at speed");
+                    assert!((0.5..=1.5).contains(&held), "{what}: braked {held} s");
+                    assert!(taken.iter().all(|f| f.action[2] >= 0.9), "{what}: locked wheels");
+                }
+            }
+            // The expert labels the person's frames with what it would have done.
+            assert!(taken.iter().any(|f| f.class != ActionClass::of(f.action)), "{what}: the expert's labels, not the person's");
+            // The expert recovers: the ceiling of a clone.
+            assert!(episode.outcome.recovered, "{what}: the class expert recovers ({:?})", episode.outcome);
+        }
+    }
+}
+
+#[test]
+fn the_plan_is_drawn_from_the_episode_seed() {
+    let hand_back = |seed| watched(class_expert(), Scenario::BrakeToStop, seed, ObsMode::Off).1.outcome.handed_back_at;
+    assert_eq!(hand_back(5), hand_back(5), "the same seed, the same take-over");
+    let steps: std::collections::BTreeSet<_> = (0..6).map(hand_back).collect();
+    assert!(steps.len() >= 4, "the seeds draw different moments: {steps:?}");
+}
+
+/// Pure pursuit towards a point of the centre line behind the car: it drives the lap backwards.
+struct Backwards(Locator);
+
+impl Driver for Backwards {
+    fn source(&self) -> Source {
+        Source::Expert
+    }
+    fn privileged(&self) -> bool {
+        true
+    }
+    fn act(&mut self, view: &View<'_>, _dt: f64) -> anyhow::Result<[f64; 3]> {
+        let w: &World = view.privileged_world()?;
+        let points = &w.track.points;
+        let pose = w.car.hull_pose();
+        let i = self.0.locate(points, pose.x, pose.y);
+        let target = points[(i + points.len() - 5) % points.len()];
+        let error = wrap((target.y - pose.y).atan2(target.x - pose.x) - car_heading(w));
+        let [vx, vy] = w.car.hull_linvel();
+        let gas = if vx.hypot(vy) < 25.0 { 0.5 } else { 0.0 };
+        Ok([(-1.5 * error).clamp(-1.0, 1.0), gas, 0.0])
+    }
+}
+
+#[test]
+fn a_car_that_turns_round_and_drives_the_lap_backwards_is_not_recovered() {
+    let (_, episode) = watched(Box::new(Backwards(Locator::new(3, 5))), Scenario::BrakeToStop, 4, ObsMode::Off);
+    let o = &episode.outcome;
+    assert!(o.handed_back_at.is_some());
+    assert!(o.wrong_way, "{o:?}");
+    assert!(!o.recovered, "{o:?}");
+    assert!(o.tiles_after > 20, "it does visit new tiles, backwards: {o:?}");
+}
+
+#[test]
+fn dagger_under_a_takeover_labels_the_persons_frames_with_the_expert() {
+    let driver = Box::new(DaggerDriver::new(policy(), Expert::new(ExpertConfig::default()), 0.0, 1));
+    let (frames, episode) = watched(driver, Scenario::BrakeToStop, 11, ObsMode::Fast);
+    let run = person(&frames);
+    // The person brakes the car to a stop; standing there, the expert would accelerate.
+    let still = &frames[run.end - 10..run.end];
+    assert!(still.iter().all(|f| f.speed < 1.0 && f.action[2] > 0.9));
+    assert!(still.iter().all(|f| f.class == ActionClass::Accelerate), "{:?}", still.iter().map(|f| f.class).collect::<Vec<_>>());
+    assert!(frames[run.end..].iter().all(|f| f.source == Source::Autopilot && !f.intervention));
+    assert!(episode.outcome.handed_back_at.is_some());
+}
+
+#[test]
+fn pitlane_eval_takeover_reports_every_scenario() {
+    let out = ok(&["eval", "--driver", "expert-classes", "--takeover", "all", "--episodes", "2", "--json"]);
+    let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(report["steps"], 1500);
+    let scenarios = report["scenarios"].as_array().unwrap();
+    let names: Vec<&str> = scenarios.iter().map(|s| s["scenario"].as_str().unwrap()).collect();
+    assert_eq!(names, ["brake-to-stop", "swerve", "park-offroad", "spin", "late-brake"]);
+    for s in scenarios {
+        let episodes = s["episodes"].as_array().unwrap();
+        assert_eq!(episodes.len(), 2);
+        let recovered = episodes.iter().filter(|e| e["recovered"] == true).count();
+        assert_eq!(s["recovered"], recovered);
+        assert_eq!(s["recovery_rate"].as_f64().unwrap(), recovered as f64 / 2.0);
+        for e in episodes {
+            assert!(e["handed_back_at"].as_u64().is_some(), "{e}");
+            assert!(e["tiles_left"].as_u64().unwrap() >= e["tiles_after"].as_u64().unwrap() || e["lap_finished"] == true);
+        }
+    }
+    let table = ok(&["eval", "--driver", "expert-classes", "--takeover", "swerve,spin", "--episodes", "1"]);
+    assert!(table.contains("scenario") && table.contains("swerve") && table.contains("spin") && !table.contains("late-brake"), "{table}");
+
+    let err = fails(&["eval", "--takeover", "sideways"]);
+    assert!(err.contains("unknown take-over scenario \"sideways\"") && err.contains("brake-to-stop"), "{err}");
+    let err = fails(&["eval", "--takeover", "all", "--protocol", "paper"]);
+    assert!(err.contains("--protocol paper"), "{err}");
+}
+
+#[test]
+fn the_bundled_autopilot_recovers_from_every_scenario_on_fixed_seeds() {
+    let p = policy();
+    for scenario in Scenario::ALL {
+        let report = eval::evaluate_takeover(scenario, &[0, 1, 2], eval::TAKEOVER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(p.clone())), &|| {}).unwrap();
+        let failed: Vec<_> = report.episodes.iter().filter(|e| !e.outcome.recovered).map(|e| (e.score.seed, e.outcome.clone())).collect();
+        assert!(failed.is_empty(), "{}: not recovered {failed:?}", scenario.name());
+    }
+}
