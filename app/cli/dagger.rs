@@ -121,7 +121,10 @@ impl IterationReport {
 /// (so recovery is never bought with the clean lap), then the best clean score.
 fn best_learner(reports: &[IterationReport]) -> Option<&IterationReport> {
     let top = reports.iter().map(|r| r.eval.mean).fold(f64::NEG_INFINITY, f64::max);
-    reports.iter().filter(|r| r.eval.mean >= top - 10.0).max_by(|a, b| a.mean_recovery().total_cmp(&b.mean_recovery()).then(a.eval.mean.total_cmp(&b.eval.mean)))
+    reports
+        .iter()
+        .filter(|r| r.eval.mean >= top - 10.0)
+        .max_by(|a, b| a.mean_recovery().total_cmp(&b.mean_recovery()).then(a.eval.mean.total_cmp(&b.eval.mean)))
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -283,7 +286,7 @@ pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
             println!("iteration {i}: recovery on seeds {}: {}", o.takeover_eval_seeds, rates.join(", "));
         }
         reports.push(it);
-        write_report(&o.out, &reports, &o.eval_seeds)?;
+        write_report(&o.out, &reports, &o.eval_seeds, &o.takeover_eval_seeds)?;
         previous = Some(out);
     }
     let best = best_learner(&reports).map(|r| PathBuf::from(&r.model));
@@ -295,7 +298,7 @@ pub fn dagger(o: DaggerArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn write_report(out: &Path, reports: &[IterationReport], eval_seeds: &str) -> anyhow::Result<()> {
+fn write_report(out: &Path, reports: &[IterationReport], eval_seeds: &str, takeover_seeds: &str) -> anyhow::Result<()> {
     let json = out.join("dagger.json");
     crate::data::files::write_atomic(&json, serde_json::to_string_pretty(reports)?.as_bytes())?;
     let mut md = format!(
@@ -303,6 +306,12 @@ fn write_report(out: &Path, reports: &[IterationReport], eval_seeds: &str) -> an
         crate::sim::consts::MAX_EPISODE_STEPS
     );
     let scenarios: Vec<Scenario> = reports.first().map(|r| r.recovery.iter().map(|(s, _)| *s).collect()).unwrap_or_default();
+    if !scenarios.is_empty() {
+        md.push_str(&format!(
+            "The scenario columns: the share of take-over episodes ({} steps, seeds {takeover_seeds}) the learner recovered from (`pitlane eval --takeover`).\n\n",
+            eval::TAKEOVER_STEPS
+        ));
+    }
     md.push_str("| iteration | expert share β | frames | validation accuracy | score | laps |");
     for s in &scenarios {
         md.push_str(&format!(" {} |", s.name()));

@@ -207,7 +207,8 @@ fn takeover_cmd(
             report
         } else {
             let streams = crate::telemetry::Streams::open(&o.rerun)?;
-            let telemetry = std::rc::Rc::new(std::cell::RefCell::new(Telemetry::new(streams, &format!("takeover-{}", scenario.name()), 0, Default::default(), 0)));
+            let telemetry =
+                std::rc::Rc::new(std::cell::RefCell::new(Telemetry::new(streams, &format!("takeover-{}", scenario.name()), 0, Default::default(), 0)));
             let mut episodes = Vec::new();
             for &seed in seeds {
                 episodes.push(eval::takeover_episode_with(make(), scenario, seed, steps, obs, vec![Box::new(SharedSink(telemetry.clone()))])?);

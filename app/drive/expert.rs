@@ -194,7 +194,6 @@ impl Expert {
         }
         allowed
     }
-
 }
 
 /// The centre-line point nearest a moving car, searched from `behind` points behind the last one
@@ -293,4 +292,3 @@ impl super::Driver for ClassExpert {
         serde_json::json!({ "classes": true, "expert": self.0.config })
     }
 }
-

@@ -12,7 +12,7 @@
 
 use super::assists::{AssistSettings, Assists, RawCommand};
 use super::expert::{Locator, car_heading, curvature, road_direction, wrap};
-use super::session::{EpisodeEnd, EpisodeStart, Ending, Frame, Sink};
+use super::session::{Ending, EpisodeEnd, EpisodeStart, Frame, Sink};
 use super::teleop::{Key, Keyboard};
 use super::{Control, Decision, Driver, Source, View};
 use crate::data::codec::ActionClass;
@@ -68,7 +68,8 @@ impl Scenario {
         let names = || Scenario::ALL.map(Scenario::name).join(", ");
         text.split(',')
             .map(|name| {
-                Scenario::parse(name.trim()).ok_or_else(|| anyhow::anyhow!("unknown take-over scenario {:?}: use all, or one or more of {}", name.trim(), names()))
+                Scenario::parse(name.trim())
+                    .ok_or_else(|| anyhow::anyhow!("unknown take-over scenario {:?}: use all, or one or more of {}", name.trim(), names()))
             })
             .collect()
     }
@@ -211,9 +212,9 @@ impl Person {
             Stage::Stop { .. } | Stage::Hold { .. } | Stage::Brake { .. } | Stage::Slow { .. } => brake,
             Stage::Lock { .. } => [side[0], side[1], self.scenario == Scenario::Spin, false],
             Stage::Leave { .. } => {
-                // Turned towards the side by less than 15°: keep steering; then straight on, with gas.
+                // Turned towards the side by less than 30°: keep steering; then straight on, with gas.
                 let away = -self.plan.side * s.heading_error;
-                if away < 15f64.to_radians() { side } else { [false, false, true, false] }
+                if away < 30f64.to_radians() { side } else { [false, false, true, false] }
             }
         }
     }
@@ -272,14 +273,7 @@ impl Takeover {
     pub fn new(inner: Box<dyn Driver>, scenarios: Vec<Scenario>) -> Takeover {
         let scenarios = if scenarios.is_empty() { Scenario::ALL.to_vec() } else { scenarios };
         let first = scenarios[0];
-        Takeover {
-            inner,
-            person: Person::new(first, 0),
-            scenarios,
-            keyboard: Keyboard::new(0.0),
-            assists: Assists::new(first.assists()),
-            intervening: false,
-        }
+        Takeover { inner, person: Person::new(first, 0), scenarios, keyboard: Keyboard::new(0.0), assists: Assists::new(first.assists()), intervening: false }
     }
 
     /// The scenario of the open episode.
@@ -405,15 +399,7 @@ impl Default for Recovery {
 
 impl Recovery {
     pub fn new() -> Recovery {
-        Recovery {
-            position: Locator::new(3, 5),
-            taken: false,
-            handed_back: None,
-            tiles_after: 0,
-            backwards: 0.0,
-            back_on_road: None,
-            wrong_way: false,
-        }
+        Recovery { position: Locator::new(3, 5), taken: false, handed_back: None, tiles_after: 0, backwards: 0.0, back_on_road: None, wrong_way: false }
     }
 
     /// The frame `index` was driven (`intervention`: by the person); `world` is after its step.
@@ -518,6 +504,3 @@ impl Sink for Judge {
         Ok(())
     }
 }
-
-
-
