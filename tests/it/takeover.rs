@@ -91,6 +91,7 @@ fn person(frames: &[Seen]) -> std::ops::Range<usize> {
 
 #[test]
 fn each_person_does_what_its_scenario_says_and_the_expert_labels_their_frames() {
+    let mut parked_on_grass = 0;
     for seed in 0..3 {
         for scenario in Scenario::ALL {
             let (frames, episode) = watched(class_expert(), scenario, seed, ObsMode::Off);
@@ -117,6 +118,7 @@ fn each_person_does_what_its_scenario_says_and_the_expert_labels_their_frames() 
                     // Off the part of the road it left (rarely, where two stretches run side by
                     // side, it slides onto the other one).
                     assert!(at_hand_back.offset > TRACK_WIDTH + 2.0 && at_hand_back.speed < 1.0, "{what}: left standing off the road: {at_hand_back:?}");
+                    parked_on_grass += usize::from(!at_hand_back.on_road);
                 }
                 Scenario::Spin => {
                     assert!(taken[0].speed >= 40.0, "{what}: at speed");
@@ -139,6 +141,7 @@ fn each_person_does_what_its_scenario_says_and_the_expert_labels_their_frames() 
             assert!(episode.outcome.recovered, "{what}: the class expert recovers ({:?})", episode.outcome);
         }
     }
+    assert!(parked_on_grass >= 2, "park-offroad left the car on the grass {parked_on_grass} times of 3");
 }
 
 #[test]
