@@ -76,14 +76,7 @@ pub fn evaluate(
     make_driver: impl Fn() -> Box<dyn Driver> + Sync,
     done: &(dyn Fn() + Sync),
 ) -> anyhow::Result<EvalReport> {
-    let episodes = seeds
-        .par_iter()
-        .map(|&seed| {
-            let score = episode(make_driver(), seed, max_steps, obs);
-            done();
-            score
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let episodes = each_seed(seeds, done, |seed| episode(make_driver(), seed, max_steps, obs))?;
     Ok(EvalReport::new(episodes))
 }
 
@@ -178,13 +171,18 @@ pub fn evaluate_takeover(
     make_driver: impl Fn() -> Box<dyn Driver> + Sync,
     done: &(dyn Fn() + Sync),
 ) -> anyhow::Result<TakeoverReport> {
-    let episodes = seeds
+    let episodes = each_seed(seeds, done, |seed| takeover_episode(make_driver(), scenario, seed, max_steps, obs))?;
+    Ok(TakeoverReport::new(scenario, episodes))
+}
+
+/// `run` on every seed in parallel on all cores, `done` after each; the results in `seeds` order.
+fn each_seed<T: Send>(seeds: &[u64], done: &(dyn Fn() + Sync), run: impl Fn(u64) -> anyhow::Result<T> + Sync) -> anyhow::Result<Vec<T>> {
+    seeds
         .par_iter()
         .map(|&seed| {
-            let episode = takeover_episode(make_driver(), scenario, seed, max_steps, obs);
+            let result = run(seed);
             done();
-            episode
+            result
         })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    Ok(TakeoverReport::new(scenario, episodes))
+        .collect()
 }

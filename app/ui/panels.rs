@@ -642,7 +642,7 @@ fn action_history(ui: &mut Ui, live: &Live, width: f32) {
     let series = |k: usize| -> Vec<[f64; 2]> { live.history.iter().enumerate().map(|(i, a)| [(first + i) as f64 * crate::sim::consts::DT, a[k]]).collect() };
     // The legend above the plot, not over the newest data.
     let colours = [("steer", Color32::from_rgb(230, 90, 80)), ("gas", Color32::from_rgb(90, 170, 240)), ("brake", Color32::from_rgb(230, 200, 80))];
-    // The policy's confidence, where a policy decided (gaps where a person or no policy drove).
+    // The policy's confidence on every step it decided (it still decides while a person drives).
     let confidence_colour = Color32::from_rgb(190, 120, 230);
     let confidence: Vec<[f64; 2]> =
         live.confidence.iter().enumerate().filter(|(_, c)| c.is_finite()).map(|(i, &c)| [(first + i) as f64 * crate::sim::consts::DT, c]).collect();
