@@ -5,13 +5,16 @@ use crate::drive::autopilot::Autopilot;
 use crate::drive::config::Config;
 use crate::drive::eval::{self, EvalReport};
 use crate::drive::expert::{ClassExpert, Expert};
-use crate::drive::session::SharedSink;
+use crate::drive::session::{SharedSink, Sink};
 use crate::drive::takeover::Scenario;
 use crate::render::ObsMode;
+use crate::telemetry::RerunTarget;
 use crate::telemetry::sink::Telemetry;
 use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
+use std::cell::RefCell;
 use std::path::PathBuf;
+use std::rc::Rc;
 
 use super::driver::DriverKind;
 
@@ -164,23 +167,9 @@ pub fn eval_cmd(o: EvalArgs) -> anyhow::Result<()> {
         eprintln!("evaluating {what}: {} episode(s), {steps} steps each ({:?} protocol)", seeds.len(), o.protocol);
     }
     let report = if o.rerun.is_empty() {
-        let bar = progress_bar(seeds.len() as u64, "episodes");
-        let report = eval::evaluate(&seeds, steps, obs, make, &|| bar.inc(1))?;
-        bar.finish_and_clear();
-        report
+        with_progress(seeds.len(), "episodes", |done| eval::evaluate(&seeds, steps, obs, make, done))?
     } else {
-        // With a stream, episodes run one after another so each recording is whole and in order.
-        let streams = crate::telemetry::Streams::open(&o.rerun)?;
-        let telemetry = std::rc::Rc::new(std::cell::RefCell::new(Telemetry::new(streams, "eval", 0, Default::default(), 0)));
-        let mut episodes = Vec::new();
-        for &seed in &seeds {
-            episodes.push(eval::episode_with(make(), seed, steps, obs, vec![Box::new(SharedSink(telemetry.clone()))])?);
-        }
-        let rrd = std::rc::Rc::try_unwrap(telemetry).ok().map(|t| t.into_inner().finish()).transpose()?.flatten();
-        if let Some(rrd) = rrd {
-            eprintln!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display());
-        }
-        EvalReport::new(episodes)
+        EvalReport::new(streamed(&o.rerun, "eval", &seeds, |seed, sink| eval::episode_with(make(), seed, steps, obs, vec![sink]))?)
     };
     print_report(&report, o.protocol, o.json)
 }
@@ -201,22 +190,10 @@ fn takeover_cmd(
     let mut reports = Vec::new();
     for &scenario in scenarios {
         let report = if o.rerun.is_empty() {
-            let bar = progress_bar(seeds.len() as u64, &format!("{} episodes", scenario.name()));
-            let report = eval::evaluate_takeover(scenario, seeds, steps, obs, &make, &|| bar.inc(1))?;
-            bar.finish_and_clear();
-            report
+            with_progress(seeds.len(), &format!("{} episodes", scenario.name()), |done| eval::evaluate_takeover(scenario, seeds, steps, obs, &make, done))?
         } else {
-            let streams = crate::telemetry::Streams::open(&o.rerun)?;
-            let telemetry =
-                std::rc::Rc::new(std::cell::RefCell::new(Telemetry::new(streams, &format!("takeover-{}", scenario.name()), 0, Default::default(), 0)));
-            let mut episodes = Vec::new();
-            for &seed in seeds {
-                episodes.push(eval::takeover_episode_with(make(), scenario, seed, steps, obs, vec![Box::new(SharedSink(telemetry.clone()))])?);
-            }
-            let rrd = std::rc::Rc::try_unwrap(telemetry).ok().map(|t| t.into_inner().finish()).transpose()?.flatten();
-            if let Some(rrd) = rrd {
-                eprintln!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display());
-            }
+            let name = format!("takeover-{}", scenario.name());
+            let episodes = streamed(&o.rerun, &name, seeds, |seed, sink| eval::takeover_episode_with(make(), scenario, seed, steps, obs, vec![sink]))?;
             eval::TakeoverReport::new(scenario, episodes)
         };
         reports.push(report);
@@ -258,6 +235,27 @@ pub fn takeover_table(reports: &[eval::TakeoverReport]) -> String {
         }
     }
     out
+}
+
+/// `run` (the episodes in parallel) behind a progress bar that `done` advances by one episode.
+fn with_progress<T>(episodes: usize, what: &str, run: impl FnOnce(&(dyn Fn() + Sync)) -> anyhow::Result<T>) -> anyhow::Result<T> {
+    let bar = progress_bar(episodes as u64, what);
+    let result = run(&|| bar.inc(1));
+    bar.finish_and_clear();
+    result
+}
+
+/// One episode per seed, one after another, each streamed into the one Rerun recording `name`
+/// (a stream needs every episode whole and in order); says where an .rrd file went.
+fn streamed<T>(targets: &[RerunTarget], name: &str, seeds: &[u64], mut episode: impl FnMut(u64, Box<dyn Sink>) -> anyhow::Result<T>) -> anyhow::Result<Vec<T>> {
+    let streams = crate::telemetry::Streams::open(targets)?;
+    let telemetry = Rc::new(RefCell::new(Telemetry::new(streams, name, 0, Default::default(), 0)));
+    let episodes = seeds.iter().map(|&seed| episode(seed, Box::new(SharedSink(telemetry.clone())))).collect::<anyhow::Result<Vec<_>>>()?;
+    let rrd = Rc::try_unwrap(telemetry).ok().map(|t| t.into_inner().finish()).transpose()?.flatten();
+    if let Some(rrd) = rrd {
+        eprintln!("wrote {} (open it with `rerun {}`)", rrd.display(), rrd.display());
+    }
+    Ok(episodes)
 }
 
 fn progress_bar(len: u64, what: &str) -> ProgressBar {

@@ -64,7 +64,7 @@ const CRAWL: f64 = 10.0;
 /// Beyond the road's edge by this much (units), or with no wheel on the road, the car is off the
 /// road...
 const OFF_ROAD_MARGIN: f64 = 2.0;
-/// ...and pure pursuit looks only this far ahead (units).
+/// ...and pure pursuit looks only this far ahead (units): 0 aims at the next point.
 const OFF_ROAD_LOOKAHEAD: f64 = 0.0;
 
 struct Intent {
@@ -155,8 +155,7 @@ impl Expert {
         // Pure pursuit: the first centre-line point at least `lookahead` away along the track.
         // Well off the road (a person left the car on the grass) it aims just ahead of the
         // nearest point, so it drives back onto the road rather than along beside it.
-        let on_grass = world.car.wheels.iter().all(|w| w.tiles.is_empty());
-        let off_road = on_grass || points.get(i).is_some_and(|p| (p.x - pose.x).hypot(p.y - pose.y) > TRACK_WIDTH + OFF_ROAD_MARGIN);
+        let off_road = !world.car.on_road() || points.get(i).is_some_and(|p| (p.x - pose.x).hypot(p.y - pose.y) > TRACK_WIDTH + OFF_ROAD_MARGIN);
         let lookahead = if off_road { OFF_ROAD_LOOKAHEAD } else { c.lookahead_base + c.lookahead_per_speed * speed };
         let mut target = i;
         let mut along = 0.0;

@@ -167,13 +167,7 @@ fn seen(world: &World, position: &mut Locator) -> Seen {
     let n = points.len().max(1);
     let offset = points.get(i).map_or(0.0, |p| (p.x - pose.x).hypot(p.y - pose.y));
     let corner = (0..8).map(|k| curvature(points, (i + k) % n)).fold(0.0, f64::max);
-    Seen {
-        speed: vx.hypot(vy),
-        heading_error: wrap(car_heading(world) - road_direction(points, i)),
-        on_road: world.car.wheels.iter().any(|w| !w.tiles.is_empty()),
-        offset,
-        corner,
-    }
+    Seen { speed: vx.hypot(vy), heading_error: wrap(car_heading(world) - road_direction(points, i)), on_road: world.car.on_road(), offset, corner }
 }
 
 /// The scripted person of one scenario.

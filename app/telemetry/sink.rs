@@ -104,7 +104,7 @@ impl Sink for Telemetry {
         if frame.index.is_multiple_of(scene::TRAIL_EVERY) || frame.done {
             scene::log_trail(rec, &self.trail)?;
         }
-        let off = frame.world.car.wheels.iter().all(|w| w.tiles.is_empty());
+        let off = !frame.world.car.on_road();
         if off != self.off_track {
             scene::log_event(rec, if off { "off track: all four wheels on grass" } else { "back on track" }, off)?;
             self.off_track = off;

@@ -57,7 +57,7 @@ impl Sink for Watch {
             action: f.action,
             class: f.class,
             speed: vx.hypot(vy),
-            on_road: w.car.wheels.iter().any(|wheel| !wheel.tiles.is_empty()),
+            on_road: w.car.on_road(),
             offset: (w.track.points[i].x - pose.x).hypot(w.track.points[i].y - pose.y),
             heading_error: wrap(car_heading(w) - road_direction(&w.track.points, i)),
         });

@@ -317,6 +317,11 @@ impl Car {
         BodyPose { x: f64::from(t.x), y: f64::from(t.y), angle: self.wheels[i].angle }
     }
 
+    /// A wheel touches a road tile (with all four on the grass, the car is off the road).
+    pub fn on_road(&self) -> bool {
+        self.wheels.iter().any(|w| !w.tiles.is_empty())
+    }
+
     /// World-frame linear velocity of the hull's centre of mass.
     pub fn hull_linvel(&self) -> [f64; 2] {
         let v = self.world.bodies[self.hull].linvel();
