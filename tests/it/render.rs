@@ -105,17 +105,65 @@ fn the_fast_renderer_draws_the_same_scene_at_window_size() {
 }
 
 #[test]
-fn smoothscale_spreads_every_colour_alike_with_and_without_bmi2() {
-    use pitlane::render::pygame::spread_channels;
-    // Each channel lands in its own 21-bit field, and eleven white pixels (a segment's most)
-    // sum without a carry between fields.
-    assert_eq!(spread_channels(0x00FF_FFFF), 0xFF | (0xFF << 21) | (0xFF << 42));
-    let eleven = (0..11).fold(0u64, |s, _| s + spread_channels(0x00FF_FFFF));
-    assert_eq!([eleven >> 42, (eleven >> 21) & 0x1F_FFFF, eleven & 0x1F_FFFF], [11 * 255; 3]);
+fn smoothscale_gives_the_same_bytes_on_every_vector_path() {
+    use pitlane::render::pygame::Surface;
+    use pitlane::render::smoothscale::{Isa, Shrink};
+    let paths = Isa::available();
+    // This machine's CI has AVX-512: a CPU that lost a path would leave it untested here.
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("bmi2") {
-        for p in 0..1u32 << 24 {
-            assert_eq!(pitlane::render::pygame::spread_channels_pdep(p), Some(spread_channels(p)), "{p:06x}");
+    if std::arch::is_x86_feature_detected!("avx2") {
+        assert!(paths.contains(&Isa::Avx2), "{paths:?}");
+    }
+    let mut rng = pitlane::sim::rng::Pcg64::from_seed(9);
+    // The observation, the video frame, and sizes that leave partial vectors, partial groups of
+    // rows and the widest segments pygame's 16-bit sums allow.
+    for (sw, sh, dw, dh) in [(1000, 800, 96, 96), (1000, 800, 600, 400), (997, 45, 13, 7), (257, 19, 2, 3), (40, 40, 39, 1), (1000, 23, 96, 5)] {
+        for pattern in ["noise", "white", "runs"] {
+            let mut surf = Surface::new(sw, sh);
+            let mut colour = 0;
+            for (i, p) in surf.pixels.iter_mut().enumerate() {
+                *p = match pattern {
+                    "noise" => rng.next_u32() & 0x00FF_FFFF,
+                    "white" => 0x00FF_FFFF,
+                    _ => {
+                        if i % 7 == 0 && rng.next_u32() % 3 == 0 {
+                            colour = rng.next_u32() & 0x00FF_FFFF;
+                        }
+                        colour
+                    }
+                };
+            }
+            let mut first: Option<(Vec<u8>, Vec<u8>)> = None;
+            for &isa in &paths {
+                let mut shrink = Shrink::with_isa(sw, sh, dw, dh, isa).unwrap();
+                assert_eq!(shrink.isa(), isa);
+                let (mut tmp, mut out) = (Vec::new(), vec![0; dw * dh * 3]);
+                shrink.x_pass(&surf, &mut tmp);
+                shrink.y_pass(&tmp, &mut out);
+                // Band by band too (7 rows: groups of 16 and 8 never fit whole).
+                let (mut banded, mut band_tmp) = (Surface::new(sw, sh), Vec::new());
+                for start in (0..sh).step_by(7) {
+                    banded.set_band(start..start + 7);
+                    let rows = banded.band();
+                    banded.pixels.copy_from_slice(&surf.pixels[rows.start * sw..rows.end * sw]);
+                    shrink.x_pass(&banded, &mut band_tmp);
+                }
+                assert!(band_tmp == tmp, "{isa:?} {sw}x{sh} -> {dw}x{dh} {pattern}: the banded x pass differs");
+                match &first {
+                    None => first = Some((tmp, out)),
+                    Some((t, o)) => {
+                        let at = t.iter().zip(&tmp).position(|(a, b)| a != b);
+                        assert!(at.is_none(), "{isa:?} {sw}x{sh} -> {dw}x{dh} {pattern}: x pass differs from the portable one at byte {at:?}");
+                        assert!(*o == out, "{isa:?} {sw}x{sh} -> {dw}x{dh} {pattern}: the picture differs");
+                    }
+                }
+            }
+            // Outside the code: a white surface shrinks to white (less the 16.16 walk's floors).
+            if pattern == "white" {
+                let (_, out) = first.as_ref().unwrap();
+                let darkest = out.iter().min();
+                assert!(darkest >= Some(&250), "{sw}x{sh} -> {dw}x{dh}: white shrinks to {darkest:?}");
+            }
         }
     }
 }
@@ -124,8 +172,16 @@ fn smoothscale_spreads_every_colour_alike_with_and_without_bmi2() {
 fn the_exact_observation_drawn_band_by_band_is_the_whole_surface_shrunk() {
     use pitlane::render::pygame;
     use pitlane::render::scene::{self, CarShapes, Scene};
+    use pitlane::render::smoothscale::{Isa, Shrink};
     let mut env = new_env(EnvConfig::default(), ObsMode::Off);
-    let (mut banded, mut whole) = (ExactRenderer::default(), ExactRenderer::default());
+    // On every path the CPU runs, against the portable path's whole surface shrunk.
+    let mut banded: Vec<_> = Isa::available().into_iter().map(|isa| (isa, ExactRenderer::with_isa(isa).unwrap())).collect();
+    let mut whole = ExactRenderer::with_isa(Isa::Portable).unwrap();
+    let smoothscale = |src: &pygame::Surface, w, h, out: &mut [u8], tmp: &mut Vec<u8>| {
+        let mut shrink = Shrink::with_isa(src.width, src.height, w, h, Isa::Portable).unwrap();
+        shrink.x_pass(src, tmp);
+        shrink.y_pass(tmp, out);
+    };
     let (mut obs, mut tmp, mut reference) = (Vec::new(), Vec::new(), vec![0u8; 96 * 96 * 3]);
     let mut scene = Scene::default();
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(5);
@@ -141,11 +197,13 @@ fn the_exact_observation_drawn_band_by_band_is_the_whole_surface_shrunk() {
             }
             if k % 7 == 0 {
                 let world = env.world().unwrap();
-                banded.observe(world, &mut obs);
                 scene::build(world, &CarShapes::default(), &mut scene);
                 whole.draw_surface(&scene);
-                pygame::smoothscale(whole.surface(), 96, 96, &mut reference, &mut tmp);
-                assert!(obs == reference, "seed {seed} step {k}: the banded observation differs");
+                smoothscale(whole.surface(), 96, 96, &mut reference, &mut tmp);
+                for (isa, banded) in &mut banded {
+                    banded.observe(world, &mut obs);
+                    assert!(obs == reference, "seed {seed} step {k}: the banded observation on {isa:?} differs");
+                }
                 frames += 1;
             }
         }

@@ -1,9 +1,10 @@
-//! Pictures of the world: the draw list (`scene`), the pygame ports (`pygame`) and the
-//! CPU renderers of the observation (`raster`).
+//! Pictures of the world: the draw list (`scene`), the pygame ports (`pygame`, `smoothscale`)
+//! and the CPU renderers of the observation (`raster`).
 
 pub mod pygame;
 pub mod raster;
 pub mod scene;
+pub mod smoothscale;
 
 use crate::sim::consts::{STATE_H, STATE_W};
 use crate::sim::env::{Env, EnvConfig, NoObservation, Observer};

@@ -1,6 +1,6 @@
 //! Bit-exact ports of the pygame-ce 2.5.8 routines Gymnasium draws the observation with
 //! (`shared/spec/pygame-raster.md`): gfxdraw's filled polygon and anti-aliased outline,
-//! `pygame.draw.polygon`, the reward text, and the SSE2 `smoothscale`.
+//! `pygame.draw.polygon` and the reward text (`smoothscale` is in `render::smoothscale`).
 
 /// An XRGB8888 surface like pygame's (`0x00RRGGBB` per pixel), or a band of its rows.
 #[derive(Clone)]
@@ -85,7 +85,7 @@ impl Surface {
             return;
         }
         let Some(row) = self.row_start(y as usize) else { return };
-        self.pixels[row + lo as usize..=row + hi as usize].fill(pack(color));
+        fill(&mut self.pixels[row + lo as usize..=row + hi as usize], pack(color));
     }
 
     fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
@@ -118,6 +118,46 @@ impl Surface {
         }
         *px = pack(rgb);
     }
+}
+
+/// `span.fill(value)`: most of what drawing a frame stores, so with the widest stores the CPU
+/// has (a plain `fill` compiles to SSE2's 16 bytes).
+#[inline(always)]
+fn fill(span: &mut [u32], value: u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 F, checked just above.
+            return unsafe { fill_avx512(span, value) };
+        }
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX, checked just above.
+            return unsafe { fill_avx(span, value) };
+        }
+    }
+    span.fill(value);
+}
+
+/// [`fill`] in 32-byte stores (LLVM's own vectorisation of the loop under AVX).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn fill_avx(span: &mut [u32], value: u32) {
+    span.fill(value);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn fill_avx512(span: &mut [u32], value: u32) {
+    use std::arch::x86_64::{_mm512_mask_storeu_epi32, _mm512_set1_epi32, _mm512_storeu_epi32};
+    let v = _mm512_set1_epi32(value as i32);
+    let mut chunks = span.chunks_exact_mut(16);
+    for chunk in &mut chunks {
+        // SAFETY: the store writes the chunk's 16 u32.
+        unsafe { _mm512_storeu_epi32(chunk.as_mut_ptr().cast(), v) };
+    }
+    let rest = chunks.into_remainder();
+    // SAFETY: the mask writes only the remainder's lanes.
+    unsafe { _mm512_mask_storeu_epi32(rest.as_mut_ptr().cast(), ((1u32 << rest.len()) - 1) as u16, v) };
 }
 
 /// gfxdraw's vertex conversion: `int()` truncation, then a wrapping cast to 16 bits.
@@ -503,232 +543,6 @@ pub fn blit_rendered(surf: &mut Surface, (w, h, grey): &(usize, usize, Vec<u8>))
         for c in 0..w {
             let v = grey[r * w + c];
             surf.put(x0 + c as i32, y0 + r as i32, [v; 3]);
-        }
-    }
-}
-
-/// pygame-ce's SSE2 `smoothscale`: an x pass then a y pass of 16.16 area averaging on
-/// 8-bit values (fact sheet §8.4). The fixed-point walk is the same for every line, so it is
-/// planned once. Each output is the sum of whole source pixels plus its shares of the two
-/// boundary pixels around it, and those shares depend only on the boundary pixels — so the
-/// fixed-point arithmetic runs over all outputs and channels at once, as flat `u16` lanes
-/// (`mulhi` is SSE2's `pmulhuw`, which is what pygame uses), and vectorises.
-pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>) {
-    let mut shrink = Shrink::new(src.width, src.height, dst_w, dst_h);
-    shrink.x_pass(src, tmp);
-    shrink.y_pass(tmp, out);
-}
-
-/// [`smoothscale`] in its two passes, planned once for a size, so that the x pass can run band
-/// by band as the surface is drawn (`render::raster`), while each band is still in the cache.
-pub struct Shrink {
-    src: (usize, usize),
-    lanes: usize,
-    xs: Plan,
-    ys: Plan,
-    scratch: Lanes,
-}
-
-impl Shrink {
-    pub fn new(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize) -> Shrink {
-        let xs = Plan::new(src_w, dst_w);
-        let scratch = Lanes::new(&xs);
-        Shrink { src: (src_w, src_h), lanes: dst_w * 3, xs, ys: Plan::new(src_h, dst_h), scratch }
-    }
-
-    /// The x pass of the rows `src` holds, into the same rows of `tmp` (`src_h` lines of
-    /// `dst_w · 3` bytes, sized here).
-    pub fn x_pass(&mut self, src: &Surface, tmp: &mut Vec<u8>) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("bmi2") {
-            // SAFETY: the CPU has BMI2, checked just above.
-            return unsafe { self.x_pass_bmi2(src, tmp) };
-        }
-        self.x_pass_with(src, tmp, spread_channels)
-    }
-
-    /// [`Shrink::x_pass`] with BMI2's `pdep` spreading each pixel's channels in one instruction.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "bmi2")]
-    fn x_pass_bmi2(&mut self, src: &Surface, tmp: &mut Vec<u8>) {
-        self.x_pass_with(src, tmp, spread_channels_bmi2)
-    }
-
-    #[inline(always)]
-    fn x_pass_with(&mut self, src: &Surface, tmp: &mut Vec<u8>, spread: fn(u32) -> u64) {
-        let (sw, sh) = self.src;
-        let lanes = self.lanes;
-        tmp.resize(lanes * sh, 0);
-        let band = src.band();
-        let (xs, scratch) = (&self.xs, &mut self.scratch);
-        let field = |sum: u64, shift: u32| ((sum >> shift) & 0x1F_FFFF) as u16;
-        for (row, line) in src.pixels.chunks_exact(sw).zip(tmp[band.start * lanes..].chunks_exact_mut(lanes)) {
-            let outputs = scratch.whole.chunks_exact_mut(3).zip(scratch.boundary.chunks_exact_mut(3));
-            for (seg, (whole, boundary)) in xs.segments.iter().zip(outputs) {
-                // At most 11 pixels a segment here: every channel's sum stays in its field (and
-                // below 2¹⁶, as pygame's 16-bit lanes hold it).
-                let (sum, b) = sum_and_boundary(&row[seg.first..=seg.boundary], spread);
-                for (c, shift) in [42, 21, 0].into_iter().enumerate() {
-                    whole[c] = field(sum, shift);
-                    boundary[c] = field(b, shift) * 4;
-                }
-            }
-            xs.close(scratch, line);
-        }
-    }
-
-    /// The y pass over all of `tmp` into `out` (`dst_h` rows of `dst_w · 3` bytes).
-    pub fn y_pass(&self, tmp: &[u8], out: &mut [u8]) {
-        let (lanes, ys) = (self.lanes, &self.ys);
-        let (mut whole, mut carry) = (vec![0u16; lanes], vec![0u16; lanes]);
-        for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(lanes)) {
-            whole.fill(0);
-            for line in tmp[seg.first * lanes..(seg.first + seg.whole) * lanes].chunks_exact(lanes) {
-                for (w, &v) in whole.iter_mut().zip(line) {
-                    *w += u16::from(v);
-                }
-            }
-            let boundary = &tmp[seg.boundary * lanes..(seg.boundary + 1) * lanes];
-            let (counter, frac, recip) = (seg.counter as u16, seg.frac as u16, ys.recip as u16);
-            for (((o, &w), &v), c) in out_row.iter_mut().zip(whole.iter()).zip(boundary).zip(carry.iter_mut()) {
-                let v4 = u16::from(v) * 4;
-                let sum = mulhi(v4, counter).wrapping_add(w).wrapping_add(*c);
-                *c = mulhi(v4, frac);
-                *o = saturate(mulhi(sum, recip));
-            }
-        }
-    }
-}
-
-/// The bits of [`spread_channels`]'s three fields that hold a pixel's 8-bit channels.
-const SPREAD: u64 = 0xFF | (0xFF << 21) | (0xFF << 42);
-
-/// An XRGB pixel's channels spread over a u64 — blue in bits 0–20, green in 21–41, red in
-/// 42–62 — so that one add sums all three of many pixels (up to 8,224 before a field carries).
-#[doc(hidden)]
-#[inline(always)]
-pub fn spread_channels(p: u32) -> u64 {
-    let p = u64::from(p);
-    (p & 0xFF) | ((p & 0xFF00) << 13) | ((p & 0xFF_0000) << 26)
-}
-
-/// [`spread_channels`] as BMI2's `pdep`, or `None` on a CPU without BMI2 (the test that holds
-/// the two equal calls it).
-#[doc(hidden)]
-#[cfg(target_arch = "x86_64")]
-pub fn spread_channels_pdep(p: u32) -> Option<u64> {
-    std::arch::is_x86_feature_detected!("bmi2").then(|| spread_channels_bmi2(p))
-}
-
-/// [`spread_channels`] as BMI2's `pdep`. Private: reached only from `Shrink::x_pass_bmi2` and
-/// [`spread_channels_pdep`], both after BMI2 was detected.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn spread_channels_bmi2(p: u32) -> u64 {
-    // SAFETY: the CPU has BMI2 (see above).
-    unsafe { std::arch::x86_64::_pdep_u64(u64::from(p), SPREAD) }
-}
-
-/// The [`spread_channels`] sum of a segment's whole pixels (all but the last of `pixels`) and
-/// the spread boundary pixel (the last). The lengths a 1000 → 96 shrink has are unrolled: a
-/// loop over 9–10 pixels costs more in its own bookkeeping than in the sums.
-#[inline(always)]
-fn sum_and_boundary(pixels: &[u32], spread: fn(u32) -> u64) -> (u64, u64) {
-    #[inline(always)]
-    fn fixed<const N: usize>(pixels: &[u32; N], spread: fn(u32) -> u64) -> (u64, u64) {
-        let sum = pixels[..N - 1].iter().fold(0, |s: u64, &p| s.wrapping_add(spread(p)));
-        (sum, spread(pixels[N - 1]))
-    }
-    match pixels.len() {
-        10 => <&[u32; 10]>::try_from(pixels).map_or((0, 0), |p| fixed(p, spread)),
-        11 => <&[u32; 11]>::try_from(pixels).map_or((0, 0), |p| fixed(p, spread)),
-        _ => match pixels.split_last() {
-            Some((&last, whole)) => (whole.iter().fold(0, |s: u64, &p| s.wrapping_add(spread(p))), spread(last)),
-            None => (0, 0),
-        },
-    }
-}
-
-/// `(a · b) >> 16`, SSE2's `pmulhuw` (LLVM emits it for this pattern on u16 lanes).
-fn mulhi(a: u16, b: u16) -> u16 {
-    ((u32::from(a) * u32::from(b)) >> 16) as u16
-}
-
-/// `packus_epi16` of one lane: negative (as i16) → 0, above 255 → 255.
-fn saturate(d: u16) -> u8 {
-    if d >= 0x8000 { 0 } else { d.min(255) as u8 }
-}
-
-/// One x-pass line as lanes, three per output (r, g, b): the sums of whole pixels, 4 × the
-/// boundary pixel, and the plan's shares of it.
-struct Lanes {
-    whole: Vec<u16>,
-    boundary: Vec<u16>,
-    counter: Vec<u16>,
-    frac: Vec<u16>,
-}
-
-impl Lanes {
-    fn new(plan: &Plan) -> Lanes {
-        let spread = |f: fn(&Segment) -> u32| plan.segments.iter().flat_map(|s| [f(s) as u16; 3]).collect::<Vec<u16>>();
-        let n = plan.segments.len() * 3;
-        Lanes { whole: vec![0; n], boundary: vec![0; n], counter: spread(|s| s.counter), frac: spread(|s| s.frac) }
-    }
-}
-
-/// One output of a pass: the source pixels summed whole, then the boundary pixel split
-/// between this output (`counter`) and the next (`frac`).
-#[derive(Clone, Copy)]
-struct Segment {
-    first: usize,
-    whole: usize,
-    boundary: usize,
-    counter: u32,
-    frac: u32,
-}
-
-struct Plan {
-    recip: u32,
-    segments: Vec<Segment>,
-}
-
-impl Plan {
-    fn new(src_len: usize, dst_len: usize) -> Plan {
-        let space = ((0x4000 * src_len) / dst_len) as u32;
-        let mut segments = Vec::with_capacity(dst_len);
-        let mut counter = space;
-        let mut first = 0;
-        for i in 0..src_len {
-            if counter > 0x4000 {
-                counter -= 0x4000;
-            } else {
-                let frac = 0x4000 - counter;
-                if segments.len() < dst_len {
-                    segments.push(Segment { first, whole: i - first, boundary: i, counter, frac });
-                }
-                counter = space - frac;
-                first = i + 1;
-            }
-        }
-        Plan { recip: (0x4000_0000 / space) & 0xFFFF, segments }
-    }
-
-    /// Closes every output of one x-pass line at once: its share of its boundary pixel
-    /// (`counter`, ≤ 0x4000), the previous output's leftover share (`frac`), the whole sums,
-    /// then the scale (all values stay below 2¹⁶, so u16 lanes equal pygame's 16-bit ones).
-    fn close(&self, lanes: &Lanes, line: &mut [u8]) {
-        let recip = self.recip as u16;
-        let Lanes { whole, boundary, counter, frac } = lanes;
-        let n = whole.len().min(line.len());
-        // The first output has no previous one; every other gets the previous output's
-        // leftover share of the boundary pixel between them (three lanes back).
-        for k in 0..3.min(n) {
-            line[k] = saturate(mulhi(mulhi(boundary[k], counter[k]).wrapping_add(whole[k]), recip));
-        }
-        for k in 3..n {
-            let carry = mulhi(boundary[k - 3], frac[k - 3]);
-            let sum = mulhi(boundary[k], counter[k]).wrapping_add(whole[k]).wrapping_add(carry);
-            line[k] = saturate(mulhi(sum, recip));
         }
     }
 }

@@ -3,8 +3,9 @@
 //! Gymnasium's bytes. `Fast` draws the same draw list straight into the target size with
 //! exact-area anti-aliasing, about the picture the reference's downscale gives.
 
-use super::pygame::{self, Font, Shrink, Surface};
+use super::pygame::{self, Font, Surface};
 use super::scene::{self, CarShapes, Fill, Scene};
+use super::smoothscale::{self, Isa, Shrink};
 use crate::sim::World;
 use crate::sim::consts::{STATE_H, STATE_W, VIDEO_H, VIDEO_W, WINDOW_H, WINDOW_W};
 use crate::sim::env::Observer;
@@ -64,12 +65,19 @@ impl Default for ExactRenderer {
     }
 }
 
-/// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 40 rows of
-/// 1000 pixels (160 kB) stay in the cache from the first shape drawn over them to the x pass of
-/// `smoothscale`, where the whole 3.2 MB surface would go out to memory and back several times.
-const BAND_ROWS: usize = 40;
+/// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 32 rows of
+/// 1000 pixels (128 kB) stay in the cache from the first shape drawn over them to the x pass of
+/// `smoothscale`, where the whole 3.2 MB surface would go out to memory and back several times;
+/// 32 is whole groups of the x pass's 16 or 8 rows.
+const BAND_ROWS: usize = 32;
 
 impl ExactRenderer {
+    /// A renderer whose `smoothscale` x pass runs on `isa`, if this CPU runs it (the default is
+    /// the fastest it does: [`Isa::detected`]).
+    pub fn with_isa(isa: Isa) -> Option<ExactRenderer> {
+        Some(ExactRenderer { shrink: Shrink::with_isa(WINDOW_W, WINDOW_H, STATE_W, STATE_H, isa)?, ..ExactRenderer::default() })
+    }
+
     /// Draws `scene` onto the 1000x800 surface exactly as Gymnasium does (flip included).
     pub fn draw_surface(&mut self, scene: &Scene) {
         self.prepare(scene);
@@ -151,7 +159,7 @@ impl ExactRenderer {
         self.scene = scene;
         let mut frame = vec![0; VIDEO_W * VIDEO_H * 3];
         let mut tmp = Vec::new();
-        pygame::smoothscale(&self.surface, VIDEO_W, VIDEO_H, &mut frame, &mut tmp);
+        smoothscale::smoothscale(&self.surface, VIDEO_W, VIDEO_H, &mut frame, &mut tmp);
         frame
     }
 }
@@ -182,15 +190,31 @@ pub struct Canvas {
     cover: Vec<f32>,
     /// Σ colour·coverage and Σ coverage of the open layer.
     layer: Vec<[f32; 4]>,
+    /// The rows and columns the open layer's shapes reach (`x0, y0, x1, y1`; empty when
+    /// `x0 ≥ x1`): compositing touches only those.
+    layer_box: [usize; 4],
 }
 
 impl Canvas {
     pub fn new(width: usize, height: usize) -> Canvas {
-        Canvas { width, height, pixels: vec![[0.0; 3]; width * height], cover: Vec::new(), layer: Vec::new() }
+        Canvas { width, height, pixels: vec![[0.0; 3]; width * height], cover: Vec::new(), layer: Vec::new(), layer_box: [usize::MAX, usize::MAX, 0, 0] }
     }
 
     pub fn clear(&mut self) {
-        self.pixels.fill([0.0; 3]);
+        self.fill([0.0; 3]);
+    }
+
+    /// Every pixel `color`: four pixels (three 16-byte vectors) a store, where filling
+    /// 12-byte elements one by one would not vectorise.
+    fn fill(&mut self, color: [f32; 3]) {
+        let quad: [f32; 12] = std::array::from_fn(|i| color[i % 3]);
+        let mut chunks = self.pixels.as_flattened_mut().chunks_exact_mut(12);
+        for chunk in &mut chunks {
+            chunk.copy_from_slice(&quad);
+        }
+        let rest = chunks.into_remainder();
+        let n = rest.len();
+        rest.copy_from_slice(&quad[..n]);
     }
 
     /// Fills a polygon (non-zero winding) with exact-area anti-aliasing, composited over
@@ -198,7 +222,7 @@ impl Canvas {
     pub fn fill_polygon(&mut self, pts: &[[f32; 2]], color: [u8; 3]) {
         // The background always covers the whole picture: no coverage to compute.
         if self.covers(pts) {
-            self.pixels.fill(color.map(f32::from));
+            self.fill(color.map(f32::from));
             return;
         }
         let Some(bbox) = self.rasterize(pts) else { return };
@@ -218,6 +242,8 @@ impl Canvas {
             self.layer = vec![[0.0; 4]; self.pixels.len()];
         }
         let Some(bbox) = self.rasterize(pts) else { return };
+        let b = &mut self.layer_box;
+        *b = [b[0].min(bbox[0]), b[1].min(bbox[1]), b[2].max(bbox[2]), b[3].max(bbox[3])];
         let color = color.map(f32::from);
         for_each_coverage(&self.cover, self.width, bbox, |i, cov| {
             let l = &mut self.layer[i];
@@ -230,14 +256,19 @@ impl Canvas {
 
     /// Composites the layer over the canvas and empties it.
     pub fn composite_layer(&mut self) {
-        for (px, l) in self.pixels.iter_mut().zip(&mut self.layer) {
-            if l[3] > 0.0 {
-                let cov = l[3].min(1.0);
-                let norm = cov / l[3];
-                for k in 0..3 {
-                    px[k] = px[k] * (1.0 - cov) + l[k] * norm;
+        let [x0, y0, x1, y1] = std::mem::replace(&mut self.layer_box, [usize::MAX, usize::MAX, 0, 0]);
+        for y in y0..y1.min(self.height) {
+            let row = y * self.width;
+            let (x0, x1) = (x0.min(self.width), x1.min(self.width));
+            for (px, l) in self.pixels[row + x0..row + x1].iter_mut().zip(&mut self.layer[row + x0..row + x1]) {
+                if l[3] > 0.0 {
+                    let cov = l[3].min(1.0);
+                    let norm = cov / l[3];
+                    for k in 0..3 {
+                        px[k] = px[k] * (1.0 - cov) + l[k] * norm;
+                    }
+                    *l = [0.0; 4];
                 }
-                *l = [0.0; 4];
             }
         }
     }
@@ -527,11 +558,18 @@ impl FastRenderer {
         let sx = c.width as f32 / WINDOW_W as f32;
         let sy = c.height as f32 / WINDOW_H as f32;
         let h = WINDOW_H as f64;
-        c.clear();
+        if scene.world.is_empty() {
+            c.clear();
+        }
         for (i, shape) in scene.world.iter().enumerate() {
             self.pts.clear();
             // World shapes are given before the flip: y ↦ H − y.
             self.pts.extend(scene.shape_points(shape).iter().map(|p| [p[0] as f32 * sx, (h - p[1]) as f32 * sy]));
+            // The background covers the picture but while the camera zooms in: only then is
+            // there anything to clear.
+            if i == 0 && !c.covers(&self.pts) {
+                c.clear();
+            }
             if scene.road.contains(&i) {
                 c.add_to_layer(&self.pts, shape.color);
                 if i + 1 == scene.road.end {

@@ -1,0 +1,640 @@
+//! pygame-ce's SSE2 `smoothscale` (fact sheet §8.4), byte for byte: an x pass then a y pass of
+//! 16.16 area averaging on 8-bit values. The fixed-point walk is the same for every line, so it
+//! is planned once ([`Plan`]): each output is the sum of whole source pixels plus its shares of
+//! the two boundary pixels around it, scaled, with pygame's 16-bit lanes and `pmulhuw`
+//! arithmetic.
+//!
+//! The x pass — most of the exact observation's cost — runs on one of three paths, chosen once
+//! by what the CPU has ([`Isa`]) and held to one another on every pixel by the tests:
+//! - AVX-512 and AVX2 run it on 16 or 8 rows at once: a block of the rows is transposed in
+//!   registers so that each vector holds one column (lane r = row r), the segments are summed
+//!   and closed column after column exactly as pygame walks one row, and the outputs are
+//!   transposed back. The runs of 9–10 pixels a 1000 → 96 shrink sums stop mattering: every
+//!   add serves 8 or 16 rows.
+//! - the portable path runs row by row: a segment's pixels summed as three 21-bit channel fields
+//!   of one u64, then every output of the line closed at once in u16 lanes, which LLVM
+//!   vectorises.
+//!
+//! Between the passes each output pixel is 4 bytes, `0x00RRGGBB` little-endian as the surface
+//! holds it (the fourth lane stays 0), so that vectors store whole pixels.
+
+use super::pygame::Surface;
+
+/// The instructions the x pass runs with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// Plain Rust, on any CPU.
+    Portable,
+    /// x86_64 with AVX2: 8 rows at a time.
+    Avx2,
+    /// x86_64 with AVX-512 F and BW: 16 rows at a time.
+    Avx512,
+}
+
+impl Isa {
+    /// The fastest path this CPU runs.
+    pub fn detected() -> Isa {
+        Isa::available().into_iter().last().unwrap_or(Isa::Portable)
+    }
+
+    /// Every path this CPU runs, slowest (portable) first.
+    pub fn available() -> Vec<Isa> {
+        let mut paths = vec![Isa::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                paths.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw") {
+                paths.push(Isa::Avx512);
+            }
+        }
+        paths
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Portable => "portable",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512",
+        }
+    }
+}
+
+/// `pygame.transform.smoothscale(src, (dst_w, dst_h))` into `out` (RGB rows); `tmp` holds the x
+/// pass.
+pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tmp: &mut Vec<u8>) {
+    let mut shrink = Shrink::new(src.width, src.height, dst_w, dst_h);
+    shrink.x_pass(src, tmp);
+    shrink.y_pass(tmp, out);
+}
+
+/// [`smoothscale`] in its two passes, planned once for a size, so that the x pass can run band
+/// by band as the surface is drawn (`render::raster`), while each band is still in the cache.
+pub struct Shrink {
+    src: (usize, usize),
+    dst: (usize, usize),
+    isa: Isa,
+    xs: Plan,
+    ys: Plan,
+    /// The portable path's lanes of one line.
+    lanes: Lanes,
+    /// The vector paths' transposed columns of one group of rows, and its outputs.
+    columns: Vec<u32>,
+    outputs: Vec<u32>,
+}
+
+impl Shrink {
+    pub fn new(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize) -> Shrink {
+        Shrink::build(src_w, src_h, dst_w, dst_h, Isa::detected())
+    }
+
+    /// A shrink on the path `isa`, if this CPU runs it.
+    pub fn with_isa(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize, isa: Isa) -> Option<Shrink> {
+        Isa::available().contains(&isa).then(|| Shrink::build(src_w, src_h, dst_w, dst_h, isa))
+    }
+
+    fn build(src_w: usize, src_h: usize, dst_w: usize, dst_h: usize, isa: Isa) -> Shrink {
+        let xs = Plan::new(src_w, dst_w);
+        let lanes = Lanes::new(&xs);
+        // Room for 16 rows of the ring of columns and of every output, in whole vectors.
+        let (columns, outputs) = (vec![0; xs.ring(16) * 16], vec![0; dst_w.next_multiple_of(16) * 16]);
+        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs }
+    }
+
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// The x pass of the rows `src` holds, into the same rows of `tmp` (`src_h` lines of
+    /// `dst_w` 4-byte pixels, sized here).
+    pub fn x_pass(&mut self, src: &Surface, tmp: &mut Vec<u8>) {
+        let (sw, sh) = self.src;
+        let line = self.dst.0 * 4;
+        tmp.resize(line * sh, 0);
+        let band = src.band();
+        let rows = (src.pixels.len() / sw.max(1)).min(sh.saturating_sub(band.start));
+        let (pixels, out) = (&src.pixels[..rows * sw], &mut tmp[band.start * line..(band.start + rows) * line]);
+        let done = match self.isa {
+            // SAFETY: `isa` is a path this CPU runs (`Shrink::build` is only given those).
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { self.x_pass_avx512(pixels, out) },
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { self.x_pass_avx2(pixels, out) },
+            _ => 0,
+        };
+        // The rows left over from whole groups (all of them on the portable path).
+        for (row, line) in pixels[done * sw..].chunks_exact(sw).zip(out[done * line..].chunks_exact_mut(line)) {
+            self.x_pass_row(row, line);
+        }
+    }
+
+    /// The portable x pass of one row.
+    fn x_pass_row(&mut self, row: &[u32], line: &mut [u8]) {
+        let field = |sum: u64, shift: u32| ((sum >> shift) & 0x1F_FFFF) as u16;
+        let lanes = &mut self.lanes;
+        let outputs = lanes.whole.chunks_exact_mut(4).zip(lanes.boundary.chunks_exact_mut(4));
+        for (seg, (whole, boundary)) in self.xs.segments.iter().zip(outputs) {
+            // A 1000 → 96 segment has at most 11 pixels, any shrink up to 256: every channel's
+            // sum stays in its field (and below 2¹⁶, as pygame's 16-bit lanes hold it).
+            let (sum, b) = sum_and_boundary(&row[seg.first..=seg.boundary]);
+            // Blue, green, red: the bytes of a little-endian 0x00RRGGBB.
+            for (c, shift) in [0, 21, 42].into_iter().enumerate() {
+                whole[c] = field(sum, shift);
+                boundary[c] = field(b, shift) * 4;
+            }
+        }
+        self.xs.close(lanes, line);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw")]
+    fn x_pass_avx512(&mut self, pixels: &[u32], out: &mut [u8]) -> usize {
+        // SAFETY: this function runs only where AVX-512 F and BW are (its target features).
+        unsafe { self.x_pass_wide::<wide::Avx512>(pixels, out) }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn x_pass_avx2(&mut self, pixels: &[u32], out: &mut [u8]) -> usize {
+        // SAFETY: this function runs only where AVX2 is (its target feature).
+        unsafe { self.x_pass_wide::<wide::Avx2>(pixels, out) }
+    }
+
+    /// The x pass of as many whole groups of `V::LANES` rows as `pixels` holds; returns the
+    /// rows done.
+    ///
+    /// # Safety
+    /// The CPU runs `V`'s instructions.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn x_pass_wide<V: wide::Wide>(&mut self, pixels: &[u32], out: &mut [u8]) -> usize {
+        let lanes = V::LANES;
+        let (sw, dw) = (self.src.0, self.dst.0);
+        let segments = &self.xs.segments[..self.xs.segments.len().min(dw)];
+        let groups = pixels.len() / (sw * lanes);
+        // The ring of columns: a power of two that holds a whole segment and the block read
+        // past it (`Shrink::build` sized the buffer for the widest vectors).
+        let ring = self.xs.ring(lanes) - 1;
+        let (columns, outputs) = (self.columns.as_mut_ptr(), self.outputs.as_mut_ptr());
+        // SAFETY (the whole body): the CPU runs `V` (the caller's promise); every pointer stays
+        // in its buffer — `pixels` holds `groups · lanes` rows of `sw` pixels and `out` as many
+        // lines of `dw` 4-byte pixels; `columns` holds the ring's columns (indices masked by
+        // `ring`) and `outputs` every output rounded up to 16, both at 16 lanes; each transpose
+        // reads and writes only the lanes and vectors its counts name; every segment's pixels
+        // lie in `0..sw`.
+        unsafe {
+            let (rb_mask, g_mask) = (V::splat(0x00FF_00FF), V::splat(0xFF));
+            let recip = V::splat16(self.xs.recip as u16);
+            for g in 0..groups {
+                let src = pixels.as_ptr().add(g * lanes * sw);
+                let (mut carry_rb, mut carry_g) = (V::splat(0), V::splat(0));
+                // The group's columns are transposed a block of `lanes` at a time, just before
+                // a segment needs them, into a ring that stays in L1: vector x holds column x
+                // of every row.
+                let mut ready = 0;
+                let column = |x: usize| columns.add((x & ring) * lanes);
+                for (j, seg) in segments.iter().enumerate() {
+                    while ready <= seg.boundary {
+                        let n = lanes.min(sw - ready);
+                        V::transpose(src.add(ready), sw, lanes, n, column(ready), lanes, n, lanes);
+                        ready += lanes;
+                    }
+                    // Red and blue in the two 16-bit halves of each lane, green in the low one.
+                    let (mut rb, mut g) = (carry_rb, carry_g);
+                    for x in seg.first..seg.boundary {
+                        let p = V::load(column(x));
+                        rb = rb.add16(p.and(rb_mask));
+                        g = g.add16(p.shr8().and(g_mask));
+                    }
+                    let p = V::load(column(seg.boundary));
+                    let (b_rb, b_g) = (p.and(rb_mask).shl2(), p.shr8().and(g_mask).shl2());
+                    let (counter, frac) = (V::splat16(seg.counter as u16), V::splat16(seg.frac as u16));
+                    rb = rb.add16(b_rb.mulhi16(counter));
+                    g = g.add16(b_g.mulhi16(counter));
+                    carry_rb = b_rb.mulhi16(frac);
+                    carry_g = b_g.mulhi16(frac);
+                    let pixel = rb.mulhi16(recip).clamp_u8().or(g.mulhi16(recip).clamp_u8().shl8());
+                    pixel.store(outputs.add(j * lanes));
+                }
+                // Outputs j0.. back into the group's lines.
+                let dst = out.as_mut_ptr().cast::<u32>().add(g * lanes * dw);
+                for j0 in (0..segments.len()).step_by(lanes) {
+                    let m = lanes.min(segments.len() - j0);
+                    V::transpose(outputs.add(j0 * lanes), lanes, m, lanes, dst.add(j0), dw, lanes, m);
+                }
+            }
+        }
+        groups * lanes
+    }
+
+    /// The y pass over all of `tmp` into `out` (`dst_h` rows of `dst_w` RGB pixels).
+    pub fn y_pass(&self, tmp: &[u8], out: &mut [u8]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa != Isa::Portable {
+            // SAFETY: both vector paths need AVX2, and `isa` is a path this CPU runs.
+            return unsafe { self.y_pass_avx2(tmp, out) };
+        }
+        self.y_pass_lanes(tmp, out);
+    }
+
+    /// [`Shrink::y_pass`]'s lanes vectorised by LLVM 16 at a time rather than SSE2's 8.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn y_pass_avx2(&self, tmp: &[u8], out: &mut [u8]) {
+        self.y_pass_lanes(tmp, out);
+    }
+
+    #[inline(always)]
+    fn y_pass_lanes(&self, tmp: &[u8], out: &mut [u8]) {
+        let (lanes, ys) = (self.dst.0 * 4, &self.ys);
+        let (mut whole, mut carry, mut line) = (vec![0u16; lanes], vec![0u16; lanes], vec![0u8; lanes]);
+        for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(self.dst.0 * 3)) {
+            whole.fill(0);
+            for src in tmp[seg.first * lanes..(seg.first + seg.whole) * lanes].chunks_exact(lanes) {
+                for (w, &v) in whole.iter_mut().zip(src) {
+                    *w += u16::from(v);
+                }
+            }
+            let boundary = &tmp[seg.boundary * lanes..(seg.boundary + 1) * lanes];
+            let (counter, frac, recip) = (seg.counter as u16, seg.frac as u16, ys.recip as u16);
+            for (((o, &w), &v), c) in line.iter_mut().zip(whole.iter()).zip(boundary).zip(carry.iter_mut()) {
+                let v4 = u16::from(v) * 4;
+                let sum = mulhi(v4, counter).wrapping_add(w).wrapping_add(*c);
+                *c = mulhi(v4, frac);
+                *o = saturate(mulhi(sum, recip));
+            }
+            for (rgb, bgrx) in out_row.chunks_exact_mut(3).zip(line.chunks_exact(4)) {
+                rgb.copy_from_slice(&[bgrx[2], bgrx[1], bgrx[0]]);
+            }
+        }
+    }
+}
+
+/// An XRGB pixel's channels spread over a u64 — blue in bits 0–20, green in 21–41, red in
+/// 42–62 — so that one add sums all three of many pixels (up to 8,224 before a field carries).
+#[inline(always)]
+fn spread_channels(p: u32) -> u64 {
+    let p = u64::from(p);
+    (p & 0xFF) | ((p & 0xFF00) << 13) | ((p & 0xFF_0000) << 26)
+}
+
+/// The [`spread_channels`] sum of a segment's whole pixels (all but the last of `pixels`) and
+/// the spread boundary pixel (the last). The lengths a 1000 → 96 shrink has are unrolled: a
+/// loop over 9–10 pixels costs more in its own bookkeeping than in the sums.
+#[inline(always)]
+fn sum_and_boundary(pixels: &[u32]) -> (u64, u64) {
+    #[inline(always)]
+    fn fixed<const N: usize>(pixels: &[u32; N]) -> (u64, u64) {
+        let sum = pixels[..N - 1].iter().fold(0, |s: u64, &p| s.wrapping_add(spread_channels(p)));
+        (sum, spread_channels(pixels[N - 1]))
+    }
+    match pixels.len() {
+        10 => <&[u32; 10]>::try_from(pixels).map_or((0, 0), fixed),
+        11 => <&[u32; 11]>::try_from(pixels).map_or((0, 0), fixed),
+        _ => match pixels.split_last() {
+            Some((&last, whole)) => (whole.iter().fold(0, |s: u64, &p| s.wrapping_add(spread_channels(p))), spread_channels(last)),
+            None => (0, 0),
+        },
+    }
+}
+
+/// `(a · b) >> 16`, SSE2's `pmulhuw` (LLVM emits it for this pattern on u16 lanes).
+fn mulhi(a: u16, b: u16) -> u16 {
+    ((u32::from(a) * u32::from(b)) >> 16) as u16
+}
+
+/// `packus_epi16` of one lane: negative (as i16) → 0, above 255 → 255.
+fn saturate(d: u16) -> u8 {
+    if d >= 0x8000 { 0 } else { d.min(255) as u8 }
+}
+
+/// One portable x-pass line as lanes, four per output (blue, green, red, and an empty one): the
+/// sums of whole pixels, 4 × the boundary pixel, and the plan's shares of it.
+struct Lanes {
+    whole: Vec<u16>,
+    boundary: Vec<u16>,
+    counter: Vec<u16>,
+    frac: Vec<u16>,
+}
+
+impl Lanes {
+    fn new(plan: &Plan) -> Lanes {
+        let spread = |f: fn(&Segment) -> u32| plan.segments.iter().flat_map(|s| [f(s) as u16; 4]).collect::<Vec<u16>>();
+        let n = plan.segments.len() * 4;
+        Lanes { whole: vec![0; n], boundary: vec![0; n], counter: spread(|s| s.counter), frac: spread(|s| s.frac) }
+    }
+}
+
+/// One output of a pass: the source pixels summed whole, then the boundary pixel split
+/// between this output (`counter`) and the next (`frac`).
+#[derive(Clone, Copy)]
+struct Segment {
+    first: usize,
+    whole: usize,
+    boundary: usize,
+    counter: u32,
+    frac: u32,
+}
+
+struct Plan {
+    recip: u32,
+    segments: Vec<Segment>,
+}
+
+impl Plan {
+    fn new(src_len: usize, dst_len: usize) -> Plan {
+        let space = ((0x4000 * src_len) / dst_len) as u32;
+        let mut segments = Vec::with_capacity(dst_len);
+        let mut counter = space;
+        let mut first = 0;
+        for i in 0..src_len {
+            if counter > 0x4000 {
+                counter -= 0x4000;
+            } else {
+                let frac = 0x4000 - counter;
+                if segments.len() < dst_len {
+                    segments.push(Segment { first, whole: i - first, boundary: i, counter, frac });
+                }
+                counter = space - frac;
+                first = i + 1;
+            }
+        }
+        Plan { recip: (0x4000_0000 / space) & 0xFFFF, segments }
+    }
+
+    /// The columns the vector paths' ring holds at `lanes` rows: a power of two, at least the
+    /// widest segment and a block of `lanes` columns read ahead of it.
+    fn ring(&self, lanes: usize) -> usize {
+        let widest = self.segments.iter().map(|s| s.boundary + 1 - s.first).max().unwrap_or(0);
+        (widest + lanes).next_power_of_two()
+    }
+
+    /// Closes every output of one portable x-pass line at once: its share of its boundary pixel
+    /// (`counter`, ≤ 0x4000), the previous output's leftover share (`frac`), the whole sums,
+    /// then the scale (all values stay below 2¹⁶, so u16 lanes equal pygame's 16-bit ones).
+    fn close(&self, lanes: &Lanes, line: &mut [u8]) {
+        let recip = self.recip as u16;
+        let Lanes { whole, boundary, counter, frac } = lanes;
+        let n = whole.len().min(line.len());
+        // The first output has no previous one; every other gets the previous output's
+        // leftover share of the boundary pixel between them (four lanes back).
+        for k in 0..4.min(n) {
+            line[k] = saturate(mulhi(mulhi(boundary[k], counter[k]).wrapping_add(whole[k]), recip));
+        }
+        for k in 4..n {
+            let carry = mulhi(boundary[k - 4], frac[k - 4]);
+            let sum = mulhi(boundary[k], counter[k]).wrapping_add(whole[k]).wrapping_add(carry);
+            line[k] = saturate(mulhi(sum, recip));
+        }
+    }
+}
+
+/// The vector paths' lanes: `LANES` u32 lanes, one pixel (or sum) of each of `LANES` rows.
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use std::arch::x86_64::*;
+
+    /// # Safety
+    /// Every method runs the type's instructions: call them only where the CPU has them.
+    pub trait Wide: Copy {
+        const LANES: usize;
+        unsafe fn load(p: *const u32) -> Self;
+        unsafe fn store(self, p: *mut u32);
+        unsafe fn splat(v: u32) -> Self;
+        /// Both 16-bit halves of every lane set to `v`.
+        unsafe fn splat16(v: u16) -> Self {
+            unsafe { Self::splat(u32::from(v) * 0x1_0001) }
+        }
+        unsafe fn and(self, o: Self) -> Self;
+        unsafe fn or(self, o: Self) -> Self;
+        unsafe fn shr8(self) -> Self;
+        unsafe fn shl2(self) -> Self;
+        unsafe fn shl8(self) -> Self;
+        /// Wrapping adds of 16-bit halves.
+        unsafe fn add16(self, o: Self) -> Self;
+        /// `pmulhuw` of 16-bit halves.
+        unsafe fn mulhi16(self, o: Self) -> Self;
+        /// `packus_epi16`'s saturation of 16-bit halves (negative → 0, above 255 → 255), kept
+        /// in 16 bits.
+        unsafe fn clamp_u8(self) -> Self;
+        /// Loads `loads` vectors of `load_len` lanes (the rest 0) from `src`, `src_stride` u32
+        /// apart, transposes the `LANES × LANES` block, and stores the first `store_len` lanes
+        /// of its first `stores` vectors to `dst`, `dst_stride` u32 apart.
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn transpose(
+            src: *const u32,
+            src_stride: usize,
+            loads: usize,
+            load_len: usize,
+            dst: *mut u32,
+            dst_stride: usize,
+            stores: usize,
+            store_len: usize,
+        );
+    }
+
+    #[derive(Clone, Copy)]
+    pub struct Avx512(__m512i);
+
+    impl Wide for Avx512 {
+        const LANES: usize = 16;
+        #[inline(always)]
+        unsafe fn load(p: *const u32) -> Self {
+            unsafe { Avx512(_mm512_loadu_epi32(p.cast())) }
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut u32) {
+            unsafe { _mm512_storeu_epi32(p.cast(), self.0) }
+        }
+        #[inline(always)]
+        unsafe fn splat(v: u32) -> Self {
+            unsafe { Avx512(_mm512_set1_epi32(v as i32)) }
+        }
+        #[inline(always)]
+        unsafe fn and(self, o: Self) -> Self {
+            unsafe { Avx512(_mm512_and_si512(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn or(self, o: Self) -> Self {
+            unsafe { Avx512(_mm512_or_si512(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shr8(self) -> Self {
+            unsafe { Avx512(_mm512_srli_epi32::<8>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shl2(self) -> Self {
+            unsafe { Avx512(_mm512_slli_epi32::<2>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shl8(self) -> Self {
+            unsafe { Avx512(_mm512_slli_epi32::<8>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn add16(self, o: Self) -> Self {
+            unsafe { Avx512(_mm512_add_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn mulhi16(self, o: Self) -> Self {
+            unsafe { Avx512(_mm512_mulhi_epu16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn clamp_u8(self) -> Self {
+            unsafe { Avx512(_mm512_min_epi16(_mm512_max_epi16(self.0, _mm512_setzero_si512()), _mm512_set1_epi16(255))) }
+        }
+        #[inline(always)]
+        unsafe fn transpose(
+            src: *const u32,
+            src_stride: usize,
+            loads: usize,
+            load_len: usize,
+            dst: *mut u32,
+            dst_stride: usize,
+            stores: usize,
+            store_len: usize,
+        ) {
+            unsafe {
+                let load_mask = mask16(load_len);
+                let mut r = [_mm512_setzero_si512(); 16];
+                for (i, v) in r.iter_mut().enumerate().take(loads) {
+                    *v = _mm512_maskz_loadu_epi32(load_mask, src.add(i * src_stride).cast());
+                }
+                // Within each 128-bit lane, 4 × 4 blocks: vector 4g + e then holds, in lane L,
+                // column 4L + e of rows 4g..4g + 4.
+                let mut t = [_mm512_setzero_si512(); 16];
+                for g in 0..4 {
+                    let b = 4 * g;
+                    t[b] = _mm512_unpacklo_epi32(r[b], r[b + 1]);
+                    t[b + 1] = _mm512_unpackhi_epi32(r[b], r[b + 1]);
+                    t[b + 2] = _mm512_unpacklo_epi32(r[b + 2], r[b + 3]);
+                    t[b + 3] = _mm512_unpackhi_epi32(r[b + 2], r[b + 3]);
+                    r[b] = _mm512_unpacklo_epi64(t[b], t[b + 2]);
+                    r[b + 1] = _mm512_unpackhi_epi64(t[b], t[b + 2]);
+                    r[b + 2] = _mm512_unpacklo_epi64(t[b + 1], t[b + 3]);
+                    r[b + 3] = _mm512_unpackhi_epi64(t[b + 1], t[b + 3]);
+                }
+                // Then the 4 × 4 transpose of 128-bit lanes across the four groups: column
+                // 4L + e gathers lane L of vectors e, 4 + e, 8 + e, 12 + e.
+                let mask = mask16(store_len);
+                for e in 0..4 {
+                    let (a, b, c, d) = (r[e], r[4 + e], r[8 + e], r[12 + e]);
+                    let p = _mm512_shuffle_i32x4::<0x44>(a, b);
+                    let q = _mm512_shuffle_i32x4::<0x44>(c, d);
+                    let s = _mm512_shuffle_i32x4::<0xEE>(a, b);
+                    let u = _mm512_shuffle_i32x4::<0xEE>(c, d);
+                    let columns = [
+                        _mm512_shuffle_i32x4::<0x88>(p, q),
+                        _mm512_shuffle_i32x4::<0xDD>(p, q),
+                        _mm512_shuffle_i32x4::<0x88>(s, u),
+                        _mm512_shuffle_i32x4::<0xDD>(s, u),
+                    ];
+                    for (lane, v) in columns.into_iter().enumerate() {
+                        let k = 4 * lane + e;
+                        if k < stores {
+                            _mm512_mask_storeu_epi32(dst.add(k * dst_stride).cast(), mask, v);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn mask16(len: usize) -> __mmask16 {
+        if len >= 16 { 0xFFFF } else { (1u16 << len) - 1 }
+    }
+
+    #[derive(Clone, Copy)]
+    pub struct Avx2(__m256i);
+
+    impl Wide for Avx2 {
+        const LANES: usize = 8;
+        #[inline(always)]
+        unsafe fn load(p: *const u32) -> Self {
+            unsafe { Avx2(_mm256_loadu_si256(p.cast())) }
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut u32) {
+            unsafe { _mm256_storeu_si256(p.cast(), self.0) }
+        }
+        #[inline(always)]
+        unsafe fn splat(v: u32) -> Self {
+            unsafe { Avx2(_mm256_set1_epi32(v as i32)) }
+        }
+        #[inline(always)]
+        unsafe fn and(self, o: Self) -> Self {
+            unsafe { Avx2(_mm256_and_si256(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn or(self, o: Self) -> Self {
+            unsafe { Avx2(_mm256_or_si256(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shr8(self) -> Self {
+            unsafe { Avx2(_mm256_srli_epi32::<8>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shl2(self) -> Self {
+            unsafe { Avx2(_mm256_slli_epi32::<2>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shl8(self) -> Self {
+            unsafe { Avx2(_mm256_slli_epi32::<8>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn add16(self, o: Self) -> Self {
+            unsafe { Avx2(_mm256_add_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn mulhi16(self, o: Self) -> Self {
+            unsafe { Avx2(_mm256_mulhi_epu16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn clamp_u8(self) -> Self {
+            unsafe { Avx2(_mm256_min_epi16(_mm256_max_epi16(self.0, _mm256_setzero_si256()), _mm256_set1_epi16(255))) }
+        }
+        #[inline(always)]
+        unsafe fn transpose(
+            src: *const u32,
+            src_stride: usize,
+            loads: usize,
+            load_len: usize,
+            dst: *mut u32,
+            dst_stride: usize,
+            stores: usize,
+            store_len: usize,
+        ) {
+            unsafe {
+                let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+                let load_mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(load_len as i32), lanes);
+                let mut r = [_mm256_setzero_si256(); 8];
+                for (i, v) in r.iter_mut().enumerate().take(loads) {
+                    *v = _mm256_maskload_epi32(src.add(i * src_stride).cast(), load_mask);
+                }
+                // 4 × 4 blocks within each 128-bit lane, then the lanes swapped across halves.
+                let mut t = [_mm256_setzero_si256(); 8];
+                for b in [0, 4] {
+                    t[b] = _mm256_unpacklo_epi32(r[b], r[b + 1]);
+                    t[b + 1] = _mm256_unpackhi_epi32(r[b], r[b + 1]);
+                    t[b + 2] = _mm256_unpacklo_epi32(r[b + 2], r[b + 3]);
+                    t[b + 3] = _mm256_unpackhi_epi32(r[b + 2], r[b + 3]);
+                    r[b] = _mm256_unpacklo_epi64(t[b], t[b + 2]);
+                    r[b + 1] = _mm256_unpackhi_epi64(t[b], t[b + 2]);
+                    r[b + 2] = _mm256_unpacklo_epi64(t[b + 1], t[b + 3]);
+                    r[b + 3] = _mm256_unpackhi_epi64(t[b + 1], t[b + 3]);
+                }
+                let store_mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(store_len as i32), lanes);
+                for e in 0..4 {
+                    let columns = [_mm256_permute2x128_si256::<0x20>(r[e], r[4 + e]), _mm256_permute2x128_si256::<0x31>(r[e], r[4 + e])];
+                    for (half, v) in columns.into_iter().enumerate() {
+                        let k = 4 * half + e;
+                        if k < stores {
+                            _mm256_maskstore_epi32(dst.add(k * dst_stride).cast(), store_mask, v);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
