@@ -80,12 +80,17 @@ impl Surface {
         if y < 0 || y >= self.height as i32 {
             return;
         }
-        let (lo, hi) = (x1.min(x2).max(0), x1.max(x2).min(self.width as i32 - 1));
+        let [lo, hi] = self.span_pixels(x1, x2);
         if lo > hi {
             return;
         }
         let Some(row) = self.row_start(y as usize) else { return };
         fill(&mut self.pixels[row + lo as usize..=row + hi as usize], pack(color));
+    }
+
+    /// The columns `hline(x1, x2, …)` writes: either way round, clipped (empty when `lo > hi`).
+    fn span_pixels(&self, x1: i32, x2: i32) -> [i32; 2] {
+        [x1.min(x2).max(0), x1.max(x2).min(self.width as i32 - 1)]
     }
 
     fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
@@ -167,6 +172,64 @@ pub fn gfx_coord(v: f64) -> i16 {
 
 /// `gfxdraw.filled_polygon` (SDL_gfx `filledPolygon`): 16.16 scanline fill.
 pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], ints: &mut Vec<i32>) {
+    let (rows, height) = (surf.drawing_rows(), surf.height as i32);
+    for_each_fill_span(vx, vy, rows, height, ints, |y, xa, xb| surf.hline(xa, xb, y, color));
+}
+
+/// `gfxdraw.aapolygon` then `gfxdraw.filled_polygon` of the same polygon, as the reference draws
+/// every ground shape. The fill overwrites whatever the outline blended inside its spans, so
+/// where each row has one span (every convex shape) those blends are skipped: the pixels come
+/// out as drawing both in full leaves them.
+pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], ints: &mut Vec<i32>, spans: &mut Spans) {
+    let (rows, height) = (surf.drawing_rows(), surf.height as i32);
+    spans.all.clear();
+    for_each_fill_span(vx, vy, rows, height, ints, |y, xa, xb| spans.all.push((y, xa, xb)));
+    spans.cover(surf);
+    aapolygon_outside(surf, vx, vy, color, spans);
+    for &(y, xa, xb) in &spans.all {
+        surf.hline(xa, xb, y, color);
+    }
+}
+
+/// A polygon's fill spans in the band and, where each row has at most one, the pixels they
+/// cover row by row.
+#[derive(Default)]
+pub struct Spans {
+    /// `(row, x1, x2)` as `filled_polygon` draws them, in order.
+    all: Vec<(i32, i32, i32)>,
+    /// The first row of `covered`, and each row's covered columns (`lo > hi`: none).
+    first: i32,
+    covered: Vec<[i32; 2]>,
+}
+
+impl Spans {
+    fn cover(&mut self, surf: &Surface) {
+        self.covered.clear();
+        let Some(&(first, ..)) = self.all.first() else { return };
+        self.first = first;
+        for &(y, xa, xb) in &self.all {
+            let row = (y - first) as usize;
+            if row < self.covered.len() {
+                // Two spans on a row: nothing is skipped (the outline is drawn in full).
+                self.covered.clear();
+                return;
+            }
+            self.covered.resize(row, [1, 0]);
+            self.covered.push(surf.span_pixels(xa, xb));
+        }
+    }
+
+    /// Whether the fill will overwrite pixel (`x`, `y`).
+    #[inline(always)]
+    fn covers(&self, x: i32, y: i32) -> bool {
+        let row = y.wrapping_sub(self.first) as u32 as usize;
+        self.covered.get(row).is_some_and(|&[lo, hi]| lo <= x && x <= hi)
+    }
+}
+
+/// The scanlines of `filled_polygon` for drawing rows `rows` (inclusive) of a surface `height`
+/// high: `f(y, x1, x2)` for each span, as `hline` takes it.
+fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), height: i32, ints: &mut Vec<i32>, mut f: impl FnMut(i32, i32, i32)) {
     let n = vx.len();
     if n < 3 {
         return;
@@ -174,8 +237,7 @@ pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]
     let miny = i32::from(*vy.iter().min().unwrap_or(&0));
     let maxy = i32::from(*vy.iter().max().unwrap_or(&0));
     // Scanlines are independent: only the band's are computed.
-    let (band_lo, band_hi) = surf.drawing_rows();
-    for y in miny.max(0).max(band_lo)..=maxy.min(surf.height as i32 - 1).min(band_hi) {
+    for y in miny.max(0).max(band_lo)..=maxy.min(height - 1).min(band_hi) {
         ints.clear();
         for i in 0..n {
             let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
@@ -200,9 +262,7 @@ pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]
         sort_crossings(ints);
         let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
         for pair in ints.chunks_exact(2) {
-            let xa = round(pair[0].wrapping_add(1));
-            let xb = round(pair[1].wrapping_sub(1));
-            surf.hline(xa, xb, y, color);
+            f(y, round(pair[0].wrapping_add(1)), round(pair[1].wrapping_sub(1)));
         }
     }
 }
@@ -279,8 +339,9 @@ fn clip_line(surf: &Surface, p: &mut [i32; 4]) -> bool {
     }
 }
 
-/// One anti-aliased line without its end point (SDL_gfx `_aalineColor`, draw_endpoint 0).
-fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]) {
+/// One anti-aliased line without its end point (SDL_gfx `_aalineColor`, draw_endpoint 0),
+/// leaving out the pixels `skip` covers.
+fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], skip: &Spans) {
     let mut p = [i32::from(x1), i32::from(y1), i32::from(x2), i32::from(y2)];
     if !clip_line(surf, &mut p) {
         return;
@@ -293,9 +354,11 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
         if dy > 0 {
             let (lo, hi) = surf.drawing_rows();
             for y in ya.max(lo)..=yb.min(hi) {
-                surf.put(x1, y, color);
+                if !skip.covers(x1, y) {
+                    surf.put(x1, y, color);
+                }
             }
-        } else {
+        } else if !skip.covers(x1, y1) {
             surf.put(x1, y1, color);
         }
         return;
@@ -306,7 +369,9 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
     }
     let xdir = dx.signum();
     let dx = dx.abs();
-    surf.put(x1, y1, color);
+    if !skip.covers(x1, y1) {
+        surf.put(x1, y1, color);
+    }
     // Wu's walk: after k steps the accumulator is k·e mod 2³² and has wrapped ⌊k·e / 2³²⌋
     // times (e = 0 stands for 2³², which wraps every step: the 45° line). So the walk can
     // start at the first step whose pixels reach the band's rows and stop after the last.
@@ -333,8 +398,12 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             acc = new;
             let r = ya + k;
             let w = acc >> 24;
-            surf.blend(c, r, color, 255 - w);
-            surf.blend(c + xdir, r, color, w);
+            if !skip.covers(c, r) {
+                surf.blend(c, r, color, 255 - w);
+            }
+            if !skip.covers(c + xdir, r) {
+                surf.blend(c + xdir, r, color, w);
+            }
         }
     } else {
         let e = (((dy as u32) << 16) / dx as u32) << 16;
@@ -357,18 +426,27 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             acc = new;
             let c = xa + xdir * k;
             let w = acc >> 24;
-            surf.blend(c, r, color, 255 - w);
-            surf.blend(c, r + 1, color, w);
+            if !skip.covers(c, r) {
+                surf.blend(c, r, color, 255 - w);
+            }
+            if !skip.covers(c, r + 1) {
+                surf.blend(c, r + 1, color, w);
+            }
         }
     }
 }
 
 /// `gfxdraw.aapolygon`: the outline as separate lines, each blended onto the last.
 pub fn aapolygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]) {
+    aapolygon_outside(surf, vx, vy, color, &Spans::default());
+}
+
+/// [`aapolygon`] but for the pixels `skip` covers.
+fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], skip: &Spans) {
     let n = vx.len();
     for i in 0..n {
         let j = (i + 1) % n;
-        aaline(surf, vx[i], vy[i], vx[j], vy[j], color);
+        aaline(surf, vx[i], vy[i], vx[j], vy[j], color, skip);
     }
 }
 

@@ -19,6 +19,7 @@ pub struct ExactRenderer {
     shrink: Shrink,
     tmp: Vec<u8>,
     ints: Vec<i32>,
+    spans: pygame::Spans,
     /// The frame's shapes, ready to draw band after band.
     prepared: Prepared,
 }
@@ -60,6 +61,7 @@ impl Default for ExactRenderer {
             shrink: Shrink::new(WINDOW_W, WINDOW_H, STATE_W, STATE_H),
             tmp: Vec::new(),
             ints: Vec::new(),
+            spans: pygame::Spans::default(),
             prepared: Prepared::default(),
         }
     }
@@ -139,8 +141,7 @@ impl ExactRenderer {
             }
             let v = shape.vertices.clone();
             if shape.anti_aliased {
-                pygame::aapolygon(surf, &p.vx[v.clone()], &p.vy[v.clone()], shape.color);
-                pygame::filled_polygon(surf, &p.vx[v.clone()], &p.vy[v], shape.color, &mut self.ints);
+                pygame::aa_filled_polygon(surf, &p.vx[v.clone()], &p.vy[v], shape.color, &mut self.ints, &mut self.spans);
             } else {
                 pygame::draw_polygon(surf, &p.ix[v.clone()], &p.iy[v], shape.color, &mut self.ints);
             }
