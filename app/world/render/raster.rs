@@ -37,6 +37,9 @@ struct Prepared {
     iy: Vec<i32>,
     /// The background covers the surface (it is not cleared first).
     covered: bool,
+    /// A solid rectangle across the whole surface (the indicator panel): its index and the
+    /// stored rows it paints over, where nothing drawn before it shows.
+    panel: Option<(usize, std::ops::RangeInclusive<usize>)>,
     text: (usize, usize, Vec<u8>),
 }
 
@@ -100,6 +103,7 @@ impl ExactRenderer {
         // surface needs clearing first. (A pixel off by one either way is still covered.)
         p.covered = scene.world.first().is_some_and(|bg| covers_rect(scene.shape_points(bg).iter().copied(), [-2.0, -2.0], [w + 2.0, h + 2.0]));
         p.shapes.clear();
+        p.panel = None;
         p.vx.clear();
         p.vy.clear();
         p.ix.clear();
@@ -122,6 +126,9 @@ impl ExactRenderer {
                 p.iy.extend(pts.iter().map(|q| q[1] as i32));
                 (start..p.ix.len(), rows(&mut p.iy[start..].iter().copied()))
             };
+            if !mirrored && !anti_aliased && p.panel.is_none() {
+                p.panel = across_surface(&p.ix[vertices.clone()], &p.iy[vertices.clone()]).map(|rows| (p.shapes.len(), rows));
+            }
             p.shapes.push(PreparedShape { anti_aliased, mirrored, color: shape.color, vertices, rows });
         }
         p.text = self.font.render(&scene.reward_text);
@@ -131,10 +138,16 @@ impl ExactRenderer {
     /// skipped, the rest clipped to them by the primitives.
     fn draw_band(&mut self) {
         let (surf, p) = (&mut self.surface, &self.prepared);
-        if !p.covered {
+        // A band under the indicator panel shows nothing of the world: start at the panel.
+        let band = surf.band();
+        let first = match &p.panel {
+            Some((i, rows)) if rows.contains(&band.start) && rows.contains(&(band.end - 1)) => *i,
+            _ => 0,
+        };
+        if !p.covered && first == 0 {
             surf.clear();
         }
-        for shape in &p.shapes {
+        for shape in &p.shapes[first..] {
             surf.mirrored = shape.mirrored;
             if !surf.touches(shape.rows.0, shape.rows.1) {
                 continue;
@@ -327,6 +340,24 @@ impl Canvas {
         let pts = pts.iter().map(|p| [f64::from(p[0]), f64::from(p[1])]);
         covers_rect(pts, [0.0, 0.0], [self.width as f64, self.height as f64])
     }
+}
+
+/// The rows `pygame::draw_polygon` paints whole with the polygon `xs`, `ys` (unmirrored), if it
+/// is an axis-aligned rectangle across the surface's full width: every scanline from its top
+/// to its bottom crosses its two sides at or beyond the surface's edges.
+fn across_surface(xs: &[i32], ys: &[i32]) -> Option<std::ops::RangeInclusive<usize>> {
+    let distinct = |v: &[i32]| {
+        let (lo, hi) = (v.iter().min()?, v.iter().max()?);
+        v.iter().all(|x| x == lo || x == hi).then_some((*lo, *hi))
+    };
+    let ((x0, x1), (y0, y1)) = (distinct(xs)?, distinct(ys)?);
+    // Each side along one axis (a bow tie has the same corners).
+    let sides = (0..xs.len()).all(|i| {
+        let j = (i + 1) % xs.len();
+        (xs[i] == xs[j]) != (ys[i] == ys[j])
+    });
+    let rows = y0.max(0)..=y1.min(WINDOW_H as i32 - 1);
+    (xs.len() == 4 && sides && x0 <= 0 && x1 >= WINDOW_W as i32 - 1 && y0 < y1 && !rows.is_empty()).then(|| *rows.start() as usize..=*rows.end() as usize)
 }
 
 /// Whether the polygon `pts` (at most 8 points) is convex and holds the rectangle `lo`..`hi`:

@@ -403,9 +403,7 @@ mod wide {
         unsafe fn store(self, p: *mut u32);
         unsafe fn splat(v: u32) -> Self;
         /// Both 16-bit halves of every lane set to `v`.
-        unsafe fn splat16(v: u16) -> Self {
-            unsafe { Self::splat(u32::from(v) * 0x1_0001) }
-        }
+        unsafe fn splat16(v: u16) -> Self;
         unsafe fn and(self, o: Self) -> Self;
         unsafe fn or(self, o: Self) -> Self;
         unsafe fn shr8(self) -> Self;
@@ -450,6 +448,10 @@ mod wide {
         #[inline(always)]
         unsafe fn splat(v: u32) -> Self {
             unsafe { Avx512(_mm512_set1_epi32(v as i32)) }
+        }
+        #[inline(always)]
+        unsafe fn splat16(v: u16) -> Self {
+            unsafe { Avx512(_mm512_set1_epi16(v as i16)) }
         }
         #[inline(always)]
         unsafe fn and(self, o: Self) -> Self {
@@ -561,6 +563,10 @@ mod wide {
         #[inline(always)]
         unsafe fn splat(v: u32) -> Self {
             unsafe { Avx2(_mm256_set1_epi32(v as i32)) }
+        }
+        #[inline(always)]
+        unsafe fn splat16(v: u16) -> Self {
+            unsafe { Avx2(_mm256_set1_epi16(v as i16)) }
         }
         #[inline(always)]
         unsafe fn and(self, o: Self) -> Self {
