@@ -529,10 +529,10 @@ fn accumulate_line(cover: &mut [f32], stride: usize, bh: usize, p0: [f32; 2], p1
         let d = dy * dir;
         let (xa, xb) = if x < xnext { (x, xnext) } else { (xnext, x) };
         // The edge was clipped to [0, bw], so a cast floors xa (bar a rounding error below 0).
-        let xa_floor = if xa >= 0.0 { xa as usize as f32 } else { xa.floor() };
-        let xai = xa_floor as usize;
+        let xa_floor = if xa >= 0.0 { xa as i32 as f32 } else { xa.floor() };
+        let xai = xa_floor.max(0.0) as i32 as usize;
         let xb_ceil = ceil_non_negative(xb);
-        let xbi = xb_ceil as usize;
+        let xbi = xb_ceil as i32 as usize;
         if xbi <= xai + 1 {
             let xmf = 0.5 * (x + xnext) - xa_floor;
             cover[line + xai] += d - d * xmf;
