@@ -241,7 +241,7 @@ impl Canvas {
         }
         let Some(bbox) = self.rasterize(pts) else { return };
         let color = color.map(f32::from);
-        for_each_coverage(&self.cover, self.width, bbox, |i, cov| {
+        for_each_coverage(&mut self.cover, self.width, bbox, |i, cov| {
             let px = &mut self.pixels[i];
             for k in 0..3 {
                 px[k] += (color[k] - px[k]) * cov;
@@ -259,7 +259,7 @@ impl Canvas {
         let b = &mut self.layer_box;
         *b = [b[0].min(bbox[0]), b[1].min(bbox[1]), b[2].max(bbox[2]), b[3].max(bbox[3])];
         let color = color.map(f32::from);
-        for_each_coverage(&self.cover, self.width, bbox, |i, cov| {
+        for_each_coverage(&mut self.cover, self.width, bbox, |i, cov| {
             let l = &mut self.layer[i];
             for k in 0..3 {
                 l[k] += color[k] * cov;
@@ -306,8 +306,10 @@ impl Canvas {
         }
         let (bw, bh) = (x1 - x0, y1 - y0);
         let stride = bw + 2;
-        self.cover.clear();
-        self.cover.resize(stride * bh, 0.0);
+        // `cover` is all zeros between shapes (`for_each_coverage` leaves it so): it only grows.
+        if self.cover.len() < stride * bh {
+            self.cover.resize(stride * bh, 0.0);
+        }
         let n = pts.len();
         for i in 0..n {
             let a = pts[i];
@@ -388,14 +390,17 @@ fn covers_rect(pts: impl Iterator<Item = [f64; 2]>, lo: [f64; 2], hi: [f64; 2]) 
 
 /// `out[i] = (channels[i] + 0.5).clamp(0, 255)` truncated. Rust's saturating float → int casts
 /// stay scalar (a NaN and range check per value: a fifth of a fast-mode step), so on x86_64 the
-/// conversion runs 16 values at a time in SSE2, which gives the same bytes.
+/// conversion runs 16 values at a time in SSE2 (32 in AVX2), which gives the same bytes.
 fn to_u8(channels: &[f32], out: &mut [u8]) {
     let scalar = |c: f32| (c + 0.5).clamp(0.0, 255.0) as u8;
     let n = channels.len().min(out.len());
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
     #[cfg(target_arch = "x86_64")]
-    let done = {
+    let done = if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        unsafe { to_u8_avx2(&channels[..n], &mut out[..n]) }
+    } else {
         use std::arch::x86_64::{
             _mm_add_ps, _mm_cvttps_epi32, _mm_loadu_ps, _mm_max_ps, _mm_min_ps, _mm_packs_epi32, _mm_packus_epi16, _mm_set1_ps, _mm_setzero_ps,
             _mm_storeu_si128,
@@ -419,21 +424,51 @@ fn to_u8(channels: &[f32], out: &mut [u8]) {
     }
 }
 
+/// [`to_u8`]'s vector part 32 values at a time (the same operations in 256-bit registers);
+/// returns how many it converted.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn to_u8_avx2(channels: &[f32], out: &mut [u8]) -> usize {
+    use std::arch::x86_64::{
+        _mm256_add_ps, _mm256_cvttps_epi32, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps, _mm256_packs_epi32, _mm256_packus_epi16,
+        _mm256_permutevar8x32_epi32, _mm256_set1_ps, _mm256_setr_epi32, _mm256_setzero_ps, _mm256_storeu_si256,
+    };
+    let (half, zero, top) = (_mm256_set1_ps(0.5), _mm256_setzero_ps(), _mm256_set1_ps(255.0));
+    // The packs work within 128-bit halves: this puts the four groups of 4 bytes back in order.
+    let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    let mut done = 0;
+    for (src, dst) in channels.chunks_exact(32).zip(out.chunks_exact_mut(32)) {
+        // SAFETY: the loads read 4 × 8 floats of `src` and the store writes the 32 bytes of
+        // `dst`, both exactly 32 long.
+        unsafe {
+            let oct = |k: usize| _mm256_cvttps_epi32(_mm256_min_ps(_mm256_max_ps(_mm256_add_ps(_mm256_loadu_ps(src.as_ptr().add(k)), half), zero), top));
+            let low = _mm256_packs_epi32(oct(0), oct(8));
+            let high = _mm256_packs_epi32(oct(16), oct(24));
+            _mm256_storeu_si256(dst.as_mut_ptr().cast(), _mm256_permutevar8x32_epi32(_mm256_packus_epi16(low, high), order));
+        }
+        done += 32;
+    }
+    done
+}
+
 /// Calls `f(pixel index, coverage)` for every pixel `Canvas::rasterize` left covered in `cover`
-/// (a canvas `width` pixels wide).
-fn for_each_coverage(cover: &[f32], width: usize, [x0, y0, x1, y1]: [usize; 4], mut f: impl FnMut(usize, f32)) {
+/// (a canvas `width` pixels wide), and zeroes what it read for the next shape.
+fn for_each_coverage(cover: &mut [f32], width: usize, [x0, y0, x1, y1]: [usize; 4], mut f: impl FnMut(usize, f32)) {
     let stride = x1 - x0 + 2;
-    for r in 0..y1 - y0 {
+    for (r, line) in cover.chunks_exact_mut(stride).take(y1 - y0).enumerate() {
         let mut acc = 0.0f32;
-        let row = &cover[r * stride..r * stride + (x1 - x0)];
+        let (row, past) = line.split_at_mut(x1 - x0);
         let base = (y0 + r) * width + x0;
-        for (i, &c) in row.iter().enumerate() {
-            acc += c;
+        for (i, c) in row.iter_mut().enumerate() {
+            acc += std::mem::take(c);
             let cov = acc.abs().min(1.0);
             if cov > 0.0 {
                 f(base + i, cov);
             }
         }
+        // (The edges' last cells, past the box.)
+        past[0] = 0.0;
+        past[1] = 0.0;
     }
 }
 

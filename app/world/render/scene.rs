@@ -106,6 +106,15 @@ impl Camera {
         Camera { zoom, angle: 0.0, translation, rotation: Rotation::Quarter(0) }
     }
 
+    /// The world point at the surface's centre and the world distance from it beyond which a
+    /// point projects outside the culling margin around the surface (every way round).
+    fn reach(&self) -> ([f64; 2], f64) {
+        let (w, h) = (WINDOW_W as f64, WINDOW_H as f64);
+        let offset = [(w / 2.0 - self.translation[0]) / self.zoom, (h / 2.0 - self.translation[1]) / self.zoom];
+        let radius = (w / 2.0 + MAX_SHAPE_DIM).hypot(h / 2.0 + MAX_SHAPE_DIM) / self.zoom;
+        (self.rotation.apply_inverse(offset), radius)
+    }
+
     pub fn project(&self, p: [f64; 2]) -> [f64; 2] {
         let r = self.rotation.apply(p);
         [r[0] * self.zoom + self.translation[0], r[1] * self.zoom + self.translation[1]]
@@ -149,6 +158,13 @@ impl Rotation {
             Rotation::General { sin, cos } => [cos * p[0] - sin * p[1], sin * p[0] + cos * p[1]],
         }
     }
+
+    fn apply_inverse(self, p: [f64; 2]) -> [f64; 2] {
+        match self {
+            Rotation::Quarter(k) => Rotation::Quarter((4 - k.rem_euclid(4)) % 4).apply(p),
+            Rotation::General { sin, cos } => [cos * p[0] + sin * p[1], -sin * p[0] + cos * p[1]],
+        }
+    }
 }
 
 fn visible(points: &[[f64; 2]]) -> bool {
@@ -186,7 +202,7 @@ pub fn build(world: &World, shapes: &CarShapes, scene: &mut Scene) {
 /// The draw list for `world` seen through `cam` (shapes off the surface are left out).
 pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut Scene) {
     scene.clear();
-    push_ground(world, scene, |p| cam.project(p), true);
+    push_ground(world, scene, |p| cam.project(p), Some(cam.reach()));
     push_car(world, shapes, cam, scene);
 }
 
@@ -194,7 +210,7 @@ pub fn build_with(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut S
 /// out: what does not move, for a view that draws it once and moves it with the camera.
 pub fn build_ground(world: &World, scene: &mut Scene) {
     scene.clear();
-    push_ground(world, scene, |p| p, false);
+    push_ground(world, scene, |p| p, None);
 }
 
 /// The car, the indicator panel and the reward text through `cam` (what [`build_ground`] leaves
@@ -204,9 +220,9 @@ pub fn build_car(world: &World, shapes: &CarShapes, cam: &Camera, scene: &mut Sc
     push_car(world, shapes, cam, scene);
 }
 
-/// Background, grass squares and road tiles, each point through `project`; with `cull`, the
-/// shapes `project` puts off the surface are left out.
-fn push_ground(world: &World, scene: &mut Scene, project: impl Fn([f64; 2]) -> [f64; 2], cull: bool) {
+/// Background, grass squares and road tiles, each point through `project`; with `cull` (the
+/// camera's [`Camera::reach`]), the shapes `project` puts off the surface are left out.
+fn push_ground(world: &World, scene: &mut Scene, project: impl Fn([f64; 2]) -> [f64; 2], cull: Option<([f64; 2], f64)>) {
     let palette = &world.palette;
     let b = PLAYFIELD;
     let field = [[b, b], [b, -b], [-b, -b], [-b, b]].map(&project);
@@ -214,11 +230,21 @@ fn push_ground(world: &World, scene: &mut Scene, project: impl Fn([f64; 2]) -> [
 
     let g = GRASS_DIM;
     let grass = color_u8(palette.grass);
+    // Most of the 400 squares are far from the surface: their centres say so before their
+    // corners are projected (no corner of one further than `far` is within the margin; a unit
+    // spare for rounding).
+    let far = cull.map(|(centre, radius)| (centre, (radius + g * std::f64::consts::FRAC_1_SQRT_2 + 1.0).powi(2)));
     for x in (-20..20).step_by(2) {
         for y in (-20..20).step_by(2) {
             let (x, y) = (f64::from(x), f64::from(y));
+            if let Some((centre, far2)) = far {
+                let (dx, dy) = (g * x + g / 2.0 - centre[0], g * y + g / 2.0 - centre[1]);
+                if dx * dx + dy * dy > far2 {
+                    continue;
+                }
+            }
             let quad = [[g * x + g, g * y], [g * x, g * y], [g * x, g * y + g], [g * x + g, g * y + g]].map(&project);
-            if !cull || visible(&quad) {
+            if cull.is_none() || visible(&quad) {
                 scene.push(Layer::World, quad, grass, Fill::AntiAliased);
             }
         }
@@ -227,7 +253,7 @@ fn push_ground(world: &World, scene: &mut Scene, project: impl Fn([f64; 2]) -> [
     let road_start = scene.world.len();
     for poly in &world.track.road_polys {
         let quad = poly.quad.map(&project);
-        if !cull || visible(&quad) {
+        if cull.is_none() || visible(&quad) {
             let color = match poly.tile {
                 Some(t) => world.tiles[t].color,
                 None => poly.color,
