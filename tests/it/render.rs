@@ -210,3 +210,81 @@ fn the_exact_observation_drawn_band_by_band_is_the_whole_surface_shrunk() {
     }
     assert!(frames > 100);
 }
+
+/// SDL_gfx's `filledPolygonRGBAMT` scanline loop as written (a division per edge and scanline),
+/// the spans it fills on a surface `w` × `h`.
+fn sdl_gfx_filled_spans(vx: &[i16], vy: &[i16], w: i32, h: i32) -> Vec<(i32, i32, i32)> {
+    let n = vx.len();
+    let miny = i32::from(*vy.iter().min().unwrap());
+    let maxy = i32::from(*vy.iter().max().unwrap());
+    let mut spans = Vec::new();
+    for y in miny.max(0)..=maxy.min(h - 1) {
+        let mut ints = Vec::new();
+        for i in 0..n {
+            let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
+            let (mut y1, mut y2) = (i32::from(vy[i1]), i32::from(vy[i2]));
+            let (x1, x2);
+            if y1 < y2 {
+                (x1, x2) = (i32::from(vx[i1]), i32::from(vx[i2]));
+            } else if y1 > y2 {
+                (y2, y1) = (i32::from(vy[i1]), i32::from(vy[i2]));
+                (x2, x1) = (i32::from(vx[i1]), i32::from(vx[i2]));
+            } else {
+                continue;
+            }
+            if (y >= y1 && y < y2) || (y == maxy && y > y1 && y <= y2) {
+                let t = (65536i32.wrapping_mul(y - y1)) / (y2 - y1);
+                ints.push(t.wrapping_mul(x2 - x1).wrapping_add(65536i32.wrapping_mul(x1)));
+            }
+        }
+        ints.sort();
+        for pair in ints.chunks_exact(2) {
+            let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
+            let (xa, xb) = (round(pair[0].wrapping_add(1)), round(pair[1].wrapping_sub(1)));
+            let (lo, hi) = (xa.min(xb).max(0), xa.max(xb).min(w - 1));
+            if lo <= hi {
+                spans.push((y, lo, hi));
+            }
+        }
+    }
+    spans
+}
+
+#[test]
+fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
+    use pitlane::render::pygame::{self, Scanlines, Spans, Surface};
+    let mut rng = pitlane::sim::rng::Pcg64::from_seed(17);
+    let (w, h) = (1000, 800);
+    let mut scratch = Scanlines::default();
+    let mut spans = Spans::default();
+    for k in 0..3000 {
+        let n = 3 + (rng.next_u32() % 5) as usize;
+        // On and around the surface mostly; now and then anywhere in 16 bits (the edges whose
+        // numerators overflow, as vertices far off a zoomed camera give).
+        let coord = |rng: &mut pitlane::sim::rng::Pcg64, span: f64| {
+            if rng.next_u32() % 8 == 0 { rng.uniform(-32768.0, 32767.0) as i16 } else { rng.uniform(-60.0, span + 60.0) as i16 }
+        };
+        let vx: Vec<i16> = (0..n).map(|_| coord(&mut rng, w as f64)).collect();
+        let vy: Vec<i16> = (0..n).map(|_| coord(&mut rng, h as f64)).collect();
+        let mut expected = Surface::new(w, h);
+        for (y, lo, hi) in sdl_gfx_filled_spans(&vx, &vy, w as i32, h as i32) {
+            expected.pixels[y as usize * w + lo as usize..=y as usize * w + hi as usize].fill(0x00FF_FFFF);
+        }
+        let mut filled = Surface::new(w, h);
+        pygame::filled_polygon(&mut filled, &vx, &vy, [255, 255, 255], &mut scratch);
+        assert!(filled.pixels == expected.pixels, "polygon {k}: {vx:?} {vy:?}");
+        // The outline-and-fill of the ground shapes, with the outline's skipped pixels, band by
+        // band, leaves what the two primitives in full do.
+        let mut whole = Surface::new(w, h);
+        whole.pixels.fill(0x0010_2030);
+        pygame::aapolygon(&mut whole, &vx, &vy, [200, 100, 50]);
+        pygame::filled_polygon(&mut whole, &vx, &vy, [200, 100, 50], &mut scratch);
+        let mut banded = Surface::new(w, h);
+        for start in (0..h).step_by(32) {
+            banded.set_band(start..start + 32);
+            banded.pixels.fill(0x0010_2030);
+            pygame::aa_filled_polygon(&mut banded, &vx, &vy, [200, 100, 50], &mut spans);
+            assert!(banded.pixels[..] == whole.pixels[start * w..(start + 32) * w], "polygon {k} rows {start}..: {vx:?} {vy:?}");
+        }
+    }
+}

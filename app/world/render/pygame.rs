@@ -171,19 +171,20 @@ pub fn gfx_coord(v: f64) -> i16 {
 }
 
 /// `gfxdraw.filled_polygon` (SDL_gfx `filledPolygon`): 16.16 scanline fill.
-pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], ints: &mut Vec<i32>) {
+pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], scratch: &mut Scanlines) {
     let (rows, height) = (surf.drawing_rows(), surf.height as i32);
-    for_each_fill_span(vx, vy, rows, height, ints, |y, xa, xb| surf.hline(xa, xb, y, color));
+    for_each_fill_span(vx, vy, rows, height, scratch, |y, xa, xb| surf.hline(xa, xb, y, color));
 }
 
 /// `gfxdraw.aapolygon` then `gfxdraw.filled_polygon` of the same polygon, as the reference draws
 /// every ground shape. The fill overwrites whatever the outline blended inside its spans, so
 /// where each row has one span (every convex shape) those blends are skipped: the pixels come
 /// out as drawing both in full leaves them.
-pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], ints: &mut Vec<i32>, spans: &mut Spans) {
+pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], spans: &mut Spans) {
     let (rows, height) = (surf.drawing_rows(), surf.height as i32);
-    spans.all.clear();
-    for_each_fill_span(vx, vy, rows, height, ints, |y, xa, xb| spans.all.push((y, xa, xb)));
+    let Spans { all, scanlines, .. } = spans;
+    all.clear();
+    for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| all.push((y, xa, xb)));
     spans.cover(surf);
     aapolygon_outside(surf, vx, vy, color, spans);
     for &(y, xa, xb) in &spans.all {
@@ -200,6 +201,56 @@ pub struct Spans {
     /// The first row of `covered`, and each row's covered columns (`lo > hi`: none).
     first: i32,
     covered: Vec<[i32; 2]>,
+    scanlines: Scanlines,
+}
+
+/// The scanline walk's scratch, kept from shape to shape.
+#[derive(Default)]
+pub struct Scanlines {
+    ints: Vec<i32>,
+    edges: Vec<Edge>,
+}
+
+/// One edge of a filled polygon over the scanlines it crosses, `y1 < y2`. SDL_gfx computes its
+/// crossing at each scanline `y` with a division, `t = 65536·(y − y1) / (y2 − y1)`; here the
+/// quotient `q` and remainder `r` step from one scanline to the next by those of 65536, which
+/// gives the same `t` (the numerator is never negative, so truncation is the floor) — unless
+/// the numerator would overflow i32 (a vertex 32,768 rows above), where it divides as SDL_gfx.
+#[derive(Clone, Copy)]
+struct Edge {
+    /// The scanlines it crosses, inclusive (clipped to the band).
+    first: i32,
+    last: i32,
+    y1: i32,
+    x1: i32,
+    x2: i32,
+    d: i32,
+    /// `t` at the next scanline and its remainder; the steps per scanline.
+    q: i32,
+    r: i32,
+    step_q: i32,
+    step_r: i32,
+    divide: bool,
+}
+
+impl Edge {
+    /// The crossing at scanline `y` (the next one), and on to the one after.
+    #[inline(always)]
+    fn cross(&mut self, y: i32) -> i32 {
+        let t = if self.divide {
+            (65536i32.wrapping_mul(y - self.y1)) / self.d
+        } else {
+            let t = self.q;
+            self.q += self.step_q;
+            self.r += self.step_r;
+            if self.r >= self.d {
+                self.q += 1;
+                self.r -= self.d;
+            }
+            t
+        };
+        t.wrapping_mul(self.x2 - self.x1).wrapping_add(65536i32.wrapping_mul(self.x1))
+    }
 }
 
 impl Spans {
@@ -229,7 +280,7 @@ impl Spans {
 
 /// The scanlines of `filled_polygon` for drawing rows `rows` (inclusive) of a surface `height`
 /// high: `f(y, x1, x2)` for each span, as `hline` takes it.
-fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), height: i32, ints: &mut Vec<i32>, mut f: impl FnMut(i32, i32, i32)) {
+fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), height: i32, scratch: &mut Scanlines, mut f: impl FnMut(i32, i32, i32)) {
     let n = vx.len();
     if n < 3 {
         return;
@@ -237,26 +288,40 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
     let miny = i32::from(*vy.iter().min().unwrap_or(&0));
     let maxy = i32::from(*vy.iter().max().unwrap_or(&0));
     // Scanlines are independent: only the band's are computed.
-    for y in miny.max(0).max(band_lo)..=maxy.min(height - 1).min(band_hi) {
+    let (lo, hi) = (miny.max(0).max(band_lo), maxy.min(height - 1).min(band_hi));
+    let Scanlines { ints, edges } = scratch;
+    edges.clear();
+    for i in 0..n {
+        let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
+        let (mut y1, mut y2) = (i32::from(vy[i1]), i32::from(vy[i2]));
+        let (x1, x2);
+        if y1 < y2 {
+            x1 = i32::from(vx[i1]);
+            x2 = i32::from(vx[i2]);
+        } else if y1 > y2 {
+            y2 = i32::from(vy[i1]);
+            y1 = i32::from(vy[i2]);
+            x2 = i32::from(vx[i1]);
+            x1 = i32::from(vx[i2]);
+        } else {
+            continue;
+        }
+        // SDL_gfx's test, `(y >= y1 && y < y2) || (y == maxy && y > y1 && y <= y2)`, holds on
+        // one run of scanlines: to y2 for an edge ending at the lowest vertex, else before it.
+        let (first, last) = (y1.max(lo), if y2 == maxy { y2 } else { y2 - 1 }.min(hi));
+        if first > last {
+            continue;
+        }
+        let d = y2 - y1;
+        let divide = last - y1 >= 32768;
+        let start = if divide { 0 } else { 65536 * (first - y1) };
+        edges.push(Edge { first, last, y1, x1, x2, d, q: start / d, r: start % d, step_q: 65536 / d, step_r: 65536 % d, divide });
+    }
+    for y in lo..=hi {
         ints.clear();
-        for i in 0..n {
-            let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
-            let (mut y1, mut y2) = (i32::from(vy[i1]), i32::from(vy[i2]));
-            let (x1, x2);
-            if y1 < y2 {
-                x1 = i32::from(vx[i1]);
-                x2 = i32::from(vx[i2]);
-            } else if y1 > y2 {
-                y2 = i32::from(vy[i1]);
-                y1 = i32::from(vy[i2]);
-                x2 = i32::from(vx[i1]);
-                x1 = i32::from(vx[i2]);
-            } else {
-                continue;
-            }
-            if (y >= y1 && y < y2) || (y == maxy && y > y1 && y <= y2) {
-                let t = (65536i32.wrapping_mul(y - y1)) / (y2 - y1);
-                ints.push(t.wrapping_mul(x2 - x1).wrapping_add(65536i32.wrapping_mul(x1)));
+        for e in edges.iter_mut() {
+            if e.first <= y && y <= e.last {
+                ints.push(e.cross(y));
             }
         }
         sort_crossings(ints);

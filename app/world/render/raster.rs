@@ -154,7 +154,7 @@ impl ExactRenderer {
             }
             let v = shape.vertices.clone();
             if shape.anti_aliased {
-                pygame::aa_filled_polygon(surf, &p.vx[v.clone()], &p.vy[v], shape.color, &mut self.ints, &mut self.spans);
+                pygame::aa_filled_polygon(surf, &p.vx[v.clone()], &p.vy[v], shape.color, &mut self.spans);
             } else {
                 pygame::draw_polygon(surf, &p.ix[v.clone()], &p.iy[v], shape.color, &mut self.ints);
             }
