@@ -314,6 +314,8 @@ pub fn write_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> anyhow::Result<
 #[derive(Debug, Serialize)]
 pub struct EnvBench {
     pub render: ObsMode,
+    /// The vector path exact mode's `smoothscale` ran on (`render::smoothscale::Isa`).
+    pub simd: &'static str,
     pub steps: u32,
     pub steps_per_s: f64,
     pub episodes: u32,
@@ -350,6 +352,7 @@ pub fn bench_env_run(steps: u32, resets: u32, mode: ObsMode) -> anyhow::Result<E
     let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
     Ok(EnvBench {
         render: mode,
+        simd: crate::render::smoothscale::Isa::detected().name(),
         steps,
         steps_per_s,
         episodes,
@@ -369,8 +372,13 @@ pub fn bench_env(BenchEnvArgs { steps, render: mode, resets, json }: BenchEnvArg
     if json {
         println!("{}", serde_json::to_string(&b)?);
     } else {
-        println!("render {:?}: {:.0} steps/s over {} steps ({} episodes)", b.render, b.steps_per_s, b.steps, b.episodes);
-        println!("reset: median {:.3} ms, mean {:.3} ms, max {:.3} ms ({:.0} resets/s)", b.reset_ms_median, b.reset_ms_mean, b.reset_ms_max, b.resets_per_s);
+        println!("render {}: {:.0} steps/s over {} steps ({} episodes; vector path {})", b.render.name(), b.steps_per_s, b.steps, b.episodes, b.simd);
+        if b.resets > 0 {
+            println!(
+                "reset: median {:.3} ms, mean {:.3} ms, max {:.3} ms ({:.0} resets/s)",
+                b.reset_ms_median, b.reset_ms_mean, b.reset_ms_max, b.resets_per_s
+            );
+        }
     }
     Ok(())
 }

@@ -88,4 +88,7 @@ fn bench_env_json_reports_throughput() {
     assert!(b["steps_per_s"].as_f64().unwrap() > 0.0);
     assert!(b["reset_ms_median"].as_f64().unwrap() > 0.0);
     assert_eq!(b["render"], "fast");
+    // The vector path says which of smoothscale's paths this CPU runs.
+    let paths: Vec<&str> = pitlane::render::smoothscale::Isa::available().iter().map(|i| i.name()).collect();
+    assert_eq!(b["simd"].as_str(), paths.last().copied());
 }
