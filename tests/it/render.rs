@@ -126,7 +126,7 @@ fn smoothscale_gives_the_same_bytes_on_every_vector_path() {
                     "noise" => rng.next_u32() & 0x00FF_FFFF,
                     "white" => 0x00FF_FFFF,
                     _ => {
-                        if i % 7 == 0 && rng.next_u32() % 3 == 0 {
+                        if i % 7 == 0 && rng.next_u32().is_multiple_of(3) {
                             colour = rng.next_u32() & 0x00FF_FFFF;
                         }
                         colour
@@ -262,7 +262,7 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
         // On and around the surface mostly; now and then anywhere in 16 bits (the edges whose
         // numerators overflow, as vertices far off a zoomed camera give).
         let coord = |rng: &mut pitlane::sim::rng::Pcg64, span: f64| {
-            if rng.next_u32() % 8 == 0 { rng.uniform(-32768.0, 32767.0) as i16 } else { rng.uniform(-60.0, span + 60.0) as i16 }
+            if rng.next_u32().is_multiple_of(8) { rng.uniform(-32768.0, 32767.0) as i16 } else { rng.uniform(-60.0, span + 60.0) as i16 }
         };
         let vx: Vec<i16> = (0..n).map(|_| coord(&mut rng, w as f64)).collect();
         let vy: Vec<i16> = (0..n).map(|_| coord(&mut rng, h as f64)).collect();
