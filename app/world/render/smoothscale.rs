@@ -197,7 +197,8 @@ impl Shrink {
                 for (j, seg) in segments.iter().enumerate() {
                     while ready <= seg.boundary {
                         let n = lanes.min(sw - ready);
-                        V::transpose(src.add(ready), sw, lanes, n, column(ready), lanes, n, lanes);
+                        let (dst, dst_stride, stores, store_len) = (column(ready), lanes, n, lanes);
+                        V::transpose(wide::Block { src: src.add(ready), src_stride: sw, loads: lanes, load_len: n, dst, dst_stride, stores, store_len });
                         ready += lanes;
                     }
                     // Red and blue in the two 16-bit halves of each lane, green in the low one.
@@ -221,7 +222,8 @@ impl Shrink {
                 let dst = out.as_mut_ptr().cast::<u32>().add(g * lanes * dw);
                 for j0 in (0..segments.len()).step_by(lanes) {
                     let m = lanes.min(segments.len() - j0);
-                    V::transpose(outputs.add(j0 * lanes), lanes, m, lanes, dst.add(j0), dw, lanes, m);
+                    let (src, src_stride, loads, load_len) = (outputs.add(j0 * lanes), lanes, m, lanes);
+                    V::transpose(wide::Block { src, src_stride, loads, load_len, dst: dst.add(j0), dst_stride: dw, stores: lanes, store_len: m });
                 }
             }
         }
@@ -416,20 +418,94 @@ mod wide {
         /// `packus_epi16`'s saturation of 16-bit halves (negative → 0, above 255 → 255), kept
         /// in 16 bits.
         unsafe fn clamp_u8(self) -> Self;
-        /// Loads `loads` vectors of `load_len` lanes (the rest 0) from `src`, `src_stride` u32
-        /// apart, transposes the `LANES × LANES` block, and stores the first `store_len` lanes
-        /// of its first `stores` vectors to `dst`, `dst_stride` u32 apart.
-        #[allow(clippy::too_many_arguments)]
-        unsafe fn transpose(
-            src: *const u32,
-            src_stride: usize,
-            loads: usize,
-            load_len: usize,
-            dst: *mut u32,
-            dst_stride: usize,
-            stores: usize,
-            store_len: usize,
-        );
+        /// Transposes the `LANES × LANES` block `b` describes.
+        unsafe fn transpose(b: Block);
+    }
+
+    /// A block to transpose: `loads` vectors of `load_len` lanes (the rest 0) read from `src`,
+    /// `src_stride` u32 apart; the first `store_len` lanes of the first `stores` vectors of the
+    /// transpose written to `dst`, `dst_stride` u32 apart.
+    #[derive(Clone, Copy)]
+    pub struct Block {
+        pub src: *const u32,
+        pub src_stride: usize,
+        pub loads: usize,
+        pub load_len: usize,
+        pub dst: *mut u32,
+        pub dst_stride: usize,
+        pub stores: usize,
+        pub store_len: usize,
+    }
+
+    /// The 4 × 4 transposes within each 128-bit lane of the four vectors `r[b..b + 4]` (`t` is
+    /// scratch): vector b + e then holds, in lane L, column 4L + e of those four rows.
+    macro_rules! in_lane_4x4 {
+        ($r:ident, $t:ident, $b:expr, $lo32:ident, $hi32:ident, $lo64:ident, $hi64:ident) => {
+            let b = $b;
+            $t[b] = $lo32($r[b], $r[b + 1]);
+            $t[b + 1] = $hi32($r[b], $r[b + 1]);
+            $t[b + 2] = $lo32($r[b + 2], $r[b + 3]);
+            $t[b + 3] = $hi32($r[b + 2], $r[b + 3]);
+            $r[b] = $lo64($t[b], $t[b + 2]);
+            $r[b + 1] = $hi64($t[b], $t[b + 2]);
+            $r[b + 2] = $lo64($t[b + 1], $t[b + 3]);
+            $r[b + 3] = $hi64($t[b + 1], $t[b + 3]);
+        };
+    }
+
+    /// The one-instruction methods of [`Wide`], the same for every width but for the
+    /// intrinsics' names.
+    macro_rules! lane_ops {
+        ($t:ident: $load:ident, $store:ident, $set1_32:ident, $set1_16:ident, $and:ident, $or:ident, $srli:ident, $slli:ident, $add16:ident, $mulhi16:ident, $max16:ident, $min16:ident, $zero:ident) => {
+            #[inline(always)]
+            unsafe fn load(p: *const u32) -> Self {
+                unsafe { $t($load(p.cast())) }
+            }
+            #[inline(always)]
+            unsafe fn store(self, p: *mut u32) {
+                unsafe { $store(p.cast(), self.0) }
+            }
+            #[inline(always)]
+            unsafe fn splat(v: u32) -> Self {
+                unsafe { $t($set1_32(v as i32)) }
+            }
+            #[inline(always)]
+            unsafe fn splat16(v: u16) -> Self {
+                unsafe { $t($set1_16(v as i16)) }
+            }
+            #[inline(always)]
+            unsafe fn and(self, o: Self) -> Self {
+                unsafe { $t($and(self.0, o.0)) }
+            }
+            #[inline(always)]
+            unsafe fn or(self, o: Self) -> Self {
+                unsafe { $t($or(self.0, o.0)) }
+            }
+            #[inline(always)]
+            unsafe fn shr8(self) -> Self {
+                unsafe { $t($srli::<8>(self.0)) }
+            }
+            #[inline(always)]
+            unsafe fn shl2(self) -> Self {
+                unsafe { $t($slli::<2>(self.0)) }
+            }
+            #[inline(always)]
+            unsafe fn shl8(self) -> Self {
+                unsafe { $t($slli::<8>(self.0)) }
+            }
+            #[inline(always)]
+            unsafe fn add16(self, o: Self) -> Self {
+                unsafe { $t($add16(self.0, o.0)) }
+            }
+            #[inline(always)]
+            unsafe fn mulhi16(self, o: Self) -> Self {
+                unsafe { $t($mulhi16(self.0, o.0)) }
+            }
+            #[inline(always)]
+            unsafe fn clamp_u8(self) -> Self {
+                unsafe { $t($min16($max16(self.0, $zero()), $set1_16(255))) }
+            }
+        };
     }
 
     #[derive(Clone, Copy)]
@@ -437,65 +513,10 @@ mod wide {
 
     impl Wide for Avx512 {
         const LANES: usize = 16;
+        lane_ops!(Avx512: _mm512_loadu_epi32, _mm512_storeu_epi32, _mm512_set1_epi32, _mm512_set1_epi16, _mm512_and_si512, _mm512_or_si512,
+            _mm512_srli_epi32, _mm512_slli_epi32, _mm512_add_epi16, _mm512_mulhi_epu16, _mm512_max_epi16, _mm512_min_epi16, _mm512_setzero_si512);
         #[inline(always)]
-        unsafe fn load(p: *const u32) -> Self {
-            unsafe { Avx512(_mm512_loadu_epi32(p.cast())) }
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut u32) {
-            unsafe { _mm512_storeu_epi32(p.cast(), self.0) }
-        }
-        #[inline(always)]
-        unsafe fn splat(v: u32) -> Self {
-            unsafe { Avx512(_mm512_set1_epi32(v as i32)) }
-        }
-        #[inline(always)]
-        unsafe fn splat16(v: u16) -> Self {
-            unsafe { Avx512(_mm512_set1_epi16(v as i16)) }
-        }
-        #[inline(always)]
-        unsafe fn and(self, o: Self) -> Self {
-            unsafe { Avx512(_mm512_and_si512(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn or(self, o: Self) -> Self {
-            unsafe { Avx512(_mm512_or_si512(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shr8(self) -> Self {
-            unsafe { Avx512(_mm512_srli_epi32::<8>(self.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shl2(self) -> Self {
-            unsafe { Avx512(_mm512_slli_epi32::<2>(self.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shl8(self) -> Self {
-            unsafe { Avx512(_mm512_slli_epi32::<8>(self.0)) }
-        }
-        #[inline(always)]
-        unsafe fn add16(self, o: Self) -> Self {
-            unsafe { Avx512(_mm512_add_epi16(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn mulhi16(self, o: Self) -> Self {
-            unsafe { Avx512(_mm512_mulhi_epu16(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn clamp_u8(self) -> Self {
-            unsafe { Avx512(_mm512_min_epi16(_mm512_max_epi16(self.0, _mm512_setzero_si512()), _mm512_set1_epi16(255))) }
-        }
-        #[inline(always)]
-        unsafe fn transpose(
-            src: *const u32,
-            src_stride: usize,
-            loads: usize,
-            load_len: usize,
-            dst: *mut u32,
-            dst_stride: usize,
-            stores: usize,
-            store_len: usize,
-        ) {
+        unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
             unsafe {
                 let load_mask = mask16(load_len);
                 let mut r = [_mm512_setzero_si512(); 16];
@@ -506,15 +527,7 @@ mod wide {
                 // column 4L + e of rows 4g..4g + 4.
                 let mut t = [_mm512_setzero_si512(); 16];
                 for g in 0..4 {
-                    let b = 4 * g;
-                    t[b] = _mm512_unpacklo_epi32(r[b], r[b + 1]);
-                    t[b + 1] = _mm512_unpackhi_epi32(r[b], r[b + 1]);
-                    t[b + 2] = _mm512_unpacklo_epi32(r[b + 2], r[b + 3]);
-                    t[b + 3] = _mm512_unpackhi_epi32(r[b + 2], r[b + 3]);
-                    r[b] = _mm512_unpacklo_epi64(t[b], t[b + 2]);
-                    r[b + 1] = _mm512_unpackhi_epi64(t[b], t[b + 2]);
-                    r[b + 2] = _mm512_unpacklo_epi64(t[b + 1], t[b + 3]);
-                    r[b + 3] = _mm512_unpackhi_epi64(t[b + 1], t[b + 3]);
+                    in_lane_4x4!(r, t, 4 * g, _mm512_unpacklo_epi32, _mm512_unpackhi_epi32, _mm512_unpacklo_epi64, _mm512_unpackhi_epi64);
                 }
                 // Then the 4 × 4 transpose of 128-bit lanes across the four groups: column
                 // 4L + e gathers lane L of vectors e, 4 + e, 8 + e, 12 + e.
@@ -552,65 +565,10 @@ mod wide {
 
     impl Wide for Avx2 {
         const LANES: usize = 8;
+        lane_ops!(Avx2: _mm256_loadu_si256, _mm256_storeu_si256, _mm256_set1_epi32, _mm256_set1_epi16, _mm256_and_si256, _mm256_or_si256,
+            _mm256_srli_epi32, _mm256_slli_epi32, _mm256_add_epi16, _mm256_mulhi_epu16, _mm256_max_epi16, _mm256_min_epi16, _mm256_setzero_si256);
         #[inline(always)]
-        unsafe fn load(p: *const u32) -> Self {
-            unsafe { Avx2(_mm256_loadu_si256(p.cast())) }
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut u32) {
-            unsafe { _mm256_storeu_si256(p.cast(), self.0) }
-        }
-        #[inline(always)]
-        unsafe fn splat(v: u32) -> Self {
-            unsafe { Avx2(_mm256_set1_epi32(v as i32)) }
-        }
-        #[inline(always)]
-        unsafe fn splat16(v: u16) -> Self {
-            unsafe { Avx2(_mm256_set1_epi16(v as i16)) }
-        }
-        #[inline(always)]
-        unsafe fn and(self, o: Self) -> Self {
-            unsafe { Avx2(_mm256_and_si256(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn or(self, o: Self) -> Self {
-            unsafe { Avx2(_mm256_or_si256(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shr8(self) -> Self {
-            unsafe { Avx2(_mm256_srli_epi32::<8>(self.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shl2(self) -> Self {
-            unsafe { Avx2(_mm256_slli_epi32::<2>(self.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shl8(self) -> Self {
-            unsafe { Avx2(_mm256_slli_epi32::<8>(self.0)) }
-        }
-        #[inline(always)]
-        unsafe fn add16(self, o: Self) -> Self {
-            unsafe { Avx2(_mm256_add_epi16(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn mulhi16(self, o: Self) -> Self {
-            unsafe { Avx2(_mm256_mulhi_epu16(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn clamp_u8(self) -> Self {
-            unsafe { Avx2(_mm256_min_epi16(_mm256_max_epi16(self.0, _mm256_setzero_si256()), _mm256_set1_epi16(255))) }
-        }
-        #[inline(always)]
-        unsafe fn transpose(
-            src: *const u32,
-            src_stride: usize,
-            loads: usize,
-            load_len: usize,
-            dst: *mut u32,
-            dst_stride: usize,
-            stores: usize,
-            store_len: usize,
-        ) {
+        unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
             unsafe {
                 let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
                 let load_mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(load_len as i32), lanes);
@@ -621,14 +579,7 @@ mod wide {
                 // 4 × 4 blocks within each 128-bit lane, then the lanes swapped across halves.
                 let mut t = [_mm256_setzero_si256(); 8];
                 for b in [0, 4] {
-                    t[b] = _mm256_unpacklo_epi32(r[b], r[b + 1]);
-                    t[b + 1] = _mm256_unpackhi_epi32(r[b], r[b + 1]);
-                    t[b + 2] = _mm256_unpacklo_epi32(r[b + 2], r[b + 3]);
-                    t[b + 3] = _mm256_unpackhi_epi32(r[b + 2], r[b + 3]);
-                    r[b] = _mm256_unpacklo_epi64(t[b], t[b + 2]);
-                    r[b + 1] = _mm256_unpackhi_epi64(t[b], t[b + 2]);
-                    r[b + 2] = _mm256_unpacklo_epi64(t[b + 1], t[b + 3]);
-                    r[b + 3] = _mm256_unpackhi_epi64(t[b + 1], t[b + 3]);
+                    in_lane_4x4!(r, t, b, _mm256_unpacklo_epi32, _mm256_unpackhi_epi32, _mm256_unpacklo_epi64, _mm256_unpackhi_epi64);
                 }
                 let store_mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(store_len as i32), lanes);
                 for e in 0..4 {
