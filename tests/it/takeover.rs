@@ -252,3 +252,21 @@ fn the_recovery_model_drives_on_after_a_stop_where_the_bundled_one_stands_still(
         assert!(old + 3 <= new, "{}: the bundled model recovered {old}/10, the recovery model {new}/10", scenario.name());
     }
 }
+
+#[test]
+fn the_recovery_model_recovers_on_fixed_seeds_of_every_scenario() {
+    // Seeds it recovers from today (`pitlane eval --takeover all --model
+    // assets/models/mynet-recovery.safetensors --seeds 0..12 --json`): a retrained model must
+    // keep these. One of four may go on another CPU, whose matrix kernels round differently.
+    let fixed: [(Scenario, [u64; 4]); 5] = [
+        (Scenario::BrakeToStop, [0, 1, 2, 3]),
+        (Scenario::Swerve, [0, 1, 4, 7]),
+        (Scenario::ParkOffroad, [0, 1, 3, 4]),
+        (Scenario::Spin, [5, 7, 8, 11]),
+        (Scenario::LateBrake, [0, 1, 2, 4]),
+    ];
+    for (scenario, seeds) in fixed {
+        let n = recovered(&recovery_model(), scenario, &seeds);
+        assert!(n >= 3, "{}: the recovery model recovered {n} of seeds {seeds:?}", scenario.name());
+    }
+}
