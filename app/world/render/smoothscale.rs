@@ -45,7 +45,9 @@ impl Isa {
             if std::arch::is_x86_feature_detected!("avx2") {
                 paths.push(Isa::Avx2);
             }
-            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw") {
+            // (With AVX2 too: the y pass of both vector paths runs on it.)
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw")
+            {
                 paths.push(Isa::Avx512);
             }
         }
