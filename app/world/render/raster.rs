@@ -207,11 +207,23 @@ pub struct Canvas {
     /// The rows and columns the open layer's shapes reach (`x0, y0, x1, y1`; empty when
     /// `x0 ≥ x1`): compositing touches only those.
     layer_box: [usize; 4],
+    /// A row's coverages, one per channel, and the colour repeated as long (scratch).
+    weights: Vec<f32>,
+    pattern: Vec<f32>,
 }
 
 impl Canvas {
     pub fn new(width: usize, height: usize) -> Canvas {
-        Canvas { width, height, pixels: vec![[0.0; 3]; width * height], cover: Vec::new(), layer: Vec::new(), layer_box: [usize::MAX, usize::MAX, 0, 0] }
+        Canvas {
+            width,
+            height,
+            pixels: vec![[0.0; 3]; width * height],
+            cover: Vec::new(),
+            layer: Vec::new(),
+            layer_box: [usize::MAX, usize::MAX, 0, 0],
+            weights: Vec::new(),
+            pattern: Vec::new(),
+        }
     }
 
     pub fn clear(&mut self) {
@@ -241,10 +253,13 @@ impl Canvas {
         }
         let Some(bbox) = self.rasterize(pts) else { return };
         let color = color.map(f32::from);
-        for_each_coverage(&mut self.cover, self.width, bbox, |i, cov| {
-            let px = &mut self.pixels[i];
-            for k in 0..3 {
-                px[k] += (color[k] - px[k]) * cov;
+        let Canvas { pixels, cover, weights, pattern, width, .. } = self;
+        repeat(pattern, &color, bbox[2] - bbox[0]);
+        for_each_coverage_row::<3>(cover, weights, *width, bbox, |start, w| {
+            // Each channel `px += (colour − px) · coverage`, a row at a time (which vectorises).
+            let px = &mut pixels.as_flattened_mut()[start * 3..start * 3 + w.len()];
+            for ((p, &w), &c) in px.iter_mut().zip(w).zip(pattern.iter()) {
+                *p += (c - *p) * w;
             }
         });
     }
@@ -258,13 +273,15 @@ impl Canvas {
         let Some(bbox) = self.rasterize(pts) else { return };
         let b = &mut self.layer_box;
         *b = [b[0].min(bbox[0]), b[1].min(bbox[1]), b[2].max(bbox[2]), b[3].max(bbox[3])];
-        let color = color.map(f32::from);
-        for_each_coverage(&mut self.cover, self.width, bbox, |i, cov| {
-            let l = &mut self.layer[i];
-            for k in 0..3 {
-                l[k] += color[k] * cov;
+        let [r, g, b] = color.map(f32::from);
+        let Canvas { layer, cover, weights, pattern, width, .. } = self;
+        // Σ colour·coverage and Σ coverage: the fourth "colour" is 1.
+        repeat(pattern, &[r, g, b, 1.0], bbox[2] - bbox[0]);
+        for_each_coverage_row::<4>(cover, weights, *width, bbox, |start, w| {
+            let l = &mut layer.as_flattened_mut()[start * 4..start * 4 + w.len()];
+            for ((l, &w), &c) in l.iter_mut().zip(w).zip(pattern.iter()) {
+                *l += c * w;
             }
-            l[3] += cov;
         });
     }
 
@@ -451,24 +468,38 @@ fn to_u8_avx2(channels: &[f32], out: &mut [u8]) -> usize {
     done
 }
 
-/// Calls `f(pixel index, coverage)` for every pixel `Canvas::rasterize` left covered in `cover`
-/// (a canvas `width` pixels wide), and zeroes what it read for the next shape.
-fn for_each_coverage(cover: &mut [f32], width: usize, [x0, y0, x1, y1]: [usize; 4], mut f: impl FnMut(usize, f32)) {
-    let stride = x1 - x0 + 2;
+/// For each row of the box `Canvas::rasterize` left in `cover` (a canvas `width` pixels wide):
+/// `f(index of the row's first pixel, each pixel's coverage)`, the coverage repeated `N` times a
+/// pixel (once per channel it weighs) and 0 where nothing covers — blending by 0 leaves a
+/// channel exactly as it was. Zeroes what it read of `cover` for the next shape.
+fn for_each_coverage_row<const N: usize>(
+    cover: &mut [f32],
+    weights: &mut Vec<f32>,
+    width: usize,
+    [x0, y0, x1, y1]: [usize; 4],
+    mut f: impl FnMut(usize, &[f32]),
+) {
+    let (bw, stride) = (x1 - x0, x1 - x0 + 2);
+    weights.resize(bw * N, 0.0);
     for (r, line) in cover.chunks_exact_mut(stride).take(y1 - y0).enumerate() {
         let mut acc = 0.0f32;
-        let (row, past) = line.split_at_mut(x1 - x0);
-        let base = (y0 + r) * width + x0;
-        for (i, c) in row.iter_mut().enumerate() {
+        let (row, past) = line.split_at_mut(bw);
+        for (c, w) in row.iter_mut().zip(weights.chunks_exact_mut(N)) {
             acc += std::mem::take(c);
-            let cov = acc.abs().min(1.0);
-            if cov > 0.0 {
-                f(base + i, cov);
-            }
+            w.fill(acc.abs().min(1.0));
         }
         // (The edges' last cells, past the box.)
         past[0] = 0.0;
         past[1] = 0.0;
+        f((y0 + r) * width + x0, &weights[..bw * N]);
+    }
+}
+
+/// `pattern` = `values` repeated `times` times.
+fn repeat(pattern: &mut Vec<f32>, values: &[f32], times: usize) {
+    pattern.clear();
+    for _ in 0..times {
+        pattern.extend_from_slice(values);
     }
 }
 
