@@ -521,13 +521,14 @@ pub fn area_patch(grey: &[u8], w: usize, h: usize, origin: [f32; 2], scale: [f32
     let bw = (w as f32 * scale[0]).ceil() as usize + 2;
     let bh = (h as f32 * scale[1]).ceil() as usize + 2;
     let mut sums = vec![(0.0f32, 0.0f32); bw * bh];
+    // A column's spans are the same on every row: computed once.
+    let columns: Vec<_> = (0..w).map(|c| spans(origin[0], scale[0], c)).collect();
     for r in 0..h {
         let ys = spans(origin[1], scale[1], r);
-        for c in 0..w {
-            let xs = spans(origin[0], scale[0], c);
+        for (c, xs) in columns.iter().enumerate() {
             let v = f32::from(grey[r * w + c]);
             for &(ty, wy) in &ys {
-                for &(tx, wx) in &xs {
+                for &(tx, wx) in xs {
                     let f = wx * wy;
                     let (bx, by) = (tx - x_lo, ty - y_lo);
                     if f > 0.0 && bx >= 0 && by >= 0 && (bx as usize) < bw && (by as usize) < bh {
