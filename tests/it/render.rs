@@ -109,10 +109,16 @@ fn smoothscale_gives_the_same_bytes_on_every_vector_path() {
     use pitlane::render::pygame::Surface;
     use pitlane::render::smoothscale::{Isa, Shrink};
     let paths = Isa::available();
-    // This machine's CI has AVX-512: a CPU that lost a path would leave it untested here.
+    // Every path the CPU has is offered (and so tested below): a detection that lost one would
+    // leave it untested.
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        assert!(paths.contains(&Isa::Avx2), "{paths:?}");
+    {
+        let has = |f: bool, isa| assert_eq!(f, paths.contains(&isa), "{paths:?}");
+        has(std::arch::is_x86_feature_detected!("avx2"), Isa::Avx2);
+        has(
+            std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw"),
+            Isa::Avx512,
+        );
     }
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(9);
     // The observation, the video frame, and sizes that leave partial vectors, partial groups of

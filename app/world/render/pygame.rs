@@ -185,7 +185,7 @@ pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8;
     let Spans { all, scanlines, .. } = spans;
     all.clear();
     for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| all.push((y, xa, xb)));
-    spans.cover(surf);
+    spans.find_overwritten(surf);
     aapolygon_outside(surf, vx, vy, color, spans);
     for &(y, xa, xb) in &spans.all {
         surf.hline(xa, xb, y, color);
@@ -193,14 +193,14 @@ pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8;
 }
 
 /// A polygon's fill spans in the band and, where each row has at most one, the pixels they
-/// cover row by row.
+/// overwrite row by row.
 #[derive(Default)]
 pub struct Spans {
     /// `(row, x1, x2)` as `filled_polygon` draws them, in order.
     all: Vec<(i32, i32, i32)>,
-    /// The first row of `covered`, and each row's covered columns (`lo > hi`: none).
+    /// The first row of `overwritten`, and each row's columns the fill overwrites (`lo > hi`: none).
     first: i32,
-    covered: Vec<[i32; 2]>,
+    overwritten: Vec<[i32; 2]>,
     scanlines: Scanlines,
 }
 
@@ -254,27 +254,27 @@ impl Edge {
 }
 
 impl Spans {
-    fn cover(&mut self, surf: &Surface) {
-        self.covered.clear();
+    fn find_overwritten(&mut self, surf: &Surface) {
+        self.overwritten.clear();
         let Some(&(first, ..)) = self.all.first() else { return };
         self.first = first;
         for &(y, xa, xb) in &self.all {
             let row = (y - first) as usize;
-            if row < self.covered.len() {
+            if row < self.overwritten.len() {
                 // Two spans on a row: nothing is skipped (the outline is drawn in full).
-                self.covered.clear();
+                self.overwritten.clear();
                 return;
             }
-            self.covered.resize(row, [1, 0]);
-            self.covered.push(surf.span_pixels(xa, xb));
+            self.overwritten.resize(row, [1, 0]);
+            self.overwritten.push(surf.span_pixels(xa, xb));
         }
     }
 
     /// Whether the fill will overwrite pixel (`x`, `y`).
     #[inline(always)]
-    fn covers(&self, x: i32, y: i32) -> bool {
+    fn overwrites(&self, x: i32, y: i32) -> bool {
         let row = y.wrapping_sub(self.first) as u32 as usize;
-        self.covered.get(row).is_some_and(|&[lo, hi]| lo <= x && x <= hi)
+        self.overwritten.get(row).is_some_and(|&[lo, hi]| lo <= x && x <= hi)
     }
 }
 
@@ -405,7 +405,7 @@ fn clip_line(surf: &Surface, p: &mut [i32; 4]) -> bool {
 }
 
 /// One anti-aliased line without its end point (SDL_gfx `_aalineColor`, draw_endpoint 0),
-/// leaving out the pixels `skip` covers.
+/// leaving out the pixels `skip`'s fill overwrites.
 fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], skip: &Spans) {
     let mut p = [i32::from(x1), i32::from(y1), i32::from(x2), i32::from(y2)];
     if !clip_line(surf, &mut p) {
@@ -419,11 +419,11 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
         if dy > 0 {
             let (lo, hi) = surf.drawing_rows();
             for y in ya.max(lo)..=yb.min(hi) {
-                if !skip.covers(x1, y) {
+                if !skip.overwrites(x1, y) {
                     surf.put(x1, y, color);
                 }
             }
-        } else if !skip.covers(x1, y1) {
+        } else if !skip.overwrites(x1, y1) {
             surf.put(x1, y1, color);
         }
         return;
@@ -434,7 +434,7 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
     }
     let xdir = dx.signum();
     let dx = dx.abs();
-    if !skip.covers(x1, y1) {
+    if !skip.overwrites(x1, y1) {
         surf.put(x1, y1, color);
     }
     // Wu's walk: after k steps the accumulator is k·e mod 2³² and has wrapped ⌊k·e / 2³²⌋
@@ -463,10 +463,10 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             acc = new;
             let r = ya + k;
             let w = acc >> 24;
-            if !skip.covers(c, r) {
+            if !skip.overwrites(c, r) {
                 surf.blend(c, r, color, 255 - w);
             }
-            if !skip.covers(c + xdir, r) {
+            if !skip.overwrites(c + xdir, r) {
                 surf.blend(c + xdir, r, color, w);
             }
         }
@@ -491,10 +491,10 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             acc = new;
             let c = xa + xdir * k;
             let w = acc >> 24;
-            if !skip.covers(c, r) {
+            if !skip.overwrites(c, r) {
                 surf.blend(c, r, color, 255 - w);
             }
-            if !skip.covers(c, r + 1) {
+            if !skip.overwrites(c, r + 1) {
                 surf.blend(c, r + 1, color, w);
             }
         }
@@ -506,7 +506,7 @@ pub fn aapolygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]) {
     aapolygon_outside(surf, vx, vy, color, &Spans::default());
 }
 
-/// [`aapolygon`] but for the pixels `skip` covers.
+/// [`aapolygon`] but for the pixels `skip`'s fill overwrites.
 fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], skip: &Spans) {
     let n = vx.len();
     for i in 0..n {

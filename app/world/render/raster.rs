@@ -323,7 +323,7 @@ impl Canvas {
         }
         let (bw, bh) = (x1 - x0, y1 - y0);
         let stride = bw + 2;
-        // `cover` is all zeros between shapes (`for_each_coverage` leaves it so): it only grows.
+        // `cover` is all zeros between shapes (`for_each_coverage_row` leaves it so): it only grows.
         if self.cover.len() < stride * bh {
             self.cover.resize(stride * bh, 0.0);
         }
@@ -374,7 +374,10 @@ fn across_surface(xs: &[i32], ys: &[i32]) -> Option<std::ops::RangeInclusive<usi
     let sides = (0..xs.len()).all(|i| {
         let j = (i + 1) % xs.len();
         (xs[i] == xs[j]) != (ys[i] == ys[j])
-    });
+    }) && xs.len() == 4
+        // (and opposite corners apart: A, B, A, D walks those sides too)
+        && xs[0] != xs[2]
+        && ys[0] != ys[2];
     let rows = y0.max(0)..=y1.min(WINDOW_H as i32 - 1);
     (xs.len() == 4 && sides && x0 <= 0 && x1 >= WINDOW_W as i32 - 1 && y0 < y1 && !rows.is_empty()).then(|| *rows.start() as usize..=*rows.end() as usize)
 }
@@ -665,8 +668,9 @@ impl FastRenderer {
             // World shapes are given before the flip: y ↦ H − y.
             self.pts.extend(scene.shape_points(shape).iter().map(|p| [p[0] as f32 * sx, (h - p[1]) as f32 * sy]));
             // The background covers the picture but while the camera zooms in: only then is
-            // there anything to clear.
-            if i == 0 && !c.covers(&self.pts) {
+            // there anything to clear (and when the first shape goes to the road layer, which
+            // paints nothing by itself).
+            if i == 0 && (scene.road.contains(&0) || !c.covers(&self.pts)) {
                 c.clear();
             }
             if scene.road.contains(&i) {

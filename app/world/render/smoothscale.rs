@@ -27,7 +27,7 @@ pub enum Isa {
     Portable,
     /// x86_64 with AVX2: 8 rows at a time.
     Avx2,
-    /// x86_64 with AVX-512 F and BW: 16 rows at a time.
+    /// x86_64 with AVX-512 F and BW (and AVX2, for the y pass): 16 rows at a time.
     Avx512,
 }
 
@@ -137,8 +137,9 @@ impl Shrink {
         let lanes = &mut self.lanes;
         let outputs = lanes.whole.chunks_exact_mut(4).zip(lanes.boundary.chunks_exact_mut(4));
         for (seg, (whole, boundary)) in self.xs.segments.iter().zip(outputs) {
-            // A 1000 → 96 segment has at most 11 pixels, any shrink up to 256: every channel's
-            // sum stays in its field (and below 2¹⁶, as pygame's 16-bit lanes hold it).
+            // A 1000 → 96 segment has at most 11 pixels: every channel's sum stays in its field,
+            // as it does up to 8,224 pixels a segment (pygame's own 16-bit lanes wrap past 257,
+            // and `as u16` wraps with them).
             let (sum, b) = sum_and_boundary(&row[seg.first..=seg.boundary]);
             // Blue, green, red: the bytes of a little-endian 0x00RRGGBB.
             for (c, shift) in [0, 21, 42].into_iter().enumerate() {
@@ -257,7 +258,8 @@ impl Shrink {
             whole.fill(0);
             for src in tmp[seg.first * lanes..(seg.first + seg.whole) * lanes].chunks_exact(lanes) {
                 for (w, &v) in whole.iter_mut().zip(src) {
-                    *w += u16::from(v);
+                    // (Wrapping as pygame's 16-bit lanes do past 257 rows a segment.)
+                    *w = w.wrapping_add(u16::from(v));
                 }
             }
             let boundary = &tmp[seg.boundary * lanes..(seg.boundary + 1) * lanes];
@@ -348,7 +350,8 @@ struct Plan {
 
 impl Plan {
     fn new(src_len: usize, dst_len: usize) -> Plan {
-        let space = ((0x4000 * src_len) / dst_len) as u32;
+        // (A size of 0 plans nothing rather than dividing by it.)
+        let space = (((0x4000 * src_len) / dst_len.max(1)) as u32).max(1);
         let mut segments = Vec::with_capacity(dst_len);
         let mut counter = space;
         let mut first = 0;
