@@ -349,9 +349,7 @@ impl Canvas {
     }
 
     pub fn write_rgb(&self, out: &mut Vec<u8>) {
-        let channels = self.pixels.as_flattened();
-        out.resize(channels.len(), 0);
-        to_u8(channels, out);
+        to_u8(self.pixels.as_flattened(), out);
     }
 
     /// Whether the polygon `pts` covers the whole canvas.
@@ -411,44 +409,47 @@ fn covers_rect(pts: impl Iterator<Item = [f64; 2]>, lo: [f64; 2], hi: [f64; 2]) 
 /// `out[i] = (channels[i] + 0.5).clamp(0, 255)` truncated. Rust's saturating float → int casts
 /// stay scalar (a NaN and range check per value: a fifth of a fast-mode step), so on x86_64 the
 /// conversion runs 16 values at a time in SSE2 (32 in AVX2), which gives the same bytes.
-fn to_u8(channels: &[f32], out: &mut [u8]) {
+fn to_u8(channels: &[f32], out: &mut Vec<u8>) {
+    // Appended in blocks rather than written over zeros: filling a fresh observation with zeros
+    // first cost as much as converting it.
+    out.clear();
+    out.reserve(channels.len());
     let scalar = |c: f32| (c + 0.5).clamp(0.0, 255.0) as u8;
-    let n = channels.len().min(out.len());
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
     #[cfg(target_arch = "x86_64")]
     let done = if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        unsafe { to_u8_avx2(&channels[..n], &mut out[..n]) }
+        unsafe { to_u8_avx2(channels, out) }
     } else {
         use std::arch::x86_64::{
             _mm_add_ps, _mm_cvttps_epi32, _mm_loadu_ps, _mm_max_ps, _mm_min_ps, _mm_packs_epi32, _mm_packus_epi16, _mm_set1_ps, _mm_setzero_ps,
             _mm_storeu_si128,
         };
-        for (src, dst) in channels[..n].chunks_exact(16).zip(out[..n].chunks_exact_mut(16)) {
+        let mut block = [0u8; 16];
+        for src in channels.chunks_exact(16) {
             // SAFETY: SSE2 is part of the x86_64 baseline; the unaligned loads read 4×4 floats of
-            // `src` and the store writes the 16 bytes of `dst`, both exactly 16 long.
+            // `src` and the store writes the 16 bytes of `block`, both exactly 16 long.
             unsafe {
                 let (half, zero, top) = (_mm_set1_ps(0.5), _mm_setzero_ps(), _mm_set1_ps(255.0));
                 // max(NaN, 0) is 0, as the scalar cast gives for NaN.
                 let quad = |k: usize| _mm_cvttps_epi32(_mm_min_ps(_mm_max_ps(_mm_add_ps(_mm_loadu_ps(src.as_ptr().add(k)), half), zero), top));
                 let low = _mm_packs_epi32(quad(0), quad(4));
                 let high = _mm_packs_epi32(quad(8), quad(12));
-                _mm_storeu_si128(dst.as_mut_ptr().cast(), _mm_packus_epi16(low, high));
+                _mm_storeu_si128(block.as_mut_ptr().cast(), _mm_packus_epi16(low, high));
             }
+            out.extend_from_slice(&block);
         }
-        n - n % 16
+        channels.len() - channels.len() % 16
     };
-    for (o, &c) in out[done..n].iter_mut().zip(&channels[done..n]) {
-        *o = scalar(c);
-    }
+    out.extend(channels[done..].iter().map(|&c| scalar(c)));
 }
 
-/// [`to_u8`]'s vector part 32 values at a time (the same operations in 256-bit registers);
-/// returns how many it converted.
+/// [`to_u8`]'s vector part 32 values at a time (the same operations in 256-bit registers),
+/// appended to `out`; returns how many it converted.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn to_u8_avx2(channels: &[f32], out: &mut [u8]) -> usize {
+fn to_u8_avx2(channels: &[f32], out: &mut Vec<u8>) -> usize {
     use std::arch::x86_64::{
         _mm256_add_ps, _mm256_cvttps_epi32, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps, _mm256_packs_epi32, _mm256_packus_epi16,
         _mm256_permutevar8x32_epi32, _mm256_set1_ps, _mm256_setr_epi32, _mm256_setzero_ps, _mm256_storeu_si256,
@@ -456,19 +457,19 @@ fn to_u8_avx2(channels: &[f32], out: &mut [u8]) -> usize {
     let (half, zero, top) = (_mm256_set1_ps(0.5), _mm256_setzero_ps(), _mm256_set1_ps(255.0));
     // The packs work within 128-bit halves: this puts the four groups of 4 bytes back in order.
     let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
-    let mut done = 0;
-    for (src, dst) in channels.chunks_exact(32).zip(out.chunks_exact_mut(32)) {
+    let mut block = [0u8; 32];
+    for src in channels.chunks_exact(32) {
         // SAFETY: the loads read 4 × 8 floats of `src` and the store writes the 32 bytes of
-        // `dst`, both exactly 32 long.
+        // `block`, both exactly 32 long.
         unsafe {
             let oct = |k: usize| _mm256_cvttps_epi32(_mm256_min_ps(_mm256_max_ps(_mm256_add_ps(_mm256_loadu_ps(src.as_ptr().add(k)), half), zero), top));
             let low = _mm256_packs_epi32(oct(0), oct(8));
             let high = _mm256_packs_epi32(oct(16), oct(24));
-            _mm256_storeu_si256(dst.as_mut_ptr().cast(), _mm256_permutevar8x32_epi32(_mm256_packus_epi16(low, high), order));
+            _mm256_storeu_si256(block.as_mut_ptr().cast(), _mm256_permutevar8x32_epi32(_mm256_packus_epi16(low, high), order));
         }
-        done += 32;
+        out.extend_from_slice(&block);
     }
-    done
+    channels.len() - channels.len() % 32
 }
 
 /// For each row of the box `Canvas::rasterize` left in `cover` (a canvas `width` pixels wide):
