@@ -363,21 +363,24 @@ impl Canvas {
 /// is an axis-aligned rectangle across the surface's full width: every scanline from its top
 /// to its bottom crosses its two sides at or beyond the surface's edges.
 fn across_surface(xs: &[i32], ys: &[i32]) -> Option<std::ops::RangeInclusive<usize>> {
+    if xs.len() != 4 || ys.len() != 4 {
+        return None;
+    }
     let distinct = |v: &[i32]| {
         let (lo, hi) = (v.iter().min()?, v.iter().max()?);
         v.iter().all(|x| x == lo || x == hi).then_some((*lo, *hi))
     };
     let ((x0, x1), (y0, y1)) = (distinct(xs)?, distinct(ys)?);
     // Each side along one axis (a bow tie has the same corners).
-    let sides = (0..xs.len()).all(|i| {
-        let j = (i + 1) % xs.len();
+    let sides = (0..4).all(|i| {
+        let j = (i + 1) % 4;
         (xs[i] == xs[j]) != (ys[i] == ys[j])
-    }) && xs.len() == 4
+    })
         // (and opposite corners apart: A, B, A, D walks those sides too)
         && xs[0] != xs[2]
         && ys[0] != ys[2];
     let rows = y0.max(0)..=y1.min(WINDOW_H as i32 - 1);
-    (xs.len() == 4 && sides && x0 <= 0 && x1 >= WINDOW_W as i32 - 1 && y0 < y1 && !rows.is_empty()).then(|| *rows.start() as usize..=*rows.end() as usize)
+    (sides && x0 <= 0 && x1 >= WINDOW_W as i32 - 1 && y0 < y1 && !rows.is_empty()).then(|| *rows.start() as usize..=*rows.end() as usize)
 }
 
 /// Whether the polygon `pts` (at most 8 points) is convex and holds the rectangle `lo`..`hi`:
@@ -495,7 +498,7 @@ fn for_each_coverage_row<const N: usize>(
         // (The edges' last cells, past the box.)
         past[0] = 0.0;
         past[1] = 0.0;
-        f((y0 + r) * width + x0, &weights[..bw * N]);
+        f((y0 + r) * width + x0, weights);
     }
 }
 

@@ -346,6 +346,8 @@ struct Segment {
 struct Plan {
     recip: u32,
     segments: Vec<Segment>,
+    /// The most source pixels one segment reads (whole and boundary).
+    widest: usize,
 }
 
 impl Plan {
@@ -367,14 +369,14 @@ impl Plan {
                 first = i + 1;
             }
         }
-        Plan { recip: (0x4000_0000 / space) & 0xFFFF, segments }
+        let widest = segments.iter().map(|s| s.boundary + 1 - s.first).max().unwrap_or(0);
+        Plan { recip: (0x4000_0000 / space) & 0xFFFF, segments, widest }
     }
 
     /// The columns the vector paths' ring holds at `lanes` rows: a power of two, at least the
     /// widest segment and a block of `lanes` columns read ahead of it.
     fn ring(&self, lanes: usize) -> usize {
-        let widest = self.segments.iter().map(|s| s.boundary + 1 - s.first).max().unwrap_or(0);
-        (widest + lanes).next_power_of_two()
+        (self.widest + lanes).next_power_of_two()
     }
 
     /// Closes every output of one portable x-pass line at once: its share of its boundary pixel
@@ -478,38 +480,28 @@ mod wide {
             unsafe fn splat16(v: u16) -> Self {
                 unsafe { $t($set1_16(v as i16)) }
             }
-            #[inline(always)]
-            unsafe fn and(self, o: Self) -> Self {
-                unsafe { $t($and(self.0, o.0)) }
-            }
-            #[inline(always)]
-            unsafe fn or(self, o: Self) -> Self {
-                unsafe { $t($or(self.0, o.0)) }
-            }
-            #[inline(always)]
-            unsafe fn shr8(self) -> Self {
-                unsafe { $t($srli::<8>(self.0)) }
-            }
-            #[inline(always)]
-            unsafe fn shl2(self) -> Self {
-                unsafe { $t($slli::<2>(self.0)) }
-            }
-            #[inline(always)]
-            unsafe fn shl8(self) -> Self {
-                unsafe { $t($slli::<8>(self.0)) }
-            }
-            #[inline(always)]
-            unsafe fn add16(self, o: Self) -> Self {
-                unsafe { $t($add16(self.0, o.0)) }
-            }
-            #[inline(always)]
-            unsafe fn mulhi16(self, o: Self) -> Self {
-                unsafe { $t($mulhi16(self.0, o.0)) }
-            }
+            lane_ops!(@binary $t: and $and, or $or, add16 $add16, mulhi16 $mulhi16);
+            lane_ops!(@shift $t: shr8 $srli 8, shl2 $slli 2, shl8 $slli 8);
             #[inline(always)]
             unsafe fn clamp_u8(self) -> Self {
                 unsafe { $t($min16($max16(self.0, $zero()), $set1_16(255))) }
             }
+        };
+        (@binary $t:ident: $($name:ident $op:ident),*) => {
+            $(
+                #[inline(always)]
+                unsafe fn $name(self, o: Self) -> Self {
+                    unsafe { $t($op(self.0, o.0)) }
+                }
+            )*
+        };
+        (@shift $t:ident: $($name:ident $op:ident $by:literal),*) => {
+            $(
+                #[inline(always)]
+                unsafe fn $name(self) -> Self {
+                    unsafe { $t($op::<$by>(self.0)) }
+                }
+            )*
         };
     }
 
