@@ -6,7 +6,7 @@ use crate::drive::autopilot::{Autopilot, Split};
 use crate::drive::config::Config;
 use crate::drive::expert::{ClassExpert, Expert};
 use crate::drive::teleop::{Input, KeyScript, Teleop};
-use crate::learn::policy::load_policy;
+use crate::learn::policy::{load_policy, load_recovery_policy};
 use anyhow::bail;
 use std::path::Path;
 
@@ -107,18 +107,23 @@ pub(super) fn make_driver(
     assists: AssistSettings,
     keys: Option<&Path>,
     model: Option<&Path>,
+    recovery: Option<&Path>,
     split: Split,
 ) -> anyhow::Result<Box<dyn Driver>> {
     if model.is_some() && kind != DriverKind::Autopilot {
         bail!("--model is for --driver autopilot");
     }
+    if recovery.is_some() && kind != DriverKind::Autopilot {
+        bail!("--recovery-model is for --driver autopilot");
+    }
     Ok(match kind {
         DriverKind::Autopilot => {
             let policy = std::sync::Arc::new(load_policy(model)?);
+            let recovery = load_recovery_policy(recovery)?.map(std::sync::Arc::new);
             match keys {
                 // The key script is the person beside the autopilot: its keys take over.
-                Some(keys) => Box::new(Autopilot::with_person(policy, key_script_teleop(keys, config, assists)?, split)),
-                None => Box::new(Autopilot::new(policy)),
+                Some(keys) => Box::new(Autopilot::with_person(policy, key_script_teleop(keys, config, assists)?, split).with_recovery(recovery)),
+                None => Box::new(Autopilot::new(policy).with_recovery(recovery)),
             }
         }
         DriverKind::Expert => Box::new(Expert::new(config.expert)),

@@ -52,7 +52,7 @@ pub const PAPER_SEEDS: [u64; 10] = [22597174, 68545857, 75568192, 91140053, 8601
 /// Steps of a paper-protocol episode.
 pub const PAPER_STEPS: u32 = 600;
 
-use crate::learn::policy::load_policy;
+use crate::learn::policy::{load_policy, load_recovery_policy};
 
 // The arguments of `pitlane eval`.
 #[derive(clap::Args)]
@@ -63,6 +63,11 @@ pub struct EvalArgs {
     /// Checkpoint of the autopilot (default: the bundled assets/models/mynet.safetensors).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The model that drives after a person hands the car back, until the car is back on the
+    /// road (default: the bundled assets/models/mynet-recovery.safetensors; `none`: --model
+    /// drives on).
+    #[arg(long, value_name = "MODEL|none")]
+    pub recovery_model: Option<PathBuf>,
     /// `gymnasium`: seeds 0..N, 1000 steps; `paper`: the paper's ten seeds, 600 steps.
     #[arg(long, value_enum, default_value_t = super::eval::Protocol::Gymnasium)]
     pub protocol: super::eval::Protocol,
@@ -141,23 +146,31 @@ pub fn eval_cmd(o: EvalArgs) -> anyhow::Result<()> {
     let (config, _) = Config::load(o.config.as_deref())?;
     let policy = match o.driver {
         DriverKind::Autopilot => Some(std::sync::Arc::new(load_policy(o.model.as_deref())?)),
+        _ if o.recovery_model.is_some() => bail!("--recovery-model is for --driver autopilot (the default)"),
         DriverKind::Expert | DriverKind::ExpertClasses if o.model.is_some() => bail!("--model is for --driver autopilot (the default); the expert needs none"),
         DriverKind::Expert | DriverKind::ExpertClasses => None,
         DriverKind::Keyboard | DriverKind::Gamepad => {
             bail!("--driver {} cannot be evaluated headless: a person drives it; evaluate the autopilot (the default) or --driver expert", o.driver.name())
         }
     };
+    let recovery = match &policy {
+        Some(_) => load_recovery_policy(o.recovery_model.as_deref())?.map(std::sync::Arc::new),
+        None => None,
+    };
     // The scripted experts read the track, not the picture: no need to render for them.
     let obs = if policy.is_some() { o.render } else { ObsMode::Off };
     let make = || -> Box<dyn Driver> {
         match (&policy, o.driver) {
-            (Some(p), _) => Box::new(Autopilot::new(p.clone())),
+            (Some(p), _) => Box::new(Autopilot::new(p.clone()).with_recovery(recovery.clone())),
             (None, DriverKind::ExpertClasses) => Box::new(ClassExpert(Expert::new(config.expert))),
             (None, _) => Box::new(Expert::new(config.expert)),
         }
     };
     let what = match &policy {
-        Some(p) => format!("autopilot {}", p.path.display()),
+        Some(p) => match &recovery {
+            Some(r) => format!("autopilot {} (after a hand-back {})", p.path.display(), r.path.display()),
+            None => format!("autopilot {}", p.path.display()),
+        },
         None => format!("--driver {}", o.driver.name()),
     };
     if let Some(scenarios) = scenarios {

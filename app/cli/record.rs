@@ -21,6 +21,10 @@ pub struct RecordArgs {
     /// Checkpoint for --driver autopilot (default: the bundled one).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// With --driver autopilot: the model that drives after --keys hand the car back, until it is
+    /// back on the road (default: the bundled one; `none`: --model drives on).
+    #[arg(long, value_name = "MODEL|none")]
+    pub recovery_model: Option<PathBuf>,
     /// With --driver autopilot and --keys: `full` (any key takes over) or `steer-only` (the
     /// model steers, the keys work gas and brake).
     #[arg(long, value_enum, default_value_t = crate::drive::autopilot::Split::Full)]
@@ -90,7 +94,7 @@ pub fn record(o: RecordArgs) -> anyhow::Result<()> {
     }
     let (config, _) = Config::load(o.config.as_deref())?;
     let assists = o.assists.apply(config.assists)?;
-    let driver = make_driver(o.driver, &config, assists, o.keys.as_deref(), o.model.as_deref(), o.split)?;
+    let driver = make_driver(o.driver, &config, assists, o.keys.as_deref(), o.model.as_deref(), o.recovery_model.as_deref(), o.split)?;
 
     let writer = open_for_recording(&o.out, if o.discard_unfinished { Unfinished::Discard } else { Unfinished::Keep })?;
     let dataset = writer.dataset();

@@ -33,6 +33,10 @@ pub struct RunArgs {
     /// The autopilot's checkpoint (default: the bundled assets/models/mynet.safetensors).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The model that drives after you hand the car back, until it is back on the road
+    /// (default: the bundled assets/models/mynet-recovery.safetensors; `none`: --model drives on).
+    #[arg(long, value_name = "MODEL|none")]
+    pub recovery_model: Option<PathBuf>,
     /// The first episode's seed (default: random).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -61,6 +65,7 @@ pub fn run(o: RunArgs) -> anyhow::Result<()> {
         recordings: o.recordings,
         dataset: o.dataset.unwrap_or_else(|| if o.headless { "headless" } else { "window" }.to_string()),
         model: o.model,
+        recovery_model: o.recovery_model,
         config,
         seed: o.seed,
         mode: o.mode,

@@ -7,6 +7,7 @@
 //! DAgger learns from. In [`Split::SteerOnly`] the policy steers and the person works gas and
 //! brake (steering input still takes over completely).
 
+use super::rejoin::{Mode, Rejoin};
 use super::teleop::Teleop;
 use super::{Control, Decision, Driver, Source, View};
 use crate::learn::policy::Policy;
@@ -26,21 +27,53 @@ pub enum Split {
 
 pub struct Autopilot {
     policy: Arc<Policy>,
+    /// The recovery model and the heading memory that drive after a hand-back (`None`: the
+    /// lap model drives then too).
+    rejoin: Option<Rejoin>,
     person: Option<Teleop>,
     pub split: Split,
     last: Option<Decision>,
     intervening: bool,
+    /// The last step's action was a person's (this autopilot's own, or one beside it who
+    /// told it through [`Driver::overridden`]).
+    held: bool,
+    /// Who drove the last step.
+    mode: Mode,
 }
 
 impl Autopilot {
     /// The policy alone (headless evaluation).
     pub fn new(policy: Arc<Policy>) -> Autopilot {
-        Autopilot { policy, person: None, split: Split::Full, last: None, intervening: false }
+        Autopilot { policy, rejoin: None, person: None, split: Split::Full, last: None, intervening: false, held: false, mode: Mode::Lap }
     }
 
     /// The policy with a person beside it who may take over.
     pub fn with_person(policy: Arc<Policy>, person: Teleop, split: Split) -> Autopilot {
-        Autopilot { policy, person: Some(person), split, last: None, intervening: false }
+        Autopilot { person: Some(person), split, ..Autopilot::new(policy) }
+    }
+
+    /// After a hand-back `recovery` drives, until the car is back on the road (`drive::rejoin`).
+    pub fn with_recovery(mut self, recovery: Option<Arc<Policy>>) -> Autopilot {
+        self.rejoin = recovery.map(Rejoin::new);
+        self
+    }
+
+    /// Who drives the next step, and what it decided.
+    fn model(&mut self, view: &View<'_>, dt: f64) -> anyhow::Result<(Decision, [f64; 3])> {
+        let mode = match &mut self.rejoin {
+            Some(rejoin) => rejoin.mode(view, dt, self.held),
+            None => Mode::Lap,
+        };
+        self.mode = mode;
+        let decide = |policy: &Policy| -> anyhow::Result<(Decision, [f64; 3])> {
+            let decision = policy.decide(view.obs, view.sensors)?;
+            Ok((decision, decision.class.action()))
+        };
+        match (mode, &self.rejoin) {
+            (Mode::Recover, Some(rejoin)) => decide(&rejoin.policy),
+            (Mode::TurnRound(action), Some(rejoin)) => rejoin.turn_round(view, action),
+            _ => decide(&self.policy),
+        }
     }
 }
 
@@ -53,21 +86,28 @@ impl Driver for Autopilot {
         if let Some(person) = &mut self.person {
             person.reset();
         }
+        if let Some(rejoin) = &mut self.rejoin {
+            rejoin.reset();
+        }
         self.last = None;
         self.intervening = false;
+        self.held = false;
+        self.mode = Mode::Lap;
     }
 
     fn act(&mut self, view: &View<'_>, dt: f64) -> anyhow::Result<[f64; 3]> {
-        let decision = self.policy.decide(view.obs, view.sensors)?;
+        let (decision, model) = self.model(view, dt)?;
         self.last = Some(decision);
-        let model = decision.class.action();
         self.intervening = false;
+        self.held = false;
         let Some(person) = &mut self.person else {
             return Ok(model);
         };
         let (raw, assisted) = person.command(dt);
         let steers = raw.steer != 0.0;
         let pedals = raw.gas > 0.0 || raw.brake > 0.0;
+        // Gas and brake of a person beside a steering autopilot are not a take-over.
+        self.held = steers || pedals && self.split == Split::Full;
         Ok(match self.split {
             Split::Full if steers || pedals => {
                 self.intervening = true;
@@ -90,6 +130,18 @@ impl Driver for Autopilot {
         self.last
     }
 
+    fn activity(&self) -> Option<&'static str> {
+        match self.mode {
+            Mode::Lap => None,
+            Mode::Recover => Some("the recovery model drives, until the car is back on the road"),
+            Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),
+        }
+    }
+
+    fn overridden(&mut self, by_person: bool) {
+        self.held |= by_person;
+    }
+
     fn assists_mut(&mut self) -> Option<&mut super::assists::Assists> {
         self.person.as_mut().map(|p| &mut p.assists)
     }
@@ -104,6 +156,7 @@ impl Driver for Autopilot {
             "model": self.policy.path.display().to_string(),
             "spec": meta.spec,
             "dataset_fingerprint": meta.dataset_fingerprint,
+            "recovery_model": self.rejoin.as_ref().map(|r| r.policy.path.display().to_string()),
             "split": self.split,
             "assists": self.person.as_ref().map(|p| p.assists.settings),
         })

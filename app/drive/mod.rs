@@ -11,6 +11,7 @@ pub mod dagger;
 pub mod eval;
 pub mod expert;
 pub mod record;
+pub mod rejoin;
 pub mod session;
 pub mod takeover;
 pub mod teleop;
@@ -98,10 +99,20 @@ pub trait Driver {
         None
     }
 
+    /// What drove the last step when it was not the driver's usual self, in words for the window
+    /// (the autopilot's recovery model after a hand-back).
+    fn activity(&self) -> Option<&'static str> {
+        None
+    }
+
     /// The last action came from a person overriding the autopilot (an intervention frame).
     fn intervening(&self) -> bool {
         false
     }
+
+    /// Told after each [`Driver::act`] by a driver wrapped round this one (a scripted person):
+    /// whether the action it returned was replaced by a person's.
+    fn overridden(&mut self, _by_person: bool) {}
 
     /// The class a teacher gave the last step when it is not the class of the action taken
     /// (DAgger: the learner drives, the expert labels). `None`: the action's own class.

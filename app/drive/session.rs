@@ -42,6 +42,8 @@ pub struct Frame<'a> {
     pub intervention: bool,
     /// The policy's decision, when a policy drives.
     pub decision: Option<super::Decision>,
+    /// [`super::Driver::activity`] of the step.
+    pub activity: Option<&'static str>,
     /// The world after the step (for views; sinks must not keep it).
     pub world: &'a World,
 }
@@ -343,6 +345,7 @@ impl Session {
             source: if intervention { Source::Human } else { self.driver.source() },
             intervention,
             decision: self.driver.decision(),
+            activity: self.driver.activity(),
             world,
         };
         for sink in &mut self.sinks {

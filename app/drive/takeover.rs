@@ -311,6 +311,7 @@ impl Driver for Takeover {
         let raw = self.keyboard.command();
         let assisted = self.assists.apply(raw, dt);
         self.intervening = raw != RawCommand::default();
+        self.inner.overridden(self.intervening);
         Ok(if self.intervening { assisted } else { driven })
     }
 

@@ -29,6 +29,35 @@ pub fn bundled_model() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors")
 }
 
+/// The model that drives after a person hands the car back, shipped beside the bundled one
+/// (`drive::rejoin`).
+pub fn bundled_recovery_model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet-recovery.safetensors")
+}
+
+/// What `--recovery-model none` says: after a hand-back the autopilot's own model drives on.
+pub const NO_RECOVERY_MODEL: &str = "none";
+
+/// Loads the recovery model `choice` names (`None`: the bundled one; `none`: no recovery model).
+pub fn load_recovery_policy(choice: Option<&Path>) -> anyhow::Result<Option<Policy>> {
+    use anyhow::Context;
+    if choice.is_some_and(|p| p == Path::new(NO_RECOVERY_MODEL)) {
+        return Ok(None);
+    }
+    let path = choice.map_or_else(bundled_recovery_model, Path::to_path_buf);
+    let policy = Policy::load(&path).with_context(|| {
+        if choice.is_some() {
+            format!("cannot use {} as the recovery model: pass a checkpoint written by `pitlane train` or `pitlane dagger`, or none", path.display())
+        } else {
+            format!(
+                "the bundled recovery model {} is missing or broken: restore it with `git checkout assets/models`, or pass --recovery-model none",
+                path.display()
+            )
+        }
+    })?;
+    Ok(Some(policy))
+}
+
 /// Loads `model` (or the bundled one), with a message that says what to do when it fails.
 pub fn load_policy(model: Option<&Path>) -> anyhow::Result<Policy> {
     use anyhow::Context;

@@ -142,6 +142,8 @@ pub struct Options {
     pub dataset: String,
     /// The autopilot's checkpoint (`None`: the bundled one).
     pub model: Option<PathBuf>,
+    /// The model that drives after a hand-back (`None`: the bundled one; `none`: no other).
+    pub recovery_model: Option<PathBuf>,
     pub config: Config,
     /// The first episode's seed (`None`: random).
     pub seed: Option<u64>,
@@ -164,6 +166,7 @@ impl Default for Options {
             recordings: PathBuf::from("recordings"),
             dataset: "window".into(),
             model: None,
+            recovery_model: None,
             config: Config::default(),
             seed: None,
             mode: Mode::Manual,
@@ -192,6 +195,8 @@ pub struct App {
     pub config: Config,
     pub split: Split,
     pub policy: Option<Arc<Policy>>,
+    /// The model that drives after a hand-back until the car is back on the road.
+    pub recovery: Option<Arc<Policy>>,
     /// Run exactly one step while paused.
     step_once: bool,
     wait_for_input: bool,
@@ -210,7 +215,7 @@ pub struct App {
 
 impl App {
     pub fn new(options: Options) -> anyhow::Result<App> {
-        let Options { recordings, dataset, model, config, seed, mode, obs, clock, record, review, wait_for_input } = options;
+        let Options { recordings, dataset, model, recovery_model, config, seed, mode, obs, clock, record, review, wait_for_input } = options;
         let cockpit = Rc::new(RefCell::new(Cockpit::new(config.gamepad, config.record.erase_seconds)));
         let board = Plugboard::shared();
         let mut notices = Vec::new();
@@ -219,6 +224,14 @@ impl App {
             Ok(policy) => Some(Arc::new(policy)),
             // A model that was asked for must load; without one the window still drives.
             Err(err) if model.is_some() || mode == Mode::Autopilot => return Err(err),
+            Err(err) => {
+                notices.push(Notice { text: format!("{err:#}"), error: true });
+                None
+            }
+        };
+        let recovery = match crate::learn::policy::load_recovery_policy(recovery_model.as_deref()) {
+            Ok(policy) => policy.map(Arc::new),
+            Err(err) if recovery_model.is_some() => return Err(err),
             Err(err) => {
                 notices.push(Notice { text: format!("{err:#}"), error: true });
                 None
@@ -246,6 +259,7 @@ impl App {
             config,
             split: Split::Full,
             policy,
+            recovery,
             step_once: false,
             wait_for_input,
             waiting: false,
@@ -304,7 +318,7 @@ impl App {
             Mode::Manual => Box::new(self.teleop()),
             Mode::Autopilot => {
                 let policy = self.policy.clone().ok_or("no autopilot is loaded: load a checkpoint in the Autopilot panel")?;
-                Box::new(Autopilot::with_person(policy, self.teleop(), self.split))
+                Box::new(Autopilot::with_person(policy, self.teleop(), self.split).with_recovery(self.recovery.clone()))
             }
             Mode::Expert => Box::new(Expert::new(self.config.expert)),
             Mode::Review => return Err("review does not drive".into()),

@@ -325,6 +325,9 @@ impl AutopilotPanel {
         let sure = RichText::new(format!("confidence {:.0}%{}", 100.0 * confidence, if confidence < LOW_CONFIDENCE { ": unsure" } else { "" }));
         ui.label(if confidence < LOW_CONFIDENCE { sure.color(RECORDING) } else { sure })
             .on_hover_text("the probability of the class chosen; the action chart under the world view plots it over the last 10 s");
+        if let Some(activity) = live.activity {
+            ui.label(RichText::new(activity).color(Color32::from_rgb(230, 200, 80)));
+        }
         action_bars(ui, live.action);
         if live.intervention {
             ui.label(RichText::new("the person is driving (intervention frames)").color(RECORDING));

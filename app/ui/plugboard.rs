@@ -26,6 +26,8 @@ pub struct Live {
     pub source: Option<Source>,
     pub intervention: bool,
     pub decision: Option<Decision>,
+    /// What drove the last step, when not the autopilot's lap model (`Driver::activity`).
+    pub activity: Option<&'static str>,
     /// Frames a person took over in this episode.
     pub interventions: u32,
     /// `[steer, gas, brake]` of the last [`HISTORY`] steps, oldest first.
@@ -173,6 +175,7 @@ impl Sink for Plugboard {
         live.intervention = frame.intervention;
         live.interventions += u32::from(frame.intervention);
         live.decision = frame.decision;
+        live.activity = frame.activity;
         if live.history.len() == HISTORY {
             live.history.pop_front();
             live.confidence.pop_front();

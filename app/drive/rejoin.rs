@@ -1,0 +1,167 @@
+//! What the autopilot does after a person hands the car back: the way back to the road.
+//!
+//! A net trained on clean laps has never seen a car standing still, on the grass or facing the
+//! wrong way, and one trained on those states as well drives clean laps worse (docs/autopilot.md).
+//! So the autopilot keeps both: its lap model drives until a person takes the wheel, the
+//! recovery model from the hand-back until the car rolls along the road again at speed, and then
+//! the lap model again. Without a take-over the lap model drives every step, so a clean lap is
+//! the lap model's own.
+//!
+//! Neither net can tell from one frame which way along the road is forward once the car has been
+//! turned round: a stretch of road looks the same both ways. The autopilot remembers it. It
+//! integrates the gyro (a sensor the nets see too; no track knowledge) into a heading, and keeps
+//! the course: the heading averaged over the last [`COURSE_UNITS`] driven, followed while the
+//! lap model drives and whenever the car rolls along the road within 90° of it, so the road's
+//! bends turn it and a spin, a swerve or a U-turn (tighter than any bend) leave it behind.
+//! After a hand-back, a car on the road pointing more than [`TURN_ROUND`] off the course faces
+//! back the way it came: it is turned round towards the course (braking with straight wheels
+//! first while it still slides) until it points within [`TURNED`] of it. On the grass the
+//! recovery model finds the road.
+//!
+//! What it cannot know is which stretch of road it reaches: sent across the grass inside a
+//! hairpin, the car may join the stretch that runs the other way, in the course's direction.
+
+use super::View;
+use crate::data::pipeline::SIDE;
+use super::expert::wrap;
+use crate::learn::policy::{Decision, Policy};
+use std::sync::Arc;
+
+/// Pointing further than this from the course, on the road, the car faces back the way it came.
+const TURN_ROUND: f64 = 100.0 * std::f64::consts::PI / 180.0;
+/// A turn round ends when the car points within this of the course.
+const TURNED: f64 = 45.0 * std::f64::consts::PI / 180.0;
+/// A turn round is made at full lock below this speed (units/s), with this gas below half of it.
+const TURN_SPEED: f64 = 20.0;
+const TURN_GAS: f64 = 0.3;
+/// Faster than that, the car brakes with its wheels straight first.
+const TURN_BRAKE: f64 = 0.8;
+/// The course follows the heading over this distance (units).
+const COURSE_UNITS: f64 = 20.0;
+/// Rolling means at least this speed (units/s).
+const ROLL_SPEED: f64 = 5.0;
+/// Back on the road: rolling along it in line at this speed (units/s) or more, for this many steps
+/// in a row; then the lap model drives again.
+const BACK_SPEED: f64 = 15.0;
+const BACK_STEPS: u32 = 25;
+
+/// Who drives now.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mode {
+    /// The lap model (also while a person holds the wheel: its decision is shown).
+    Lap,
+    /// The recovery model, after a hand-back.
+    Recover,
+    /// Turning round towards the course: this action.
+    TurnRound([f64; 3]),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Stage {
+    /// The lap model drives.
+    Driving,
+    /// A person has the wheel.
+    Held,
+    /// Handed back, not yet back on the road: `steady` steps in a row back on it so far;
+    /// turning round to the side `turning` (−1 left, +1 right, the env's sign).
+    Recovering { steady: u32, turning: Option<f64> },
+}
+
+/// The recovery model and the memory of where the car was going.
+pub struct Rejoin {
+    pub policy: Arc<Policy>,
+    /// Integrated gyro, radians (counter-clockwise positive), since the episode began.
+    heading: f64,
+    course: f64,
+    stage: Stage,
+}
+
+impl Rejoin {
+    pub fn new(policy: Arc<Policy>) -> Rejoin {
+        Rejoin { policy, heading: 0.0, course: 0.0, stage: Stage::Driving }
+    }
+
+    pub fn reset(&mut self) {
+        self.heading = 0.0;
+        self.course = 0.0;
+        self.stage = Stage::Driving;
+    }
+
+    /// The car's heading against the course, radians in (−π, π] (positive: turned left of it).
+    pub fn off_course(&self) -> f64 {
+        wrap(self.heading - self.course)
+    }
+
+    /// Takes in the step just driven (`held`: its action was a person's) and says who drives the
+    /// next one.
+    pub fn mode(&mut self, view: &View<'_>, dt: f64, held: bool) -> Mode {
+        self.heading += view.sensors.gyro * dt;
+        let speed = view.sensors.speed;
+        let on_road = road_under_car(view.obs);
+        let mut off = self.off_course();
+        let in_line = on_road && off.abs() < std::f64::consts::FRAC_PI_2 && speed >= ROLL_SPEED;
+        if in_line || self.stage == Stage::Driving && !held {
+            self.course += off * (speed * dt / COURSE_UNITS).min(1.0);
+            off = self.off_course();
+        }
+        if held {
+            self.stage = Stage::Held;
+            return Mode::Lap;
+        }
+        let (steady, turning) = match self.stage {
+            Stage::Driving => return Mode::Lap,
+            Stage::Held => (0, None),
+            Stage::Recovering { steady, turning } => (steady, turning),
+        };
+        // Turned left of the course (off > 0): steer right, towards it. The side is kept until
+        // the turn is done, also past 180°. On the grass the recovery model finds the road.
+        let turning = match turning {
+            Some(side) if off.abs() > TURNED => Some(side),
+            None if on_road && off.abs() > TURN_ROUND => Some(off.signum()),
+            _ => None,
+        };
+        let steady = if turning.is_none() && in_line && speed >= BACK_SPEED { steady + 1 } else { 0 };
+        if steady >= BACK_STEPS {
+            self.stage = Stage::Driving;
+            return Mode::Lap;
+        }
+        self.stage = Stage::Recovering { steady, turning };
+        match turning {
+            None => Mode::Recover,
+            // Still sliding from the take-over: straighten the wheels and brake first.
+            Some(_) if speed > TURN_SPEED => Mode::TurnRound([0.0, 0.0, TURN_BRAKE]),
+            Some(side) => Mode::TurnRound([side, if speed < TURN_SPEED / 2.0 { TURN_GAS } else { 0.0 }, 0.0]),
+        }
+    }
+
+    /// The action of a turn round, and the recovery model's decision for it (shown, not used).
+    pub fn turn_round(&self, view: &View<'_>, action: [f64; 3]) -> anyhow::Result<(Decision, [f64; 3])> {
+        Ok((self.policy.decide(view.obs, view.sensors)?, action))
+    }
+}
+
+/// Columns beside the car and rows along it in a 96x96 observation (the car is drawn at
+/// columns 46..50, rows 66..77 once the opening zoom is over).
+const BESIDE: [std::ops::Range<usize>; 2] = [43..46, 50..53];
+const ALONG: std::ops::Range<usize> = 64..80;
+
+/// Road (grey) shows on either side of the car in the observation: a quarter of the pixels
+/// beside it, or more.
+pub fn road_under_car(obs: &[u8]) -> bool {
+    if obs.len() < SIDE * SIDE * 3 {
+        return false;
+    }
+    let mut road = 0;
+    let mut all = 0;
+    for y in ALONG {
+        for x in BESIDE.iter().cloned().flatten() {
+            let p = &obs[(y * SIDE + x) * 3..][..3];
+            let (r, g, b) = (i32::from(p[0]), i32::from(p[1]), i32::from(p[2]));
+            all += 1;
+            if (85..=125).contains(&r) && (r - g).abs() < 12 && (g - b).abs() < 12 {
+                road += 1;
+            }
+        }
+    }
+    road * 4 >= all
+}
