@@ -71,7 +71,7 @@ impl Autopilot {
         };
         match (mode, &self.rejoin) {
             (Mode::Recover, Some(rejoin)) => decide(&rejoin.policy),
-            (Mode::TurnRound(action), Some(rejoin)) => rejoin.turn_round(view, action),
+            (Mode::TurnRound(action) | Mode::PullAway(action), Some(rejoin)) => rejoin.scripted(view, action),
             _ => decide(&self.policy),
         }
     }
@@ -135,6 +135,7 @@ impl Driver for Autopilot {
             Mode::Lap => None,
             Mode::Recover => Some("the recovery model drives, until the car is back on the road"),
             Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),
+            Mode::PullAway(_) => Some("pulling away: the recovery model left the car standing"),
         }
     }
 

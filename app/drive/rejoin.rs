@@ -16,7 +16,8 @@
 //! After a hand-back, a car on the road pointing more than [`TURN_ROUND`] off the course faces
 //! back the way it came: it is turned round towards the course (braking with straight wheels
 //! first while it still slides) until it points within [`TURNED`] of it. On the grass the
-//! recovery model finds the road.
+//! recovery model finds the road. A car the recovery model leaves standing still pulls away
+//! straight ahead.
 //!
 //! What it cannot know is which stretch of road it reaches: sent across the grass inside a
 //! hairpin, the car may join the stretch that runs the other way, in the course's direction.
@@ -38,6 +39,11 @@ const TURN_GAS: f64 = 0.3;
 const TURN_BRAKE: f64 = 0.8;
 /// The course follows the heading over this distance (units).
 const COURSE_UNITS: f64 = 20.0;
+/// Standing still, below this speed (units/s), for this many steps after a hand-back, the car
+/// pulls away straight ahead with this gas until it rolls.
+const STILL: f64 = 1.0;
+const STILL_STEPS: u32 = 25;
+const PULL_GAS: f64 = 0.5;
 /// Rolling means at least this speed (units/s).
 const ROLL_SPEED: f64 = 5.0;
 /// Back on the road: rolling along it in line at this speed (units/s) or more, for this many steps
@@ -54,6 +60,8 @@ pub enum Mode {
     Recover,
     /// Turning round towards the course: this action.
     TurnRound([f64; 3]),
+    /// Pulling away from a standstill the recovery model does not leave: this action.
+    PullAway([f64; 3]),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,9 +70,10 @@ enum Stage {
     Driving,
     /// A person has the wheel.
     Held,
-    /// Handed back, not yet back on the road: `steady` steps in a row back on it so far;
-    /// turning round to the side `turning` (−1 left, +1 right, the env's sign).
-    Recovering { steady: u32, turning: Option<f64> },
+    /// Handed back, not yet back on the road: `steady` steps in a row back on it so far, `still`
+    /// steps in a row at a standstill; turning round to the side `turning` (−1 left, +1 right,
+    /// the env's sign), pulling away.
+    Recovering { steady: u32, still: u32, turning: Option<f64>, pulling: bool },
 }
 
 /// The recovery model and the memory of where the car was going.
@@ -87,7 +96,7 @@ impl Rejoin {
         self.stage = Stage::Driving;
     }
 
-    /// The car's heading against the course, radians in (−π, π] (positive: turned left of it).
+    /// The car's heading against the course, radians in [−π, π) (positive: turned left of it).
     pub fn off_course(&self) -> f64 {
         wrap(self.heading - self.course)
     }
@@ -108,10 +117,10 @@ impl Rejoin {
             self.stage = Stage::Held;
             return Mode::Lap;
         }
-        let (steady, turning) = match self.stage {
+        let (steady, still, turning, pulling) = match self.stage {
             Stage::Driving => return Mode::Lap,
-            Stage::Held => (0, None),
-            Stage::Recovering { steady, turning } => (steady, turning),
+            Stage::Held => (0, 0, None, false),
+            Stage::Recovering { steady, still, turning, pulling } => (steady, still, turning, pulling),
         };
         // Turned left of the course (off > 0): steer right, towards it. The side is kept until
         // the turn is done, also past 180°. On the grass the recovery model finds the road.
@@ -125,8 +134,11 @@ impl Rejoin {
             self.stage = Stage::Driving;
             return Mode::Lap;
         }
-        self.stage = Stage::Recovering { steady, turning };
+        let still = if speed < STILL { still + 1 } else { 0 };
+        let pulling = turning.is_none() && (still >= STILL_STEPS || pulling && speed < ROLL_SPEED);
+        self.stage = Stage::Recovering { steady, still, turning, pulling };
         match turning {
+            None if pulling => Mode::PullAway([0.0, PULL_GAS, 0.0]),
             None => Mode::Recover,
             // Still sliding from the take-over: straighten the wheels and brake first.
             Some(_) if speed > TURN_SPEED => Mode::TurnRound([0.0, 0.0, TURN_BRAKE]),
@@ -134,8 +146,9 @@ impl Rejoin {
         }
     }
 
-    /// The action of a turn round, and the recovery model's decision for it (shown, not used).
-    pub fn turn_round(&self, view: &View<'_>, action: [f64; 3]) -> anyhow::Result<(Decision, [f64; 3])> {
+    /// A scripted action (a turn round, a pull-away), with the recovery model's decision for the
+    /// step (shown, not used).
+    pub fn scripted(&self, view: &View<'_>, action: [f64; 3]) -> anyhow::Result<(Decision, [f64; 3])> {
         Ok((self.policy.decide(view.obs, view.sensors)?, action))
     }
 }
