@@ -212,7 +212,7 @@ fn takeover_cmd(
         reports.push(report);
     }
     if o.json {
-        println!("{}", serde_json::to_string(&serde_json::json!({ "steps": steps, "scenarios": reports }))?);
+        println!("{}", serde_json::to_string(&serde_json::json!({ "driver": what, "steps": steps, "scenarios": reports }))?);
         return Ok(());
     }
     print!("{}", takeover_table(&reports));

@@ -23,8 +23,8 @@
 //! hairpin, the car may join the stretch that runs the other way, in the course's direction.
 
 use super::View;
-use crate::data::pipeline::SIDE;
 use super::expert::wrap;
+use crate::data::pipeline::SIDE;
 use crate::learn::policy::{Decision, Policy};
 use std::sync::Arc;
 

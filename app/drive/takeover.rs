@@ -319,6 +319,10 @@ impl Driver for Takeover {
         self.inner.decision()
     }
 
+    fn activity(&self) -> Option<&'static str> {
+        self.inner.activity()
+    }
+
     fn intervening(&self) -> bool {
         self.intervening || self.inner.intervening()
     }

@@ -8,10 +8,11 @@ use pitlane::drive::autopilot::Autopilot;
 use pitlane::drive::dagger::DaggerDriver;
 use pitlane::drive::eval::{self, TakeoverEpisode};
 use pitlane::drive::expert::{ClassExpert, Expert, ExpertConfig, Locator, car_heading, road_direction, wrap};
+use pitlane::drive::rejoin::road_under_car;
 use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Sink};
 use pitlane::drive::takeover::Scenario;
 use pitlane::drive::{Driver, Source, View};
-use pitlane::learn::policy::{Policy, bundled_model};
+use pitlane::learn::policy::{Policy, bundled_model, bundled_recovery_model};
 use pitlane::render::ObsMode;
 use pitlane::sim::consts::TRACK_WIDTH;
 use pitlane::sim::env::World;
@@ -227,46 +228,168 @@ fn pitlane_eval_takeover_reports_every_scenario() {
     assert!(err.contains("unknown take-over scenario \"sideways\"") && err.contains("brake-to-stop"), "{err}");
     let err = fails(&["eval", "--takeover", "all", "--protocol", "paper"]);
     assert!(err.contains("--protocol paper"), "{err}");
+    let err = fails(&["eval", "--driver", "expert", "--recovery-model", "none"]);
+    assert!(err.contains("--recovery-model is for --driver autopilot"), "{err}");
+    let err = fails(&["eval", "--takeover", "spin", "--episodes", "1", "--recovery-model", "no/such.safetensors"]);
+    assert!(err.contains("cannot use no/such.safetensors as the recovery model") && err.contains("or none"), "{err}");
+    // The bundled autopilot's recovery model is named in the report, and `none` leaves it out.
+    let with = ok(&["eval", "--takeover", "late-brake", "--episodes", "1", "--steps", "200", "--json"]);
+    assert!(serde_json::from_str::<serde_json::Value>(&with).unwrap()["driver"].as_str().unwrap().contains("mynet-recovery.safetensors"), "{with}");
+    let without = ok(&["eval", "--takeover", "late-brake", "--episodes", "1", "--steps", "200", "--recovery-model", "none", "--json"]);
+    assert!(!serde_json::from_str::<serde_json::Value>(&without).unwrap()["driver"].as_str().unwrap().contains("recovery"), "{without}");
 }
 
 /// The recovery model shipped beside the bundled autopilot (`pitlane dagger --takeover`).
 fn recovery_model() -> Arc<Policy> {
     static POLICY: OnceLock<Arc<Policy>> = OnceLock::new();
-    let path = bundled_model().with_file_name("mynet-recovery.safetensors");
-    POLICY.get_or_init(|| Arc::new(Policy::load(&path).expect("the recovery model loads"))).clone()
+    POLICY.get_or_init(|| Arc::new(Policy::load(&bundled_recovery_model()).expect("the recovery model loads"))).clone()
 }
 
-fn recovered(policy: &Arc<Policy>, scenario: Scenario, seeds: &[u64]) -> usize {
-    let report = eval::evaluate_takeover(scenario, seeds, eval::TAKEOVER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(policy.clone())), &|| {}).unwrap();
+/// Seeds the bundled autopilot recovers from, four per scenario.
+const FIXED_SEEDS: [(Scenario, [u64; 4]); 5] = [
+    (Scenario::BrakeToStop, [0, 1, 2, 3]),
+    (Scenario::Swerve, [0, 1, 2, 4]),
+    (Scenario::ParkOffroad, [0, 1, 3, 4]),
+    (Scenario::Spin, [0, 1, 2, 3]),
+    (Scenario::LateBrake, [0, 1, 2, 3]),
+];
+
+/// Take-overs after which the recovery model alone drives the lap backwards.
+const TURNED_ROUND_SEEDS: [(Scenario, u64); 3] = [(Scenario::Spin, 2), (Scenario::Spin, 6), (Scenario::Swerve, 5)];
+
+/// Who drives after a hand-back.
+#[derive(Clone, Copy, Debug)]
+enum Pilot {
+    /// The bundled lap model alone.
+    Lap,
+    /// The recovery model alone.
+    RecoveryModel,
+    /// The bundled autopilot: the lap model, the recovery model after a hand-back, its course.
+    Autopilot,
+}
+
+impl Pilot {
+    fn driver(self) -> Box<dyn Driver> {
+        Box::new(match self {
+            Pilot::Lap => Autopilot::new(policy()),
+            Pilot::RecoveryModel => Autopilot::new(recovery_model()),
+            Pilot::Autopilot => Autopilot::new(policy()).with_recovery(Some(recovery_model())),
+        })
+    }
+}
+
+fn recovered(pilot: Pilot, scenario: Scenario, seeds: &[u64]) -> usize {
+    let report = eval::evaluate_takeover(scenario, seeds, eval::TAKEOVER_STEPS, ObsMode::Fast, || pilot.driver(), &|| {}).unwrap();
     report.recovered
 }
 
 #[test]
-fn the_recovery_model_drives_on_after_a_stop_where_the_bundled_one_stands_still() {
-    // Handed back a car braked to a standstill, or braked hard in a corner, the bundled model
-    // (trained on clean laps only) mostly stays put; the recovery model drives on.
+fn the_autopilot_drives_on_after_a_stop_where_its_lap_model_stands_still() {
+    // Handed back a car braked to a standstill, or braked hard in a corner, the lap model
+    // (trained on clean laps only) mostly stays put; the autopilot's recovery model drives on, and
+    // pulls away where it would not.
     let seeds: Vec<u64> = (0..10).collect();
     for scenario in [Scenario::BrakeToStop, Scenario::LateBrake] {
-        let (old, new) = (recovered(&policy(), scenario, &seeds), recovered(&recovery_model(), scenario, &seeds));
-        assert!(new >= 8, "{}: the recovery model recovered {new}/10", scenario.name());
-        assert!(old + 3 <= new, "{}: the bundled model recovered {old}/10, the recovery model {new}/10", scenario.name());
+        let (old, new) = (recovered(Pilot::Lap, scenario, &seeds), recovered(Pilot::Autopilot, scenario, &seeds));
+        assert!(new >= 9, "{}: the autopilot recovered {new}/10", scenario.name());
+        assert!(old + 3 <= new, "{}: the lap model recovered {old}/10, the autopilot {new}/10", scenario.name());
     }
 }
 
 #[test]
-fn the_recovery_model_recovers_on_fixed_seeds_of_every_scenario() {
-    // Seeds it recovers from today (`pitlane eval --takeover all --model
-    // assets/models/mynet-recovery.safetensors --seeds 0..12 --json`): a retrained model must
-    // keep these. One of four may go on another CPU, whose matrix kernels round differently.
-    let fixed: [(Scenario, [u64; 4]); 5] = [
-        (Scenario::BrakeToStop, [0, 1, 2, 3]),
-        (Scenario::Swerve, [0, 1, 4, 7]),
-        (Scenario::ParkOffroad, [0, 1, 3, 4]),
-        (Scenario::Spin, [5, 7, 8, 11]),
-        (Scenario::LateBrake, [0, 1, 2, 4]),
-    ];
-    for (scenario, seeds) in fixed {
-        let n = recovered(&recovery_model(), scenario, &seeds);
-        assert!(n >= 3, "{}: the recovery model recovered {n} of seeds {seeds:?}", scenario.name());
+fn the_autopilot_recovers_on_fixed_seeds_of_every_scenario() {
+    // Seeds it recovers from today (`pitlane eval --takeover all --seeds 0..40 --json`): a
+    // retrained model must keep these. One of four may go on another CPU, whose matrix kernels
+    // round differently.
+    for (scenario, seeds) in FIXED_SEEDS {
+        let n = recovered(Pilot::Autopilot, scenario, &seeds);
+        assert!(n >= 3, "{}: the autopilot recovered {n} of seeds {seeds:?}", scenario.name());
     }
+}
+
+#[test]
+fn a_car_handed_back_facing_the_way_it_came_is_turned_round() {
+    // After a spin or a swerve the recovery model alone drives these seeds' laps backwards; the
+    // autopilot's course, integrated from the gyro, says the car points back the way it came.
+    let frames = Arc::new(Mutex::new(Vec::new()));
+    for (scenario, seed) in TURNED_ROUND_SEEDS {
+        let alone = eval::takeover_episode(Pilot::RecoveryModel.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast).unwrap();
+        assert!(alone.outcome.wrong_way, "{} seed {seed}: the recovery model alone did not turn round", scenario.name());
+        frames.lock().unwrap().clear();
+        let sink = Activities(frames.clone());
+        let episode =
+            eval::takeover_episode_with(Pilot::Autopilot.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast, vec![Box::new(sink)]).unwrap();
+        assert!(episode.outcome.recovered && !episode.outcome.wrong_way, "{} seed {seed}: {:?}", scenario.name(), episode.outcome);
+        let seen = frames.lock().unwrap();
+        assert!(seen.iter().any(|a| a.is_some_and(|a| a.starts_with("turning round"))), "{} seed {seed}: no turn round", scenario.name());
+    }
+}
+
+#[test]
+fn without_a_take_over_the_autopilot_drives_its_lap_model_s_lap() {
+    // The recovery model drives only after a hand-back: a clean lap is the lap model's, step
+    // for step (so the Gymnasium protocol's 920.4 ± 6.8 holds).
+    for seed in [3, 11] {
+        let alone = eval::episode(Pilot::Lap.driver(), seed, 1000, ObsMode::Fast).unwrap();
+        let both = eval::episode(Pilot::Autopilot.driver(), seed, 1000, ObsMode::Fast).unwrap();
+        assert_eq!((alone.score, alone.steps, alone.tiles), (both.score, both.steps, both.tiles), "seed {seed}");
+        assert!(both.lap_finished, "seed {seed}");
+    }
+}
+
+/// Every frame's `activity`.
+struct Activities(Arc<Mutex<Vec<Option<&'static str>>>>);
+
+impl Sink for Activities {
+    fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
+        Ok(())
+    }
+    fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+        self.0.lock().unwrap().push(f.activity);
+        Ok(())
+    }
+    fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn the_autopilot_sees_road_under_the_car_where_the_world_has_it() {
+    // `road_under_car` reads the observation only; hold it to the world's tiles over episodes
+    // in which the car leaves the road, parks on the grass and comes back.
+    struct Both(Arc<Mutex<Vec<(bool, f64, bool)>>>, Locator);
+    impl Sink for Both {
+        fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
+            Ok(())
+        }
+        fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+            let w = f.world;
+            let pose = w.car.hull_pose();
+            let i = self.1.locate(&w.track.points, pose.x, pose.y);
+            let offset = (w.track.points[i].x - pose.x).hypot(w.track.points[i].y - pose.y);
+            // The observation is the one after this step, as the world is.
+            self.0.lock().unwrap().push((w.car.on_road(), offset, road_under_car(f.obs)));
+            Ok(())
+        }
+        fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
+            Ok(())
+        }
+    }
+    let (mut on, mut off) = ((0, 0), (0, 0));
+    for seed in [0, 1, 2] {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let sink = Both(seen.clone(), Locator::new(3, 5));
+        eval::takeover_episode_with(class_expert(), Scenario::ParkOffroad, seed, 900, ObsMode::Fast, vec![Box::new(sink)]).unwrap();
+        // Past the opening zoom, well inside the road or well out on the grass.
+        for &(world_on_road, offset, seen_road) in &seen.lock().unwrap()[60..] {
+            if world_on_road && offset < TRACK_WIDTH - 2.0 {
+                on = (on.0 + usize::from(seen_road), on.1 + 1);
+            } else if !world_on_road && offset > TRACK_WIDTH + 4.0 {
+                off = (off.0 + usize::from(!seen_road), off.1 + 1);
+            }
+        }
+    }
+    assert!(off.1 >= 50, "only {} frames well off the road", off.1);
+    assert!(on.0 * 100 >= on.1 * 98, "road seen under the car on {}/{} frames on the road", on.0, on.1);
+    assert!(off.0 * 100 >= off.1 * 95, "no road seen on {}/{} frames on the grass", off.0, off.1);
 }
