@@ -133,9 +133,10 @@ impl Driver for Autopilot {
     fn activity(&self) -> Option<&'static str> {
         match self.mode {
             Mode::Lap => None,
-            Mode::Recover => Some("the recovery model drives, until the car is back on the road"),
+            Mode::Recover => Some("the recovery model drives: the car is off the road or slow"),
             Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),
             Mode::PullAway(_) => Some("pulling away: the recovery model left the car standing"),
+            Mode::Circling => Some("the lap model drives again: the recovery model went round in circles on the grass"),
         }
     }
 

@@ -2,10 +2,11 @@
 //!
 //! A net trained on clean laps has never seen a car standing still, on the grass or facing the
 //! wrong way, and one trained on those states as well drives clean laps worse (docs/autopilot.md).
-//! So the autopilot keeps both: its lap model drives until a person takes the wheel, the
-//! recovery model from the hand-back until the car rolls along the road again at speed, and then
-//! the lap model again. Without a take-over the lap model drives every step, so a clean lap is
-//! the lap model's own.
+//! So the autopilot keeps both: its lap model drives until a person takes the wheel; from the
+//! hand-back the recovery model drives wherever the car is in trouble — off the road, slower than
+//! a roll, pointing across the road — and the lap model wherever it rolls along the road the
+//! right way, until it has done so at speed for half a second. Without a take-over the lap model
+//! drives every step, so a clean lap is the lap model's own.
 //!
 //! Neither net can tell from one frame which way along the road is forward once the car has been
 //! turned round: a stretch of road looks the same both ways. The autopilot remembers it. It
@@ -13,11 +14,14 @@
 //! the course: the heading averaged over the last [`COURSE_UNITS`] driven, followed while the
 //! lap model drives and whenever the car rolls along the road within 90° of it, so the road's
 //! bends turn it and a spin, a swerve or a U-turn (tighter than any bend) leave it behind.
-//! After a hand-back, a car on the road pointing more than [`TURN_ROUND`] off the course faces
-//! back the way it came: it is turned round towards the course (braking with straight wheels
-//! first while it still slides) until it points within [`TURNED`] of it. On the grass the
-//! recovery model finds the road. A car the recovery model leaves standing still pulls away
-//! straight ahead.
+//! After a hand-back:
+//!
+//! - on the road, pointing more than [`TURN_ROUND`] off the course, the car faces back the way it
+//!   came: it is turned round towards the course (braking with straight wheels first while it
+//!   still slides) until it points within [`TURNED`] of it;
+//! - standing still for half a second, it pulls away straight ahead;
+//! - on the grass the recovery model finds the road, and where it has gone round in circles
+//!   ([`CIRCLED`]), the lap model tries.
 //!
 //! What it cannot know is which stretch of road it reaches: sent across the grass inside a
 //! hairpin, the car may join the stretch that runs the other way, in the course's direction.
@@ -44,6 +48,9 @@ const COURSE_UNITS: f64 = 20.0;
 const STILL: f64 = 1.0;
 const STILL_STEPS: u32 = 25;
 const PULL_GAS: f64 = 0.5;
+/// Having turned this far on the grass since it last had road under it, the recovery model is
+/// lost (it circles with no road in sight), and the lap model tries instead.
+const CIRCLED: f64 = 1.5 * std::f64::consts::TAU;
 /// Rolling means at least this speed (units/s).
 const ROLL_SPEED: f64 = 5.0;
 /// Back on the road: rolling along it in line at this speed (units/s) or more, for this many steps
@@ -62,6 +69,8 @@ pub enum Mode {
     TurnRound([f64; 3]),
     /// Pulling away from a standstill the recovery model does not leave: this action.
     PullAway([f64; 3]),
+    /// The recovery model has driven round in a circle on the grass: the lap model tries.
+    Circling,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -82,17 +91,20 @@ pub struct Rejoin {
     /// Integrated gyro, radians (counter-clockwise positive), since the episode began.
     heading: f64,
     course: f64,
+    /// Radians turned on the grass since the hand-back or the last road under the car.
+    circled: f64,
     stage: Stage,
 }
 
 impl Rejoin {
     pub fn new(policy: Arc<Policy>) -> Rejoin {
-        Rejoin { policy, heading: 0.0, course: 0.0, stage: Stage::Driving }
+        Rejoin { policy, heading: 0.0, course: 0.0, circled: 0.0, stage: Stage::Driving }
     }
 
     pub fn reset(&mut self) {
         self.heading = 0.0;
         self.course = 0.0;
+        self.circled = 0.0;
         self.stage = Stage::Driving;
     }
 
@@ -113,6 +125,7 @@ impl Rejoin {
             self.course += off * (speed * dt / COURSE_UNITS).min(1.0);
             off = self.off_course();
         }
+        self.circled = if held || on_road { 0.0 } else { self.circled + (view.sensors.gyro * dt).abs() };
         if held {
             self.stage = Stage::Held;
             return Mode::Lap;
@@ -139,6 +152,10 @@ impl Rejoin {
         self.stage = Stage::Recovering { steady, still, turning, pulling };
         match turning {
             None if pulling => Mode::PullAway([0.0, PULL_GAS, 0.0]),
+            // Rolling along the road the right way, the lap model drives: it is the better driver
+            // there.
+            None if in_line => Mode::Lap,
+            None if self.circled > CIRCLED => Mode::Circling,
             None => Mode::Recover,
             // Still sliding from the take-over: straighten the wheels and brake first.
             Some(_) if speed > TURN_SPEED => Mode::TurnRound([0.0, 0.0, TURN_BRAKE]),

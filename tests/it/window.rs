@@ -125,9 +125,6 @@ fn the_autopilot_drives_shows_its_decision_and_a_person_takes_over_and_hands_bac
     h.key_up(Key::ArrowRight);
     frames(&mut h, 5);
     assert_eq!(h.state().board.borrow().live.source, Some(Source::Autopilot), "released: the autopilot drives again");
-    // After the hand-back the recovery model drives until the car rolls along the road again,
-    // and the panel says so.
-    h.get_by_label_contains("the recovery model drives");
     // The hand-back is judged as `pitlane eval --takeover` judges it, and the panel says so,
     // beside the policy's confidence.
     assert!(h.state().board.borrow().live.recovery.handed_back_at().is_some());
@@ -143,6 +140,13 @@ fn the_autopilot_drives_shows_its_decision_and_a_person_takes_over_and_hands_bac
     assert!(frames.iter().filter(|f| f.intervention).all(|f| f.source == Source::Human as i64));
     assert!(frames.iter().filter(|f| !f.intervention).all(|f| f.source == Source::Autopilot as i64));
     assert_eq!(dataset.episodes[0].meta.as_ref().unwrap().driver, "autopilot");
+    // Handed back a car braked to a standstill, the recovery model drives, and the panel says
+    // so.
+    h.key_down(Key::ArrowDown);
+    self::frames(&mut h, 150);
+    h.key_up(Key::ArrowDown);
+    self::frames(&mut h, 5);
+    h.get_by_label_contains("the recovery model drives");
 }
 
 #[test]
