@@ -1,4 +1,6 @@
-//! A trained policy as a driver, with a person who can take over at any moment.
+//! A trained policy as a driver, with a person who can take over at any moment, and (with
+//! [`Autopilot::with_recovery`]) a second policy and a memory for after the person hands the car
+//! back ([`super::rejoin`]).
 //!
 //! Every step the policy sees the observation and the 7 sensors, and its most probable class
 //! becomes the action through the codec (`ActionClass::action`). When a person is attached
@@ -71,6 +73,9 @@ impl Autopilot {
         };
         match (mode, &self.rejoin) {
             (Mode::Recover, Some(rejoin)) => decide(&rejoin.policy),
+            // Beside a steering autopilot the person works the pedals: a scripted manoeuvre's
+            // gas and brake would never reach the car, so the recovery model steers instead.
+            (Mode::TurnRound(_) | Mode::PullAway(_), Some(rejoin)) if self.split == Split::SteerOnly => decide(&rejoin.policy),
             (Mode::TurnRound(action) | Mode::PullAway(action), Some(rejoin)) => rejoin.scripted(view, action),
             _ => decide(&self.policy),
         }
@@ -132,6 +137,7 @@ impl Driver for Autopilot {
 
     fn activity(&self) -> Option<&'static str> {
         match self.mode {
+            Mode::TurnRound(_) | Mode::PullAway(_) if self.split == Split::SteerOnly => Some("the recovery model steers: the car is off the road or slow"),
             Mode::Lap => None,
             Mode::Recover => Some("the recovery model drives: the car is off the road or slow"),
             Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),

@@ -99,8 +99,8 @@ pub trait Driver {
         None
     }
 
-    /// What drove the last step when it was not the driver's usual self, in words for the window
-    /// (the autopilot's recovery model after a hand-back).
+    /// What drove the last step, in words for the window, where the driver has more than one way
+    /// to drive (the autopilot after a hand-back: its recovery model, a turn round).
     fn activity(&self) -> Option<&'static str> {
         None
     }

@@ -11,8 +11,9 @@
 //! Neither net can tell from one frame which way along the road is forward once the car has been
 //! turned round: a stretch of road looks the same both ways. The autopilot remembers it. It
 //! integrates the gyro (a sensor the nets see too; no track knowledge) into a heading, and keeps
-//! the course: the heading averaged over the last [`COURSE_UNITS`] driven, followed while the
-//! lap model drives and whenever the car rolls along the road within 90° of it, so the road's
+//! the course: the heading averaged over the last [`COURSE_UNITS`] driven, followed until a
+//! person takes the wheel and, after that, whenever the car rolls along the road within 90° of
+//! it (road grey beside the car in the observation), so the road's
 //! bends turn it and a spin, a swerve or a U-turn (tighter than any bend) leave it behind.
 //! After a hand-back:
 //!
@@ -20,8 +21,10 @@
 //!   came: it is turned round towards the course (braking with straight wheels first while it
 //!   still slides) until it points within [`TURNED`] of it;
 //! - standing still for half a second, it pulls away straight ahead;
-//! - on the grass the recovery model finds the road, and where it has gone round in circles
-//!   ([`CIRCLED`]), the lap model tries.
+//! - on the grass the recovery model finds the road; where it has gone round in circles
+//!   ([`CIRCLED`]), the lap model tries, and the two take turns until the road shows.
+//!
+//! The window's autopilot, switched to in the middle of an episode, starts as after a hand-back.
 //!
 //! What it cannot know is which stretch of road it reaches: sent across the grass inside a
 //! hairpin, the car may join the stretch that runs the other way, in the course's direction.
@@ -80,15 +83,24 @@ enum Stage {
     /// A person has the wheel.
     Held,
     /// Handed back, not yet back on the road: `steady` steps in a row back on it so far, `still`
-    /// steps in a row at a standstill; turning round to the side `turning` (−1 left, +1 right,
-    /// the env's sign), pulling away.
-    Recovering { steady: u32, still: u32, turning: Option<f64>, pulling: bool },
+    /// steps in a row at a standstill; turning round, pulling away.
+    Recovering { steady: u32, still: u32, turning: Option<Turn>, pulling: bool },
+}
+
+/// A turn round under way.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Turn {
+    /// Still sliding from the take-over: braking with straight wheels, the side not yet chosen
+    /// (a spinning car may yet turn past 180°).
+    Braking,
+    /// At full lock to this side: −1 left, +1 right (the env's sign).
+    Side(f64),
 }
 
 /// The recovery model and the memory of where the car was going.
 pub struct Rejoin {
     pub policy: Arc<Policy>,
-    /// Integrated gyro, radians (counter-clockwise positive), since the episode began.
+    /// Integrated gyro, radians (counter-clockwise positive), since the driver was reset.
     heading: f64,
     course: f64,
     /// Radians turned on the grass since the hand-back or the last road under the car.
@@ -109,7 +121,7 @@ impl Rejoin {
     }
 
     /// The car's heading against the course, radians in [−π, π) (positive: turned left of it).
-    pub fn off_course(&self) -> f64 {
+    fn off_course(&self) -> f64 {
         wrap(self.heading - self.course)
     }
 
@@ -135,12 +147,18 @@ impl Rejoin {
             Stage::Held => (0, 0, None, false),
             Stage::Recovering { steady, still, turning, pulling } => (steady, still, turning, pulling),
         };
-        // Turned left of the course (off > 0): steer right, towards it. The side is kept until
-        // the turn is done, also past 180°. On the grass the recovery model finds the road.
+        // Turned left of the course (off > 0): steer right, towards it. The side is chosen once
+        // the car has slowed (a car still spinning may yet turn past 180°), and kept until the
+        // turn is done, also past 180°. On the grass the recovery model finds the road.
+        let wants_turn = match turning {
+            Some(_) => off.abs() > TURNED,
+            None => on_road && off.abs() > TURN_ROUND,
+        };
         let turning = match turning {
-            Some(side) if off.abs() > TURNED => Some(side),
-            None if on_road && off.abs() > TURN_ROUND => Some(off.signum()),
-            _ => None,
+            _ if !wants_turn => None,
+            _ if speed > TURN_SPEED => Some(Turn::Braking),
+            Some(Turn::Side(side)) => Some(Turn::Side(side)),
+            Some(Turn::Braking) | None => Some(Turn::Side(off.signum())),
         };
         let steady = if turning.is_none() && in_line && speed >= BACK_SPEED { steady + 1 } else { 0 };
         if steady >= BACK_STEPS {
@@ -155,11 +173,11 @@ impl Rejoin {
             // Rolling along the road the right way, the lap model drives: it is the better driver
             // there.
             None if in_line => Mode::Lap,
-            None if self.circled > CIRCLED => Mode::Circling,
+            // The two models take turns, one and a half circles each, until the road shows.
+            None if self.circled % (2.0 * CIRCLED) > CIRCLED => Mode::Circling,
             None => Mode::Recover,
-            // Still sliding from the take-over: straighten the wheels and brake first.
-            Some(_) if speed > TURN_SPEED => Mode::TurnRound([0.0, 0.0, TURN_BRAKE]),
-            Some(side) => Mode::TurnRound([side, if speed < TURN_SPEED / 2.0 { TURN_GAS } else { 0.0 }, 0.0]),
+            Some(Turn::Braking) => Mode::TurnRound([0.0, 0.0, TURN_BRAKE]),
+            Some(Turn::Side(side)) => Mode::TurnRound([side, if speed < TURN_SPEED / 2.0 { TURN_GAS } else { 0.0 }, 0.0]),
         }
     }
 

@@ -36,7 +36,7 @@ pub fn bundled_recovery_model() -> PathBuf {
 }
 
 /// What `--recovery-model none` says: after a hand-back the autopilot's own model drives on.
-pub const NO_RECOVERY_MODEL: &str = "none";
+const NO_RECOVERY_MODEL: &str = "none";
 
 /// Loads the recovery model `choice` names (`None`: the bundled one; `none`: no recovery model).
 pub fn load_recovery_policy(choice: Option<&Path>) -> anyhow::Result<Option<Policy>> {

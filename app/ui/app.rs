@@ -344,6 +344,11 @@ impl App {
         match self.driver_for(mode) {
             Ok(driver) => {
                 self.session.set_driver(driver);
+                // Switched to mid-episode, the autopilot takes the car from whoever drove it, as
+                // after a hand-back: it may be anywhere, standing, facing any way.
+                if mode == Mode::Autopilot && self.board.borrow().live.frames > 0 {
+                    self.session.driver_mut().overridden(true);
+                }
                 if self.mode == Mode::Review {
                     self.session.paused = true;
                     self.notice(format!("{}, paused: Space resumes", mode.name()));

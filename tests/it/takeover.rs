@@ -8,12 +8,14 @@ use pitlane::drive::autopilot::Autopilot;
 use pitlane::drive::dagger::DaggerDriver;
 use pitlane::drive::eval::{self, TakeoverEpisode};
 use pitlane::drive::expert::{ClassExpert, Expert, ExpertConfig, Locator, car_heading, road_direction, wrap};
-use pitlane::drive::rejoin::road_under_car;
+use pitlane::drive::rejoin::{Mode, Rejoin, road_under_car};
 use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Sink};
 use pitlane::drive::takeover::Scenario;
 use pitlane::drive::{Driver, Source, View};
 use pitlane::learn::policy::{Policy, bundled_model, bundled_recovery_model};
 use pitlane::render::ObsMode;
+use pitlane::sim::Sensors;
+use pitlane::sim::consts::DT;
 use pitlane::sim::consts::TRACK_WIDTH;
 use pitlane::sim::env::World;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -321,7 +323,7 @@ fn a_car_handed_back_facing_the_way_it_came_is_turned_round() {
             eval::takeover_episode_with(Pilot::Autopilot.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast, vec![Box::new(sink)]).unwrap();
         assert!(episode.outcome.recovered && !episode.outcome.wrong_way, "{} seed {seed}: {:?}", scenario.name(), episode.outcome);
         let seen = frames.lock().unwrap();
-        assert!(seen.iter().any(|a| a.is_some_and(|a| a.starts_with("turning round"))), "{} seed {seed}: no turn round", scenario.name());
+        assert!(seen.iter().any(|(a, _)| a.is_some_and(|a| a.starts_with("turning round"))), "{} seed {seed}: no turn round", scenario.name());
     }
 }
 
@@ -330,22 +332,33 @@ fn without_a_take_over_the_autopilot_drives_its_lap_model_s_lap() {
     // The recovery model drives only after a hand-back: a clean lap is the lap model's, step
     // for step (so the Gymnasium protocol's 920.4 ± 6.8 holds).
     for seed in [3, 11] {
-        let alone = eval::episode(Pilot::Lap.driver(), seed, 1000, ObsMode::Fast).unwrap();
-        let both = eval::episode(Pilot::Autopilot.driver(), seed, 1000, ObsMode::Fast).unwrap();
+        let driven = |pilot: Pilot| {
+            let frames = Arc::new(Mutex::new(Vec::new()));
+            let score = eval::episode_with(pilot.driver(), seed, 1000, ObsMode::Fast, vec![Box::new(Activities(frames.clone()))]).unwrap();
+            let frames = frames.lock().unwrap().clone();
+            (score, frames)
+        };
+        let (alone, alone_frames) = driven(Pilot::Lap);
+        let (both, both_frames) = driven(Pilot::Autopilot);
         assert_eq!((alone.score, alone.steps, alone.tiles), (both.score, both.steps, both.tiles), "seed {seed}");
         assert!(both.lap_finished, "seed {seed}");
+        assert_eq!(alone_frames, both_frames, "seed {seed}: the actions differ");
+        assert!(both_frames.iter().all(|(activity, _)| activity.is_none()), "seed {seed}");
     }
 }
 
-/// Every frame's `activity`.
-struct Activities(Arc<Mutex<Vec<Option<&'static str>>>>);
+/// A frame's `activity` and action.
+type Driven = (Option<&'static str>, [f64; 3]);
+
+/// Every frame's `activity` and action.
+struct Activities(Arc<Mutex<Vec<Driven>>>);
 
 impl Sink for Activities {
     fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
         Ok(())
     }
     fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
-        self.0.lock().unwrap().push(f.activity);
+        self.0.lock().unwrap().push((f.activity, f.action));
         Ok(())
     }
     fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
@@ -392,4 +405,47 @@ fn the_autopilot_sees_road_under_the_car_where_the_world_has_it() {
     assert!(off.1 >= 50, "only {} frames well off the road", off.1);
     assert!(on.0 * 100 >= on.1 * 98, "road seen under the car on {}/{} frames on the road", on.0, on.1);
     assert!(off.0 * 100 >= off.1 * 95, "no road seen on {}/{} frames on the grass", off.0, off.1);
+}
+
+#[test]
+fn the_course_turns_a_car_left_facing_back_the_way_it_came_towards_it() {
+    // The memory alone, on a road that fills the picture: a car driving straight, spun at a
+    // standstill by a person, then handed back.
+    let road = vec![105u8; 96 * 96 * 3];
+    let still = Sensors { speed: 0.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    for (spin, steer) in [(120f64, 1.0), (-120.0, -1.0)] {
+        let mut rejoin = Rejoin::new(recovery_model());
+        let mut step = |sensors: Sensors, held: bool| rejoin.mode(&View { obs: &road, sensors: &sensors, world: None }, DT, held);
+        for _ in 0..50 {
+            assert_eq!(step(Sensors { speed: 30.0, ..still }, false), Mode::Lap);
+        }
+        // One second at this rate: the car points `spin` degrees off the way it was going
+        // (positive: to the left, counter-clockwise).
+        for _ in 0..50 {
+            assert_eq!(step(Sensors { gyro: spin.to_radians(), ..still }, true), Mode::Lap);
+        }
+        // Turned left of the course it steers right (+1), and the other way round, with gas.
+        match step(still, false) {
+            Mode::TurnRound([s, gas, 0.0]) => assert!(s == steer && gas > 0.0, "spun {spin}°: steer {s}, gas {gas}"),
+            other => panic!("spun {spin}°: {other:?}"),
+        }
+        // Turning back towards the course, it goes on until within 45° of it, then hands over.
+        let back = Sensors { gyro: -spin.signum() * 2.0, speed: 8.0, ..still };
+        let modes: Vec<Mode> = (0..60).map(|_| step(back, false)).collect();
+        let turned = modes.iter().take_while(|m| matches!(m, Mode::TurnRound(_))).count();
+        // 120° − 45° at 2 rad/s is 0.65 s, 33 steps; a few less, since the course follows the
+        // heading once the car rolls along the road within 90° of it.
+        assert!((26..=34).contains(&turned), "spun {spin}°: turned for {turned} steps");
+        assert!(!matches!(modes[turned], Mode::TurnRound(_)), "spun {spin}°");
+    }
+    // Handed back while still sliding fast, it brakes with straight wheels before choosing a side.
+    let mut rejoin = Rejoin::new(recovery_model());
+    let mut step = |sensors: Sensors, held: bool| rejoin.mode(&View { obs: &road, sensors: &sensors, world: None }, DT, held);
+    for _ in 0..50 {
+        step(Sensors { gyro: 150f64.to_radians(), ..still }, true);
+    }
+    match step(Sensors { speed: 40.0, gyro: 3.0, ..still }, false) {
+        Mode::TurnRound([s, gas, brake]) => assert!(s == 0.0 && gas == 0.0 && brake > 0.0, "{s} {gas} {brake}"),
+        other => panic!("{other:?}"),
+    }
 }
