@@ -85,13 +85,17 @@ pub struct EpisodeEnd {
 }
 
 pub trait Sink {
-    fn episode_start(&mut self, start: &EpisodeStart) -> anyhow::Result<()>;
+    fn episode_start(&mut self, _start: &EpisodeStart) -> anyhow::Result<()> {
+        Ok(())
+    }
     fn frame(&mut self, frame: &Frame<'_>) -> anyhow::Result<()>;
     /// Forget the last `frames` frames of the open episode.
     fn erase_last(&mut self, _frames: u32) -> anyhow::Result<()> {
         Ok(())
     }
-    fn episode_end(&mut self, end: &EpisodeEnd) -> anyhow::Result<()>;
+    fn episode_end(&mut self, _end: &EpisodeEnd) -> anyhow::Result<()> {
+        Ok(())
+    }
 }
 
 /// A sink behind a shared handle: the owner keeps one to look at it or finish it while (and

@@ -354,14 +354,8 @@ type Driven = (Option<&'static str>, [f64; 3]);
 struct Activities(Arc<Mutex<Vec<Driven>>>);
 
 impl Sink for Activities {
-    fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
-        Ok(())
-    }
     fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
         self.0.lock().unwrap().push((f.activity, f.action));
-        Ok(())
-    }
-    fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
         Ok(())
     }
 }
@@ -372,9 +366,6 @@ fn the_autopilot_sees_road_under_the_car_where_the_world_has_it() {
     // in which the car leaves the road, parks on the grass and comes back.
     struct Both(Arc<Mutex<Vec<(bool, f64, bool)>>>, Locator);
     impl Sink for Both {
-        fn episode_start(&mut self, _: &EpisodeStart) -> anyhow::Result<()> {
-            Ok(())
-        }
         fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
             let w = f.world;
             let pose = w.car.hull_pose();
@@ -382,9 +373,6 @@ fn the_autopilot_sees_road_under_the_car_where_the_world_has_it() {
             let offset = (w.track.points[i].x - pose.x).hypot(w.track.points[i].y - pose.y);
             // The observation is the one after this step, as the world is.
             self.0.lock().unwrap().push((w.car.on_road(), offset, road_under_car(f.obs)));
-            Ok(())
-        }
-        fn episode_end(&mut self, _: &EpisodeEnd) -> anyhow::Result<()> {
             Ok(())
         }
     }
