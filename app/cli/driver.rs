@@ -119,8 +119,8 @@ pub(super) fn make_driver(
     Ok(match kind {
         DriverKind::Autopilot => {
             let policy = std::sync::Arc::new(load_policy(model)?);
-            // Only the person of --keys can hand back: without one the recovery model is not needed.
-            let recovery = if keys.is_some() || recovery.is_some() { load_recovery_policy(recovery)?.map(std::sync::Arc::new) } else { None };
+            // Only the person of --keys can hand back.
+            let recovery = load_recovery_policy(recovery, keys.is_some())?;
             match keys {
                 // The key script is the person beside the autopilot: its keys take over.
                 Some(keys) => Box::new(Autopilot::with_person(policy, key_script_teleop(keys, config, assists)?, split).with_recovery(recovery)),

@@ -153,11 +153,10 @@ pub fn eval_cmd(o: EvalArgs) -> anyhow::Result<()> {
             bail!("--driver {} cannot be evaluated headless: a person drives it; evaluate the autopilot (the default) or --driver expert", o.driver.name())
         }
     };
-    // Without a take-over nobody hands back: the recovery model is loaded only when one can
-    // happen, or when it is named.
+    // Only the scripted person of --takeover hands back.
     let recovery = match &policy {
-        Some(_) if scenarios.is_some() || o.recovery_model.is_some() => load_recovery_policy(o.recovery_model.as_deref())?.map(std::sync::Arc::new),
-        _ => None,
+        Some(_) => load_recovery_policy(o.recovery_model.as_deref(), scenarios.is_some())?,
+        None => None,
     };
     // The scripted experts read the track, not the picture: no need to render for them.
     let obs = if policy.is_some() { o.render } else { ObsMode::Off };

@@ -7,6 +7,7 @@ use crate::data::codec::ActionClass;
 use crate::data::pipeline::{self, SIDE};
 use candle_core::{Device, Tensor};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// What the policy made of one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -39,9 +40,11 @@ pub fn bundled_recovery_model() -> PathBuf {
 const NO_RECOVERY_MODEL: &str = "none";
 
 /// Loads the recovery model `choice` names (`None`: the bundled one; `none`: no recovery model).
-pub fn load_recovery_policy(choice: Option<&Path>) -> anyhow::Result<Option<Policy>> {
+/// Where nobody can hand the car back (`hand_back` false: no person beside the autopilot), the
+/// bundled one is not needed and not loaded; a named one still is, so a wrong name is an error.
+pub fn load_recovery_policy(choice: Option<&Path>, hand_back: bool) -> anyhow::Result<Option<Arc<Policy>>> {
     use anyhow::Context;
-    if choice.is_some_and(|p| p == Path::new(NO_RECOVERY_MODEL)) {
+    if choice.is_some_and(|p| p == Path::new(NO_RECOVERY_MODEL)) || choice.is_none() && !hand_back {
         return Ok(None);
     }
     let path = choice.map_or_else(bundled_recovery_model, Path::to_path_buf);
@@ -55,7 +58,7 @@ pub fn load_recovery_policy(choice: Option<&Path>) -> anyhow::Result<Option<Poli
             )
         }
     })?;
-    Ok(Some(policy))
+    Ok(Some(Arc::new(policy)))
 }
 
 /// Loads `model` (or the bundled one), with a message that says what to do when it fails.

@@ -229,8 +229,9 @@ impl App {
                 None
             }
         };
-        let recovery = match crate::learn::policy::load_recovery_policy(recovery_model.as_deref()) {
-            Ok(policy) => policy.map(Arc::new),
+        // In the window the person at the keys can always hand back.
+        let recovery = match crate::learn::policy::load_recovery_policy(recovery_model.as_deref(), true) {
+            Ok(policy) => policy,
             Err(err) if recovery_model.is_some() => return Err(err),
             Err(err) => {
                 notices.push(Notice { text: format!("{err:#}"), error: true });
