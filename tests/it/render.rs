@@ -1,5 +1,5 @@
 use pitlane::parity::digest;
-use pitlane::render::raster::{ExactRenderer, FastRenderer};
+use pitlane::render::raster::{Canvas, ExactRenderer, FastRenderer};
 use pitlane::render::{ObsMode, new_env};
 use pitlane::sim::env::Observer;
 use pitlane::sim::{Action, EnvConfig};
@@ -291,6 +291,43 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
             banded.pixels.fill(0x0010_2030);
             pygame::aa_filled_polygon(&mut banded, &vx, &vy, [200, 100, 50], &mut spans);
             assert!(banded.pixels[..] == whole.pixels[start * w..(start + 32) * w], "polygon {k} rows {start}..: {vx:?} {vy:?}");
+        }
+    }
+}
+
+#[test]
+fn the_fast_canvas_converts_every_pixel_by_the_same_rule() {
+    // Shapes of many colours and partial coverages, blended and layered, at sizes whose pixel
+    // count leaves a tail beside the vector part (9,216 = 8 · 1,152; 37 · 23 = 851 = 8 · 106 + 3).
+    let mut rng = pitlane::sim::rng::Pcg64::from_seed(7);
+    for (w, h) in [(96, 96), (37, 23), (5, 1)] {
+        let mut canvas = Canvas::new(w, h);
+        for k in 0..60 {
+            let pts: Vec<[f32; 2]> = (0..3 + k % 4).map(|_| [rng.uniform(-5.0, w as f64 + 5.0) as f32, rng.uniform(-5.0, h as f64 + 5.0) as f32]).collect();
+            let color = [rng.integers(256) as u8, rng.integers(256) as u8, rng.integers(256) as u8];
+            if k % 3 == 0 {
+                canvas.add_to_layer(&pts, color);
+                if k % 2 == 0 {
+                    canvas.composite_layer();
+                }
+            } else {
+                canvas.fill_polygon(&pts, color);
+            }
+        }
+        canvas.composite_layer();
+        let mut out = Vec::new();
+        canvas.write_rgb(&mut out);
+        assert_eq!(out.len(), w * h * 3);
+        let mut seen = std::collections::BTreeSet::new();
+        for i in 0..w * h {
+            let c = canvas.channels(i).unwrap();
+            let expected = c.map(|v| (v + 0.5).clamp(0.0, 255.0) as u8);
+            assert_eq!(out[3 * i..3 * i + 3], expected, "{w}x{h}, pixel {i}: {c:?}");
+            seen.extend(expected);
+            // Anti-aliased edges leave values between whole ones: the rounding is exercised.
+        }
+        if w * h > 100 {
+            assert!(seen.len() > 100, "{w}x{h}: only {} distinct values", seen.len());
         }
     }
 }

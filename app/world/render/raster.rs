@@ -7,6 +7,7 @@ use super::pygame::{self, Font, Surface};
 use super::scene::{self, CarShapes, Fill, Scene};
 use super::smoothscale::{self, Isa, Shrink};
 use crate::sim::World;
+use std::collections::HashMap;
 use crate::sim::consts::{STATE_H, STATE_W, VIDEO_H, VIDEO_W, WINDOW_H, WINDOW_W};
 use crate::sim::env::Observer;
 
@@ -200,47 +201,27 @@ impl Observer for ExactRenderer {
 pub struct Canvas {
     pub width: usize,
     pub height: usize,
-    pixels: Vec<[f32; 3]>,
+    /// Red, green, blue and an unused 0: a pixel is one 16-byte vector.
+    pixels: Vec<[f32; 4]>,
     cover: Vec<f32>,
     /// Σ colour·coverage and Σ coverage of the open layer.
     layer: Vec<[f32; 4]>,
     /// The rows and columns the open layer's shapes reach (`x0, y0, x1, y1`; empty when
     /// `x0 ≥ x1`): compositing touches only those.
     layer_box: [usize; 4],
-    /// A row's coverages, one per channel, and the colour repeated as long (scratch).
-    weights: Vec<f32>,
-    pattern: Vec<f32>,
 }
 
 impl Canvas {
     pub fn new(width: usize, height: usize) -> Canvas {
-        Canvas {
-            width,
-            height,
-            pixels: vec![[0.0; 3]; width * height],
-            cover: Vec::new(),
-            layer: Vec::new(),
-            layer_box: [usize::MAX, usize::MAX, 0, 0],
-            weights: Vec::new(),
-            pattern: Vec::new(),
-        }
+        Canvas { width, height, pixels: vec![[0.0; 4]; width * height], cover: Vec::new(), layer: Vec::new(), layer_box: [usize::MAX, usize::MAX, 0, 0] }
     }
 
     pub fn clear(&mut self) {
         self.fill([0.0; 3]);
     }
 
-    /// Every pixel `color`: four pixels (three 16-byte vectors) a store, where filling
-    /// 12-byte elements one by one would not vectorise.
-    fn fill(&mut self, color: [f32; 3]) {
-        let quad: [f32; 12] = std::array::from_fn(|i| color[i % 3]);
-        let mut chunks = self.pixels.as_flattened_mut().chunks_exact_mut(12);
-        for chunk in &mut chunks {
-            chunk.copy_from_slice(&quad);
-        }
-        let rest = chunks.into_remainder();
-        let n = rest.len();
-        rest.copy_from_slice(&quad[..n]);
+    fn fill(&mut self, [r, g, b]: [f32; 3]) {
+        self.pixels.fill([r, g, b, 0.0]);
     }
 
     /// Fills a polygon (non-zero winding) with exact-area anti-aliasing, composited over
@@ -253,12 +234,25 @@ impl Canvas {
         }
         let Some(bbox) = self.rasterize(pts) else { return };
         let color = color.map(f32::from);
-        let Canvas { pixels, cover, weights, pattern, width, .. } = self;
-        repeat(pattern, &color, bbox[2] - bbox[0]);
-        for_each_coverage_row::<3>(cover, weights, *width, bbox, |start, w| {
-            // Each channel `px += (colour − px) · coverage`, a row at a time (which vectorises).
-            let px = &mut pixels.as_flattened_mut()[start * 3..start * 3 + w.len()];
-            for ((p, &w), &c) in px.iter_mut().zip(w).zip(pattern.iter()) {
+        let Canvas { pixels, cover, width, .. } = self;
+        // Each channel `px += (colour − px) · coverage`.
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::*;
+            // SSE2 is part of x86_64. (The fourth lane stays 0.)
+            let c = unsafe { _mm_setr_ps(color[0], color[1], color[2], 0.0) };
+            for_each_coverage(cover, *width, bbox, |i, w| {
+                // SAFETY: i < width · height, a pixel of the box: its four floats.
+                unsafe {
+                    let p = pixels.as_mut_ptr().add(i).cast::<f32>();
+                    let pv = _mm_loadu_ps(p);
+                    _mm_storeu_ps(p, _mm_add_ps(pv, _mm_mul_ps(_mm_sub_ps(c, pv), _mm_set1_ps(w))));
+                }
+            });
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        for_each_coverage(cover, *width, bbox, |i, w| {
+            for (p, c) in pixels[i].iter_mut().zip(color) {
                 *p += (c - *p) * w;
             }
         });
@@ -273,13 +267,25 @@ impl Canvas {
         let Some(bbox) = self.rasterize(pts) else { return };
         let b = &mut self.layer_box;
         *b = [b[0].min(bbox[0]), b[1].min(bbox[1]), b[2].max(bbox[2]), b[3].max(bbox[3])];
-        let [r, g, b] = color.map(f32::from);
-        let Canvas { layer, cover, weights, pattern, width, .. } = self;
         // Σ colour·coverage and Σ coverage: the fourth "colour" is 1.
-        repeat(pattern, &[r, g, b, 1.0], bbox[2] - bbox[0]);
-        for_each_coverage_row::<4>(cover, weights, *width, bbox, |start, w| {
-            let l = &mut layer.as_flattened_mut()[start * 4..start * 4 + w.len()];
-            for ((l, &w), &c) in l.iter_mut().zip(w).zip(pattern.iter()) {
+        let [r, g, b] = color.map(f32::from);
+        let Canvas { layer, cover, width, .. } = self;
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::*;
+            // SAFETY: SSE2 is part of x86_64.
+            let c = unsafe { _mm_setr_ps(r, g, b, 1.0) };
+            for_each_coverage(cover, *width, bbox, |i, w| {
+                // SAFETY: i < width · height, a pixel of the layer: its four floats.
+                unsafe {
+                    let l = layer.as_mut_ptr().add(i).cast::<f32>();
+                    _mm_storeu_ps(l, _mm_add_ps(_mm_loadu_ps(l), _mm_mul_ps(c, _mm_set1_ps(w))));
+                }
+            });
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        for_each_coverage(cover, *width, bbox, |i, w| {
+            for (l, c) in layer[i].iter_mut().zip([r, g, b, 1.0]) {
                 *l += c * w;
             }
         });
@@ -288,9 +294,33 @@ impl Canvas {
     /// Composites the layer over the canvas and empties it.
     pub fn composite_layer(&mut self) {
         let [x0, y0, x1, y1] = std::mem::replace(&mut self.layer_box, [usize::MAX, usize::MAX, 0, 0]);
+        let (x0, x1) = (x0.min(self.width), x1.min(self.width));
         for y in y0..y1.min(self.height) {
             let row = y * self.width;
-            let (x0, x1) = (x0.min(self.width), x1.min(self.width));
+            #[cfg(target_arch = "x86_64")]
+            for i in row + x0..row + x1 {
+                use std::arch::x86_64::*;
+                // Where nothing covers (Σ coverage 0, and then every Σ colour·coverage 0 too),
+                // the pixel stays as it is.
+                if !(self.layer[i][3] > 0.0) {
+                    continue;
+                }
+                // SAFETY: SSE2 is part of x86_64; i < width · height: pixel i's four floats in
+                // the layer and in the canvas.
+                unsafe {
+                    let one = _mm_set1_ps(1.0);
+                    let (l, p) = (self.layer.as_mut_ptr().add(i).cast::<f32>(), self.pixels.as_mut_ptr().add(i).cast::<f32>());
+                    let (lv, pv) = (_mm_loadu_ps(l), _mm_loadu_ps(p));
+                    let a = _mm_shuffle_ps::<0xFF>(lv, lv);
+                    let cov = _mm_min_ps(a, one);
+                    let blended = _mm_add_ps(_mm_mul_ps(pv, _mm_sub_ps(one, cov)), _mm_mul_ps(lv, _mm_div_ps(cov, a)));
+                    // (The fourth lane stays 0: 0 · (1 − cov) + Σ coverage · 0.)
+                    let rgb = _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0));
+                    _mm_storeu_ps(p, _mm_and_ps(rgb, blended));
+                    _mm_storeu_ps(l, _mm_setzero_ps());
+                }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
             for (px, l) in self.pixels[row + x0..row + x1].iter_mut().zip(&mut self.layer[row + x0..row + x1]) {
                 if l[3] > 0.0 {
                     let cov = l[3].min(1.0);
@@ -341,15 +371,19 @@ impl Canvas {
     /// Composites a prepared opaque patch (see [`area_patch`]).
     pub fn blit_patch(&mut self, patch: &[(usize, f32, f32)]) {
         for &(i, vf, f) in patch {
-            let px = &mut self.pixels[i];
-            for channel in px.iter_mut() {
+            for channel in &mut self.pixels[i][..3] {
                 *channel = *channel * (1.0 - f) + vf;
             }
         }
     }
 
+    /// Pixel `i`'s red, green and blue (row after row), as floats.
+    pub fn channels(&self, i: usize) -> Option<[f32; 3]> {
+        self.pixels.get(i).map(|&[r, g, b, _]| [r, g, b])
+    }
+
     pub fn write_rgb(&self, out: &mut Vec<u8>) {
-        to_u8(self.pixels.as_flattened(), out);
+        to_rgb(&self.pixels, out);
     }
 
     /// Whether the polygon `pts` covers the whole canvas.
@@ -409,104 +443,84 @@ fn covers_rect(pts: impl Iterator<Item = [f64; 2]>, lo: [f64; 2], hi: [f64; 2]) 
     n >= 3
 }
 
-/// `out[i] = (channels[i] + 0.5).clamp(0, 255)` truncated. Rust's saturating float → int casts
-/// stay scalar (a NaN and range check per value: a fifth of a fast-mode step), so on x86_64 the
-/// conversion runs 16 values at a time in SSE2 (32 in AVX2), which gives the same bytes.
-fn to_u8(channels: &[f32], out: &mut Vec<u8>) {
+/// The pixels' red, green and blue as bytes, each `(channel + 0.5).clamp(0, 255)` truncated.
+/// Rust's saturating float → int casts stay scalar (a NaN and range check per value: a fifth of
+/// a fast-mode step), so with AVX2 the conversion runs 8 pixels at a time, which gives the same
+/// bytes.
+fn to_rgb(pixels: &[[f32; 4]], out: &mut Vec<u8>) {
     // Appended in blocks rather than written over zeros: filling a fresh observation with zeros
     // first cost as much as converting it.
     out.clear();
-    out.reserve(channels.len());
-    let scalar = |c: f32| (c + 0.5).clamp(0.0, 255.0) as u8;
+    // (8 spare bytes: the vector part stores 32 bytes for every 24 it keeps.)
+    out.reserve(pixels.len() * 3 + 8);
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
     #[cfg(target_arch = "x86_64")]
     let done = if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        unsafe { to_u8_avx2(channels, out) }
+        unsafe { to_rgb_avx2(pixels, out) }
     } else {
-        use std::arch::x86_64::{
-            _mm_add_ps, _mm_cvttps_epi32, _mm_loadu_ps, _mm_max_ps, _mm_min_ps, _mm_packs_epi32, _mm_packus_epi16, _mm_set1_ps, _mm_setzero_ps,
-            _mm_storeu_si128,
-        };
-        let mut block = [0u8; 16];
-        for src in channels.chunks_exact(16) {
-            // SAFETY: SSE2 is part of the x86_64 baseline; the unaligned loads read 4×4 floats of
-            // `src` and the store writes the 16 bytes of `block`, both exactly 16 long.
-            unsafe {
-                let (half, zero, top) = (_mm_set1_ps(0.5), _mm_setzero_ps(), _mm_set1_ps(255.0));
-                // max(NaN, 0) is 0, as the scalar cast gives for NaN.
-                let quad = |k: usize| _mm_cvttps_epi32(_mm_min_ps(_mm_max_ps(_mm_add_ps(_mm_loadu_ps(src.as_ptr().add(k)), half), zero), top));
-                let low = _mm_packs_epi32(quad(0), quad(4));
-                let high = _mm_packs_epi32(quad(8), quad(12));
-                _mm_storeu_si128(block.as_mut_ptr().cast(), _mm_packus_epi16(low, high));
-            }
-            out.extend_from_slice(&block);
-        }
-        channels.len() - channels.len() % 16
+        0
     };
-    out.extend(channels[done..].iter().map(|&c| scalar(c)));
+    let byte = |c: f32| (c + 0.5).clamp(0.0, 255.0) as u8;
+    for p in &pixels[done..] {
+        out.extend_from_slice(&[byte(p[0]), byte(p[1]), byte(p[2])]);
+    }
 }
 
-/// [`to_u8`]'s vector part 32 values at a time (the same operations in 256-bit registers),
-/// appended to `out`; returns how many it converted.
+/// [`to_rgb`]'s vector part: 8 pixels (32 floats) converted in 256-bit registers, their fourth
+/// bytes squeezed out; appends whole blocks of 8 to `out` (empty, with room for 3 bytes a pixel
+/// and 8 more) and returns how many pixels it converted.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn to_u8_avx2(channels: &[f32], out: &mut Vec<u8>) -> usize {
-    use std::arch::x86_64::{
-        _mm256_add_ps, _mm256_cvttps_epi32, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps, _mm256_packs_epi32, _mm256_packus_epi16,
-        _mm256_permutevar8x32_epi32, _mm256_set1_ps, _mm256_setr_epi32, _mm256_setzero_ps, _mm256_storeu_si256,
-    };
+fn to_rgb_avx2(pixels: &[[f32; 4]], out: &mut Vec<u8>) -> usize {
+    use std::arch::x86_64::*;
     let (half, zero, top) = (_mm256_set1_ps(0.5), _mm256_setzero_ps(), _mm256_set1_ps(255.0));
     // The packs work within 128-bit halves: this puts the four groups of 4 bytes back in order.
     let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
-    let mut block = [0u8; 32];
-    for src in channels.chunks_exact(32) {
-        // SAFETY: the loads read 4 × 8 floats of `src` and the store writes the 32 bytes of
-        // `block`, both exactly 32 long.
+    // Then each half's four pixels to 12 bytes, and the halves' 12 together.
+    let squeeze = _mm256_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1, 0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1);
+    let join = _mm256_setr_epi32(0, 1, 2, 4, 5, 6, 3, 7);
+    let blocks = pixels.as_flattened().chunks_exact(32);
+    let done = blocks.len() * 8;
+    if out.capacity() < done * 3 + 8 {
+        return 0;
+    }
+    let dst = out.as_mut_ptr();
+    for (b, src) in blocks.enumerate() {
+        // SAFETY: the loads read 4 × 8 floats of `src`, exactly 32 long; the store writes 32
+        // bytes from 24·b, within the capacity (24·blocks + 8, checked above).
         unsafe {
             let oct = |k: usize| _mm256_cvttps_epi32(_mm256_min_ps(_mm256_max_ps(_mm256_add_ps(_mm256_loadu_ps(src.as_ptr().add(k)), half), zero), top));
             let low = _mm256_packs_epi32(oct(0), oct(8));
             let high = _mm256_packs_epi32(oct(16), oct(24));
-            _mm256_storeu_si256(block.as_mut_ptr().cast(), _mm256_permutevar8x32_epi32(_mm256_packus_epi16(low, high), order));
+            let rgbx = _mm256_permutevar8x32_epi32(_mm256_packus_epi16(low, high), order);
+            _mm256_storeu_si256(dst.add(24 * b).cast(), _mm256_permutevar8x32_epi32(_mm256_shuffle_epi8(rgbx, squeeze), join));
         }
-        out.extend_from_slice(&block);
     }
-    channels.len() - channels.len() % 32
+    // SAFETY: the first 3·done bytes are written (each block's first 24 bytes), and u8 needs
+    // nothing else to be valid.
+    unsafe { out.set_len(done * 3) };
+    done
 }
 
-/// For each row of the box `Canvas::rasterize` left in `cover` (a canvas `width` pixels wide):
-/// `f(index of the row's first pixel, each pixel's coverage)`, the coverage repeated `N` times a
-/// pixel (once per channel it weighs) and 0 where nothing covers — blending by 0 leaves a
-/// channel exactly as it was. Zeroes what it read of `cover` for the next shape.
-fn for_each_coverage_row<const N: usize>(
-    cover: &mut [f32],
-    weights: &mut Vec<f32>,
-    width: usize,
-    [x0, y0, x1, y1]: [usize; 4],
-    mut f: impl FnMut(usize, &[f32]),
-) {
+/// For each pixel of the box `Canvas::rasterize` left in `cover` (a canvas `width` pixels wide):
+/// `f(its index, its coverage)`, 0 where nothing covers — blending by 0 leaves a channel exactly
+/// as it was. Zeroes what it read of `cover` for the next shape.
+#[inline(always)]
+fn for_each_coverage(cover: &mut [f32], width: usize, [x0, y0, x1, y1]: [usize; 4], mut f: impl FnMut(usize, f32)) {
     let (bw, stride) = (x1 - x0, x1 - x0 + 2);
-    weights.resize(bw * N, 0.0);
     for (r, line) in cover.chunks_exact_mut(stride).take(y1 - y0).enumerate() {
+        let start = (y0 + r) * width + x0;
         let mut acc = 0.0f32;
         let (row, past) = line.split_at_mut(bw);
-        for (c, w) in row.iter_mut().zip(weights.chunks_exact_mut(N)) {
+        for (x, c) in row.iter_mut().enumerate() {
             acc += std::mem::take(c);
-            w.fill(acc.abs().min(1.0));
+            f(start + x, acc.abs().min(1.0));
         }
         // (The edges' last cells, past the box.)
         past[0] = 0.0;
         past[1] = 0.0;
-        f((y0 + r) * width + x0, weights);
-    }
-}
-
-/// `pattern` = `values` repeated `times` times.
-fn repeat(pattern: &mut Vec<f32>, values: &[f32], times: usize) {
-    pattern.clear();
-    for _ in 0..times {
-        pattern.extend_from_slice(values);
     }
 }
 
@@ -576,10 +590,12 @@ fn clipped_edge(cover: &mut [f32], stride: usize, bw: f32, bh: usize, a: [f32; 2
     }
 }
 
-/// `x.ceil()` for finite `x > -1` (as a value: −0 comes out as 0), without the libm call that
-/// `ceil` is on baseline x86_64.
+/// `x.ceil()` for `-1 < x < 2³¹` (as a value: −0 comes out as 0), without the libm call that
+/// `ceil` is on baseline x86_64; at and past 2³¹ at least 2³¹, which every caller then clamps to
+/// a picture's size. (Through i32: SSE2 converts to and from it in one instruction each, where
+/// u32 takes several.)
 fn ceil_non_negative(x: f32) -> f32 {
-    let t = x as u32 as f32;
+    let t = x as i32 as f32;
     if t < x { t + 1.0 } else { t }
 }
 
@@ -635,6 +651,10 @@ fn accumulate_line(cover: &mut [f32], stride: usize, bh: usize, p0: [f32; 2], p1
     }
 }
 
+/// How many patch entries (pixels) of reward texts [`FastRenderer`] keeps, about 12 MB: some
+/// 2,000 texts at 96x96, a few dozen at window size.
+const MAX_TEXT_PIXELS: usize = 1 << 20;
+
 /// Draws the draw list directly at any size with anti-aliasing.
 pub struct FastRenderer {
     scene: Scene,
@@ -642,8 +662,9 @@ pub struct FastRenderer {
     font: Font,
     canvas: Canvas,
     pts: Vec<[f32; 2]>,
-    /// The last reward text and its prepared patch.
-    text: (String, Vec<(usize, f32, f32)>),
+    /// The reward texts drawn so far and their prepared patches (most episodes show the same
+    /// few hundred numbers; a text costs as much to prepare as a dozen steps to draw).
+    texts: HashMap<String, Vec<(usize, f32, f32)>>,
 }
 
 impl FastRenderer {
@@ -654,7 +675,7 @@ impl FastRenderer {
             font: Font::reference(),
             canvas: Canvas::new(width, height),
             pts: Vec::new(),
-            text: (String::new(), Vec::new()),
+            texts: HashMap::new(),
         }
     }
 
@@ -697,14 +718,20 @@ impl FastRenderer {
             self.pts.extend(pts.iter().map(|p| [grow(p[0], max_x) as f32 * sx, grow(p[1], max_y) as f32 * sy]));
             c.fill_polygon(&self.pts, shape.color);
         }
-        // The text changes only when the rounded reward does: keep its patch.
-        if self.text.0 != scene.reward_text {
+        if !self.texts.contains_key(&scene.reward_text) {
             let (w, th, grey) = self.font.render(&scene.reward_text);
             let (x0, y0) = super::pygame::reward_text_origin(w, th);
             let origin = [x0 as f32 * sx, y0 as f32 * sy];
-            self.text = (scene.reward_text.clone(), area_patch(&grey, w, th, origin, [sx, sy], (c.width, c.height)));
+            let patch = area_patch(&grey, w, th, origin, [sx, sy], (c.width, c.height));
+            // (Bounded: a cache, not a record of every reward.)
+            if self.texts.values().map(Vec::len).sum::<usize>() + patch.len() > MAX_TEXT_PIXELS {
+                self.texts.clear();
+            }
+            self.texts.insert(scene.reward_text.clone(), patch);
         }
-        c.blit_patch(&self.text.1);
+        if let Some(patch) = self.texts.get(&scene.reward_text) {
+            c.blit_patch(patch);
+        }
     }
 
     pub fn canvas(&self) -> &Canvas {
