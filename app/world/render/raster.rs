@@ -7,9 +7,9 @@ use super::pygame::{self, Font, Surface};
 use super::scene::{self, CarShapes, Fill, Scene};
 use super::smoothscale::{self, Isa, Shrink};
 use crate::sim::World;
-use std::collections::HashMap;
 use crate::sim::consts::{STATE_H, STATE_W, VIDEO_H, VIDEO_W, WINDOW_H, WINDOW_W};
 use crate::sim::env::Observer;
+use std::collections::HashMap;
 
 /// The reference pipeline, bit for bit.
 pub struct ExactRenderer {
