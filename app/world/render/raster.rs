@@ -302,22 +302,21 @@ impl Canvas {
                 use std::arch::x86_64::*;
                 // Where nothing covers (Σ coverage 0, and then every Σ colour·coverage 0 too),
                 // the pixel stays as it is.
-                if !(self.layer[i][3] > 0.0) {
-                    continue;
-                }
-                // SAFETY: SSE2 is part of x86_64; i < width · height: pixel i's four floats in
-                // the layer and in the canvas.
-                unsafe {
-                    let one = _mm_set1_ps(1.0);
-                    let (l, p) = (self.layer.as_mut_ptr().add(i).cast::<f32>(), self.pixels.as_mut_ptr().add(i).cast::<f32>());
-                    let (lv, pv) = (_mm_loadu_ps(l), _mm_loadu_ps(p));
-                    let a = _mm_shuffle_ps::<0xFF>(lv, lv);
-                    let cov = _mm_min_ps(a, one);
-                    let blended = _mm_add_ps(_mm_mul_ps(pv, _mm_sub_ps(one, cov)), _mm_mul_ps(lv, _mm_div_ps(cov, a)));
-                    // (The fourth lane stays 0: 0 · (1 − cov) + Σ coverage · 0.)
-                    let rgb = _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0));
-                    _mm_storeu_ps(p, _mm_and_ps(rgb, blended));
-                    _mm_storeu_ps(l, _mm_setzero_ps());
+                if self.layer[i][3] > 0.0 {
+                    // SAFETY: SSE2 is part of x86_64; i < width · height: pixel i's four floats
+                    // in the layer and in the canvas.
+                    unsafe {
+                        let one = _mm_set1_ps(1.0);
+                        let (l, p) = (self.layer.as_mut_ptr().add(i).cast::<f32>(), self.pixels.as_mut_ptr().add(i).cast::<f32>());
+                        let (lv, pv) = (_mm_loadu_ps(l), _mm_loadu_ps(p));
+                        let a = _mm_shuffle_ps::<0xFF>(lv, lv);
+                        let cov = _mm_min_ps(a, one);
+                        let blended = _mm_add_ps(_mm_mul_ps(pv, _mm_sub_ps(one, cov)), _mm_mul_ps(lv, _mm_div_ps(cov, a)));
+                        // (The fourth lane, `cov` by now, back to 0.)
+                        let rgb = _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0));
+                        _mm_storeu_ps(p, _mm_and_ps(rgb, blended));
+                        _mm_storeu_ps(l, _mm_setzero_ps());
+                    }
                 }
             }
             #[cfg(not(target_arch = "x86_64"))]
