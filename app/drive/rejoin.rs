@@ -54,6 +54,11 @@ const PULL_GAS: f64 = 0.5;
 /// Having turned this far on the grass since it last had road under it, the recovery model is
 /// lost (it circles with no road in sight), and the lap model tries instead.
 const CIRCLED: f64 = 1.5 * std::f64::consts::TAU;
+/// The road's shades say which way the car points with at least this many votes, and this many
+/// times those against ([`road_direction_votes`]; a tile's step seen in every column ahead is
+/// 13).
+const DIRECTION_VOTES: u32 = 20;
+const CLEAR: u32 = 3;
 /// Rolling means at least this speed (units/s).
 const ROLL_SPEED: f64 = 5.0;
 /// Back on the road: rolling along it in line at this speed (units/s) or more, for this many steps
@@ -131,6 +136,18 @@ impl Rejoin {
         self.heading += view.sensors.gyro * dt;
         let speed = view.sensors.speed;
         let on_road = road_under_car(view.obs);
+        // Where the road's shades say clearly which way the car points along it, and the course
+        // says the other, the shades are right: the course is set again from them. (Not the
+        // other way round in the middle of a turn round: the road may bend under a slow turn.)
+        if self.stage != Stage::Driving && on_road {
+            let facing_course = self.off_course().abs() < std::f64::consts::FRAC_PI_2;
+            let turning = matches!(self.stage, Stage::Recovering { turning: Some(_), .. });
+            match facing_along_road(view.obs) {
+                Some(Facing::Forward) if turning || !facing_course => self.course = self.heading,
+                Some(Facing::Backward) if facing_course && !turning => self.course = self.heading + std::f64::consts::PI,
+                _ => {}
+            }
+        }
         let mut off = self.off_course();
         let in_line = on_road && off.abs() < std::f64::consts::FRAC_PI_2 && speed >= ROLL_SPEED;
         if in_line || self.stage == Stage::Driving && !held {
@@ -185,6 +202,85 @@ impl Rejoin {
     /// step (shown, not used).
     pub fn scripted(&self, view: &View<'_>, action: [f64; 3]) -> anyhow::Result<(Decision, [f64; 3])> {
         Ok((self.policy.decide(view.obs, view.sensors)?, action))
+    }
+}
+
+/// Columns ahead of the car (the car is drawn at columns 46..50) and the rows above it, in a
+/// 96x96 observation, where the shades of the road's tiles are read.
+const AHEAD_COLUMNS: std::ops::Range<usize> = 42..55;
+const AHEAD_ROWS: std::ops::Range<usize> = 8..64;
+/// A shade counts once it holds for this many rows in a column (a tile's edge blends the two
+/// shades beside it over a row or two; a tile is 6–10 rows long).
+const SHADE_ROWS: u32 = 3;
+
+/// Which way along the road the car points, read from the road's shades ahead of it: tile `i`
+/// is drawn `0.01·(i mod 3)·255` brighter than the road (fact sheet §2: 102, 104, 107 cycling),
+/// so driving the lap's way every channel steps up by 2 or 3 from one tile to the next (or down
+/// by 4–6, from the brightest back to the darkest), and driving it backwards the other way
+/// round. Up the observation is ahead of the car: each column above the car votes at every step
+/// between two colours that each hold for [`SHADE_ROWS`] rows and differ by one of those steps in
+/// every channel (grass, kerbs and the car do not). Returns the votes for (forward, backward):
+/// none where no road runs ahead, or where it crosses the car's path (its tiles then lie side
+/// by side up the picture). The domain-randomised road's shades step the same way.
+pub fn road_direction_votes(obs: &[u8]) -> (u32, u32) {
+    #[derive(PartialEq)]
+    enum Step {
+        Forward,
+        Backward,
+        Neither,
+    }
+    let step = |d: i32| match d {
+        2 | 3 | -6..=-4 => Step::Forward,
+        -3 | -2 | 4..=6 => Step::Backward,
+        _ => Step::Neither,
+    };
+    let (mut forward, mut backward) = (0, 0);
+    if obs.len() < SIDE * SIDE * 3 {
+        return (0, 0);
+    }
+    for x in AHEAD_COLUMNS {
+        // The last colour that held, and the one being read with how many rows it has held.
+        let mut held: Option<[i32; 3]> = None;
+        let mut run = ([0i32; 3], 0u32);
+        for y in AHEAD_ROWS.rev() {
+            let p = &obs[(y * SIDE + x) * 3..][..3];
+            let c = [i32::from(p[0]), i32::from(p[1]), i32::from(p[2])];
+            run = if run.0 == c { (c, run.1 + 1) } else { (c, 1) };
+            if run.1 != SHADE_ROWS {
+                continue;
+            }
+            if let Some(h) = held {
+                let steps = [step(c[0] - h[0]), step(c[1] - h[1]), step(c[2] - h[2])];
+                if steps.iter().all(|s| *s == Step::Forward) {
+                    forward += 1;
+                } else if steps.iter().all(|s| *s == Step::Backward) {
+                    backward += 1;
+                }
+            }
+            held = Some(c);
+        }
+    }
+    (forward, backward)
+}
+
+/// Which way along the road the car points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Facing {
+    /// The lap's way.
+    Forward,
+    Backward,
+}
+
+/// Which way along the road the car points, where the road's shades ahead say so clearly
+/// ([`road_direction_votes`]): `None` where they say nothing, or both.
+pub fn facing_along_road(obs: &[u8]) -> Option<Facing> {
+    let (forward, backward) = road_direction_votes(obs);
+    if forward >= DIRECTION_VOTES && forward >= CLEAR * backward {
+        Some(Facing::Forward)
+    } else if backward >= DIRECTION_VOTES && backward >= CLEAR * forward {
+        Some(Facing::Backward)
+    } else {
+        None
     }
 }
 

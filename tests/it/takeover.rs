@@ -8,7 +8,7 @@ use pitlane::drive::autopilot::Autopilot;
 use pitlane::drive::dagger::DaggerDriver;
 use pitlane::drive::eval::{self, TakeoverEpisode};
 use pitlane::drive::expert::{ClassExpert, Expert, ExpertConfig, Locator, car_heading, road_direction, wrap};
-use pitlane::drive::rejoin::{Mode, Rejoin, road_under_car};
+use pitlane::drive::rejoin::{Facing, Mode, Rejoin, facing_along_road, road_under_car};
 use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Sink};
 use pitlane::drive::takeover::Scenario;
 use pitlane::drive::{Driver, Source, View};
@@ -257,7 +257,7 @@ const FIXED_SEEDS: [(Scenario, [u64; 4]); 5] = [
 ];
 
 /// Take-overs after which the recovery model alone drives the lap backwards.
-const TURNED_ROUND_SEEDS: [(Scenario, u64); 3] = [(Scenario::Spin, 2), (Scenario::Spin, 6), (Scenario::Swerve, 5)];
+const TURNED_ROUND_SEEDS: [(Scenario, u64); 3] = [(Scenario::Spin, 9), (Scenario::Spin, 6), (Scenario::Swerve, 5)];
 
 /// Who drives after a hand-back.
 #[derive(Clone, Copy, Debug)]
@@ -393,6 +393,50 @@ fn the_autopilot_sees_road_under_the_car_where_the_world_has_it() {
     assert!(off.1 >= 50, "only {} frames well off the road", off.1);
     assert!(on.0 * 100 >= on.1 * 98, "road seen under the car on {}/{} frames on the road", on.0, on.1);
     assert!(off.0 * 100 >= off.1 * 95, "no road seen on {}/{} frames on the grass", off.0, off.1);
+}
+
+#[test]
+fn the_road_s_shades_say_which_way_along_the_road_the_car_points() {
+    // `facing_along_road` reads the observation only; hold its verdicts to the world: the car's
+    // heading against the direction of the road under it. The expert drives the lap's way
+    // through spins and swerves; the lap model alone, after these swerves, joins stretches of
+    // road the wrong way and drives them.
+    /// Per frame: the cosine between the car's heading and the road under it, and the verdict.
+    type Verdicts = Vec<(Option<f64>, Option<Facing>)>;
+    struct Both(Arc<Mutex<Verdicts>>);
+    impl Sink for Both {
+        fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+            let w = f.world;
+            let n = w.track.points.len();
+            // (Tile t runs from point t − 1 to point t.)
+            let along = w.car.wheels.iter().find_map(|wh| wh.tiles.first()).map(|&t| (car_heading(w) - road_direction(&w.track.points, (t + n - 1) % n)).cos());
+            self.0.lock().unwrap().push((along, facing_along_road(f.obs)));
+            Ok(())
+        }
+    }
+    let mut episodes: Vec<(Box<dyn Driver>, Scenario, u64)> = vec![(class_expert(), Scenario::Spin, 11), (class_expert(), Scenario::Swerve, 3)];
+    episodes.extend([0, 2, 3, 9].map(|seed| (Box::new(Autopilot::new(policy())) as Box<dyn Driver>, Scenario::Swerve, seed)));
+    let (mut right, mut wrong, mut backwards) = (0, 0, 0);
+    for (driver, scenario, seed) in episodes {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        eval::takeover_episode_with(driver, scenario, seed, 1000, ObsMode::Fast, vec![Box::new(Both(seen.clone()))]).unwrap();
+        for &(along, facing) in &seen.lock().unwrap()[60..] {
+            // On the road, within 45° of its direction or of the opposite one.
+            let (Some(along), Some(facing)) = (along, facing) else { continue };
+            if along.abs() < 0.7 {
+                continue;
+            }
+            if (facing == Facing::Forward) == (along > 0.0) {
+                right += 1;
+                backwards += usize::from(facing == Facing::Backward);
+            } else {
+                wrong += 1;
+            }
+        }
+    }
+    assert!(right >= 2000, "only {right} right verdicts");
+    assert!(backwards >= 300, "only {backwards} frames rightly said to face backwards");
+    assert!(wrong * 500 <= right, "{wrong} wrong verdicts beside {right} right ones");
 }
 
 #[test]
