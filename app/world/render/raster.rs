@@ -387,6 +387,12 @@ impl Canvas {
 
     /// Whether the polygon `pts` covers the whole canvas.
     fn covers(&self, pts: &[[f32; 2]]) -> bool {
+        // (Most shapes are small: a corner of the canvas beyond every point on one side says so
+        // at once.)
+        let (w, h) = (self.width as f32, self.height as f32);
+        if !(pts.iter().any(|p| p[0] < 0.0) && pts.iter().any(|p| p[0] > w) && pts.iter().any(|p| p[1] < 0.0) && pts.iter().any(|p| p[1] > h)) {
+            return false;
+        }
         let pts = pts.iter().map(|p| [f64::from(p[0]), f64::from(p[1])]);
         covers_rect(pts, [0.0, 0.0], [self.width as f64, self.height as f64])
     }
@@ -450,8 +456,7 @@ fn to_rgb(pixels: &[[f32; 4]], out: &mut Vec<u8>) {
     // Appended in blocks rather than written over zeros: filling a fresh observation with zeros
     // first cost as much as converting it.
     out.clear();
-    // (8 spare bytes: the vector part stores 32 bytes for every 24 it keeps.)
-    out.reserve(pixels.len() * 3 + 8);
+    out.reserve(pixels.len() * 3);
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
     #[cfg(target_arch = "x86_64")]
@@ -468,13 +473,13 @@ fn to_rgb(pixels: &[[f32; 4]], out: &mut Vec<u8>) {
 }
 
 /// [`to_rgb`]'s vector part: 8 pixels (32 floats) converted in 256-bit registers, their fourth
-/// bytes squeezed out; appends whole blocks of 8 to `out` (empty, with room for 3 bytes a pixel
-/// and 8 more) and returns how many pixels it converted.
+/// bytes squeezed out; appends whole blocks of 8 to `out` (empty, with room for 3 bytes a pixel)
+/// and returns how many pixels it converted.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn to_rgb_avx2(pixels: &[[f32; 4]], out: &mut Vec<u8>) -> usize {
     use std::arch::x86_64::*;
-    let (half, zero, top) = (_mm256_set1_ps(0.5), _mm256_setzero_ps(), _mm256_set1_ps(255.0));
+    let (half, top) = (_mm256_set1_ps(0.5), _mm256_set1_ps(255.0));
     // The packs work within 128-bit halves: this puts the four groups of 4 bytes back in order.
     let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
     // Then each half's four pixels to 12 bytes, and the halves' 12 together.
@@ -482,19 +487,35 @@ fn to_rgb_avx2(pixels: &[[f32; 4]], out: &mut Vec<u8>) -> usize {
     let join = _mm256_setr_epi32(0, 1, 2, 4, 5, 6, 3, 7);
     let blocks = pixels.as_flattened().chunks_exact(32);
     let done = blocks.len() * 8;
-    if out.capacity() < done * 3 + 8 {
+    if out.capacity() < done * 3 {
         return 0;
     }
+    // SAFETY (the closure): the loads read 4 × 8 floats of `src`, exactly 32 long.
+    let convert = |src: &[f32]| unsafe {
+        // min(255, NaN) is NaN (`minps` gives its second operand), which converts to i32::MIN;
+        // the packs saturate that and every negative value to 0, as the scalar cast gives.
+        let oct = |k: usize| _mm256_cvttps_epi32(_mm256_min_ps(top, _mm256_add_ps(_mm256_loadu_ps(src.as_ptr().add(k)), half)));
+        let low = _mm256_packs_epi32(oct(0), oct(8));
+        let high = _mm256_packs_epi32(oct(16), oct(24));
+        let rgbx = _mm256_permutevar8x32_epi32(_mm256_packus_epi16(low, high), order);
+        _mm256_permutevar8x32_epi32(_mm256_shuffle_epi8(rgbx, squeeze), join)
+    };
     let dst = out.as_mut_ptr();
-    for (b, src) in blocks.enumerate() {
-        // SAFETY: the loads read 4 × 8 floats of `src`, exactly 32 long; the store writes 32
-        // bytes from 24·b, within the capacity (24·blocks + 8, checked above).
+    let mut blocks = blocks.enumerate();
+    let last = blocks.next_back();
+    for (b, src) in blocks {
+        // SAFETY: the store writes 32 bytes from 24·b, and 24·b + 32 ≤ 24·(blocks − 1) + 8 is
+        // within the capacity (24·blocks, checked above).
+        unsafe { _mm256_storeu_si256(dst.add(24 * b).cast(), convert(src)) };
+    }
+    if let Some((b, src)) = last {
+        // The last block's 24 bytes through a copy: its 32-byte store would run past the end.
+        let mut rgb = [0u8; 32];
+        // SAFETY: the store writes the 32 bytes of `rgb`; the copy, 24 bytes from 24·b, the
+        // last within the capacity.
         unsafe {
-            let oct = |k: usize| _mm256_cvttps_epi32(_mm256_min_ps(_mm256_max_ps(_mm256_add_ps(_mm256_loadu_ps(src.as_ptr().add(k)), half), zero), top));
-            let low = _mm256_packs_epi32(oct(0), oct(8));
-            let high = _mm256_packs_epi32(oct(16), oct(24));
-            let rgbx = _mm256_permutevar8x32_epi32(_mm256_packus_epi16(low, high), order);
-            _mm256_storeu_si256(dst.add(24 * b).cast(), _mm256_permutevar8x32_epi32(_mm256_shuffle_epi8(rgbx, squeeze), join));
+            _mm256_storeu_si256(rgb.as_mut_ptr().cast(), convert(src));
+            std::ptr::copy_nonoverlapping(rgb.as_ptr(), dst.add(24 * b), 24);
         }
     }
     // SAFETY: the first 3·done bytes are written (each block's first 24 bytes), and u8 needs

@@ -251,13 +251,14 @@ fn push_ground(world: &World, scene: &mut Scene, project: impl Fn([f64; 2]) -> [
     }
 
     // Most of the road is far from the surface too: no corner of such a quad is within the
-    // camera's reach (with the spare unit), so none projects within the margin.
-    let reach2 = cull.map(|(centre, radius)| (centre, (radius + 1.0).powi(2)));
+    // camera's reach (with the spare unit), so none projects within the margin — which its
+    // first corner says, being further than that and the track's `poly_reach`.
+    let far = cull.map(|(centre, radius)| (centre, (radius + 1.0 + world.track.poly_reach).powi(2)));
     let road_start = scene.world.len();
     for poly in &world.track.road_polys {
-        if let Some((centre, reach2)) = reach2 {
-            let far = |p: &[f64; 2]| (p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2) > reach2;
-            if poly.quad.iter().all(far) {
+        if let Some((centre, far2)) = far {
+            let [x, y] = poly.quad[0];
+            if (x - centre[0]).powi(2) + (y - centre[1]).powi(2) > far2 {
                 continue;
             }
         }

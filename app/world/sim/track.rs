@@ -63,6 +63,10 @@ pub struct Track {
     pub border: Vec<bool>,
     /// Attempts thrown away by the closure test before this one succeeded.
     pub failed_attempts: u32,
+    /// The furthest any corner of a road polygon lies from its first corner: a polygon whose
+    /// first corner is further than this beyond a distance has every corner beyond it (the
+    /// renderers leave out what is far from the camera without looking at every corner).
+    pub poly_reach: f64,
 }
 
 impl Track {
@@ -109,7 +113,8 @@ impl Track {
                 road_polys.push(RoadPoly { quad, color, tile: None });
             }
         }
-        Track { points, road_polys, tile_poly, border, failed_attempts }
+        let poly_reach = road_polys.iter().flat_map(|p| p.quad.iter().map(|c| (c[0] - p.quad[0][0]).hypot(c[1] - p.quad[0][1]))).fold(0.0, f64::max);
+        Track { points, road_polys, tile_poly, border, failed_attempts, poly_reach }
     }
 }
 
