@@ -638,11 +638,18 @@ fn accumulate_line(cover: &mut [f32], stride: usize, bh: usize, p0: [f32; 2], p1
         let xnext = x + dxdy * dy;
         let d = dy * dir;
         let (xa, xb) = if x < xnext { (x, xnext) } else { (xnext, x) };
-        // The edge was clipped to [0, bw], so a cast floors xa (bar a rounding error below 0).
-        let xa_floor = if xa >= 0.0 { xa as i32 as f32 } else { xa.floor() };
-        let xai = xa_floor.max(0.0) as i32 as usize;
-        let xb_ceil = ceil_non_negative(xb);
-        let xbi = xb_ceil as i32 as usize;
+        // The edge was clipped to [0, bw], so a cast floors xa (bar a rounding error below 0),
+        // and the cells' columns come with the floor and ceiling, not from them.
+        let (xa_floor, xai) = if xa >= 0.0 {
+            let i = xa as i32;
+            (i as f32, i as usize)
+        } else {
+            (xa.floor(), 0)
+        };
+        let (xb_ceil, xbi) = {
+            let t = xb as i32;
+            if (t as f32) < xb { (t as f32 + 1.0, t.saturating_add(1) as usize) } else { (t as f32, t.max(0) as usize) }
+        };
         if xbi <= xai + 1 {
             let xmf = 0.5 * (x + xnext) - xa_floor;
             cover[line + xai] += d - d * xmf;
