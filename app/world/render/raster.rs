@@ -220,7 +220,21 @@ impl Canvas {
         self.fill([0.0; 3]);
     }
 
+    /// Every pixel `color`: one 16-byte store a pixel on x86_64 (a plain fill of `[f32; 4]`
+    /// stores it in three pieces).
     fn fill(&mut self, [r, g, b]: [f32; 3]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_setr_ps, _mm_storeu_ps};
+            // SAFETY: SSE is part of x86_64; each store writes one pixel's four floats.
+            unsafe {
+                let v = _mm_setr_ps(r, g, b, 0.0);
+                for p in &mut self.pixels {
+                    _mm_storeu_ps(p.as_mut_ptr(), v);
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
         self.pixels.fill([r, g, b, 0.0]);
     }
 
