@@ -253,7 +253,7 @@ impl Canvas {
         #[cfg(target_arch = "x86_64")]
         {
             use std::arch::x86_64::*;
-            // SSE2 is part of x86_64. (The fourth lane stays 0.)
+            // SAFETY: SSE2 is part of x86_64. (The fourth lane's colour is 0, so it stays 0.)
             let c = unsafe { _mm_setr_ps(color[0], color[1], color[2], 0.0) };
             for_each_coverage(cover, *width, bbox, |i, w| {
                 // SAFETY: i < width · height, a pixel of the box: its four floats.
