@@ -243,8 +243,7 @@ pub fn road_direction_votes(obs: &[u8]) -> (u32, u32) {
         let mut held: Option<[i32; 3]> = None;
         let mut run = ([0i32; 3], 0u32);
         for y in AHEAD_ROWS.rev() {
-            let p = &obs[(y * SIDE + x) * 3..][..3];
-            let c = [i32::from(p[0]), i32::from(p[1]), i32::from(p[2])];
+            let c = pixel(obs, x, y);
             run = if run.0 == c { (c, run.1 + 1) } else { (c, 1) };
             if run.1 != SHADE_ROWS {
                 continue;
@@ -299,8 +298,7 @@ pub fn road_under_car(obs: &[u8]) -> bool {
     let mut all = 0;
     for y in ALONG {
         for x in BESIDE.iter().cloned().flatten() {
-            let p = &obs[(y * SIDE + x) * 3..][..3];
-            let (r, g, b) = (i32::from(p[0]), i32::from(p[1]), i32::from(p[2]));
+            let [r, g, b] = pixel(obs, x, y);
             all += 1;
             if (85..=125).contains(&r) && (r - g).abs() < 12 && (g - b).abs() < 12 {
                 road += 1;
@@ -308,4 +306,10 @@ pub fn road_under_car(obs: &[u8]) -> bool {
         }
     }
     road * 4 >= all
+}
+
+/// The red, green and blue of pixel (`x`, `y`) of a 96x96 observation (at least that long).
+fn pixel(obs: &[u8], x: usize, y: usize) -> [i32; 3] {
+    let p = &obs[(y * SIDE + x) * 3..][..3];
+    [i32::from(p[0]), i32::from(p[1]), i32::from(p[2])]
 }

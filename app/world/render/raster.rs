@@ -629,8 +629,13 @@ fn clipped_edge(cover: &mut [f32], stride: usize, bw: f32, bh: usize, a: [f32; 2
 /// a picture's size. (Through i32: SSE2 converts to and from it in one instruction each, where
 /// u32 takes several.)
 fn ceil_non_negative(x: f32) -> f32 {
-    let t = x as i32 as f32;
-    if t < x { t + 1.0 } else { t }
+    ceil_parts(x).0
+}
+
+/// [`ceil_non_negative`] as a float and as an integer, both from the one conversion.
+fn ceil_parts(x: f32) -> (f32, i32) {
+    let t = x as i32;
+    if (t as f32) < x { (t as f32 + 1.0, t.saturating_add(1)) } else { (t as f32, t) }
 }
 
 /// Adds the signed area a line contributes to each cell (font-rs's `draw_line`).
@@ -660,10 +665,8 @@ fn accumulate_line(cover: &mut [f32], stride: usize, bh: usize, p0: [f32; 2], p1
         } else {
             (xa.floor(), 0)
         };
-        let (xb_ceil, xbi) = {
-            let t = xb as i32;
-            if (t as f32) < xb { (t as f32 + 1.0, t.saturating_add(1) as usize) } else { (t as f32, t.max(0) as usize) }
-        };
+        let (xb_ceil, xbi) = ceil_parts(xb);
+        let xbi = xbi.max(0) as usize;
         if xbi <= xai + 1 {
             let xmf = 0.5 * (x + xnext) - xa_floor;
             cover[line + xai] += d - d * xmf;
