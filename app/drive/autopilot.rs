@@ -75,8 +75,8 @@ impl Autopilot {
             (Mode::Recover, Some(rejoin)) => decide(&rejoin.policy),
             // Beside a steering autopilot the person works the pedals: a scripted manoeuvre's
             // gas and brake would never reach the car, so the recovery model steers instead.
-            (Mode::TurnRound(_) | Mode::PullAway(_), Some(rejoin)) if self.split == Split::SteerOnly => decide(&rejoin.policy),
-            (Mode::TurnRound(action) | Mode::PullAway(action), Some(rejoin)) => rejoin.scripted(view, action),
+            (Mode::TurnRound(_) | Mode::PullAway(_) | Mode::Homing(_), Some(rejoin)) if self.split == Split::SteerOnly => decide(&rejoin.policy),
+            (Mode::TurnRound(action) | Mode::PullAway(action) | Mode::Homing(action), Some(rejoin)) => rejoin.scripted(view, action),
             _ => decide(&self.policy),
         }
     }
@@ -137,10 +137,11 @@ impl Driver for Autopilot {
 
     fn activity(&self) -> Option<&'static str> {
         match self.mode {
-            Mode::TurnRound(_) | Mode::PullAway(_) if self.split == Split::SteerOnly => Some("the recovery model steers: the car is off the road or slow"),
+            Mode::TurnRound(_) | Mode::PullAway(_) | Mode::Homing(_) if self.split == Split::SteerOnly => Some("the recovery model steers: the car is off the road or slow"),
             Mode::Lap => None,
             Mode::Recover => Some("the recovery model drives: the car is off the road or slow"),
             Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),
+            Mode::Homing(_) => Some("heading back: no road in sight, the car drives towards the road it drove before"),
             Mode::PullAway(_) => Some("pulling away: the recovery model left the car standing"),
             Mode::Circling => Some("the lap model drives again: the recovery model went round in circles on the grass"),
         }

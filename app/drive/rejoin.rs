@@ -30,6 +30,7 @@
 //! hairpin, the car may join the stretch that runs the other way, in the course's direction.
 
 use super::View;
+use crate::sim::env::Sensors;
 use super::expert::wrap;
 use crate::data::pipeline::SIDE;
 use crate::learn::policy::{Decision, Policy};
@@ -59,6 +60,13 @@ const CIRCLED: f64 = 1.5 * std::f64::consts::TAU;
 /// 13).
 const DIRECTION_VOTES: u32 = 20;
 const CLEAR: u32 = 3;
+/// Road driven is remembered a point every this many units, up to this many points.
+const PATH_STEP: f64 = 2.0;
+const PATH_POINTS: usize = 8192;
+/// Homing: steering per radian off the target, gas below this speed (units/s).
+const HOME_STEER: f64 = 2.0;
+const HOME_SPEED: f64 = 25.0;
+const HOME_GAS: f64 = 0.3;
 /// Rolling means at least this speed (units/s).
 const ROLL_SPEED: f64 = 5.0;
 /// Back on the road: rolling along it in line at this speed (units/s) or more, for this many steps
@@ -75,6 +83,8 @@ pub enum Mode {
     Recover,
     /// Turning round towards the course: this action.
     TurnRound([f64; 3]),
+    /// No road in sight: driving towards the road driven before, this action.
+    Homing([f64; 3]),
     /// Pulling away from a standstill the recovery model does not leave: this action.
     PullAway([f64; 3]),
     /// The recovery model has driven round in a circle on the grass: the lap model tries.
@@ -102,49 +112,90 @@ enum Turn {
     Side(f64),
 }
 
+/// Where the car is and where it points, from its own sensors: the gyro integrated into a
+/// heading, the speed along that heading into a position. Neither knows the track; the frame is
+/// the car's at the reset (position 0, heading 0). A sliding car moves across its heading, so a
+/// spin leaves the position some units out; along the road it stays within a few units a lap.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Odometry {
+    /// Radians, counter-clockwise positive.
+    pub heading: f64,
+    /// World units.
+    pub position: [f64; 2],
+}
+
+impl Odometry {
+    /// Takes in the sensors after a step of `dt` seconds.
+    pub fn advance(&mut self, sensors: &Sensors, dt: f64) {
+        self.heading += sensors.gyro * dt;
+        let step = sensors.speed * dt;
+        self.position[0] += step * self.heading.cos();
+        self.position[1] += step * self.heading.sin();
+    }
+
+    fn distance_squared(&self, point: [f64; 2]) -> f64 {
+        (point[0] - self.position[0]).powi(2) + (point[1] - self.position[1]).powi(2)
+    }
+}
+
 /// The recovery model and the memory of where the car was going.
 pub struct Rejoin {
     pub policy: Arc<Policy>,
-    /// Integrated gyro, radians (counter-clockwise positive), since the driver was reset.
-    heading: f64,
+    /// Since the driver was reset.
+    odometry: Odometry,
     course: f64,
     /// Radians turned on the grass since the hand-back or the last road under the car.
     circled: f64,
     stage: Stage,
+    /// A person has held the wheel since the reset: from then on the road's shades are watched
+    /// for the rest of the episode, also once the car is back on the road.
+    handed_back: bool,
+    /// Where the lap model has driven along the road (odometry positions, [`PATH_STEP`] apart):
+    /// where road is, when none is in sight.
+    path: Vec<[f64; 2]>,
 }
 
 impl Rejoin {
     pub fn new(policy: Arc<Policy>) -> Rejoin {
-        Rejoin { policy, heading: 0.0, course: 0.0, circled: 0.0, stage: Stage::Driving }
+        Rejoin { policy, odometry: Odometry::default(), course: 0.0, circled: 0.0, stage: Stage::Driving, handed_back: false, path: Vec::new() }
     }
 
     pub fn reset(&mut self) {
-        self.heading = 0.0;
+        self.odometry = Odometry::default();
         self.course = 0.0;
         self.circled = 0.0;
         self.stage = Stage::Driving;
+        self.handed_back = false;
+        self.path.clear();
     }
 
     /// The car's heading against the course, radians in [−π, π) (positive: turned left of it).
     fn off_course(&self) -> f64 {
-        wrap(self.heading - self.course)
+        wrap(self.odometry.heading - self.course)
     }
 
     /// Takes in the step just driven (`held`: its action was a person's) and says who drives the
     /// next one.
     pub fn mode(&mut self, view: &View<'_>, dt: f64, held: bool) -> Mode {
-        self.heading += view.sensors.gyro * dt;
+        self.odometry.advance(view.sensors, dt);
         let speed = view.sensors.speed;
         let on_road = road_under_car(view.obs);
         // Where the road's shades say clearly which way the car points along it, and the course
         // says the other, the shades are right: the course is set again from them. (Not the
         // other way round in the middle of a turn round: the road may bend under a slow turn.)
-        if self.stage != Stage::Driving && on_road {
+        // Back on the road after a hand-back, a car whose course led it the wrong way along
+        // the road (it rejoined past a bend, across the grass) is caught by the shades too: it
+        // turns round and recovers again.
+        if on_road && (self.stage != Stage::Driving || self.handed_back && !held) {
             let facing_course = self.off_course().abs() < std::f64::consts::FRAC_PI_2;
             let turning = matches!(self.stage, Stage::Recovering { turning: Some(_), .. });
             match facing_along_road(view.obs) {
-                Some(Facing::Forward) if turning || !facing_course => self.course = self.heading,
-                Some(Facing::Backward) if facing_course && !turning => self.course = self.heading + std::f64::consts::PI,
+                Some(Facing::Forward) if turning || !facing_course => self.course = self.odometry.heading,
+                Some(Facing::Backward) if self.stage == Stage::Driving => {
+                    self.course = self.odometry.heading + std::f64::consts::PI;
+                    self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
+                }
+                Some(Facing::Backward) if facing_course && !turning => self.course = self.odometry.heading + std::f64::consts::PI,
                 _ => {}
             }
         }
@@ -155,8 +206,14 @@ impl Rejoin {
             off = self.off_course();
         }
         self.circled = if held || on_road { 0.0 } else { self.circled + (view.sensors.gyro * dt).abs() };
+        if self.stage == Stage::Driving && !held && on_road && self.path.len() < PATH_POINTS {
+            if self.path.last().is_none_or(|&p| self.odometry.distance_squared(p) >= PATH_STEP * PATH_STEP) {
+                self.path.push(self.odometry.position);
+            }
+        }
         if held {
             self.stage = Stage::Held;
+            self.handed_back = true;
             return Mode::Lap;
         }
         let (steady, still, turning, pulling) = match self.stage {
@@ -190,12 +247,30 @@ impl Rejoin {
             // Rolling along the road the right way, the lap model drives: it is the better driver
             // there.
             None if in_line => Mode::Lap,
+            // With no road in sight neither model knows where to go; the memory does.
+            None if !on_road && !road_in_view(view.obs) => match self.homing(speed) {
+                Some(action) => Mode::Homing(action),
+                None => Mode::Recover,
+            },
             // The two models take turns, one and a half circles each, until the road shows.
             None if self.circled % (2.0 * CIRCLED) > CIRCLED => Mode::Circling,
             None => Mode::Recover,
             Some(Turn::Braking) => Mode::TurnRound([0.0, 0.0, TURN_BRAKE]),
             Some(Turn::Side(side)) => Mode::TurnRound([side, if speed < TURN_SPEED / 2.0 { TURN_GAS } else { 0.0 }, 0.0]),
         }
+    }
+
+    /// With no road in sight: the action that drives towards the nearest point of road driven
+    /// before, at `speed` now (none where none was driven).
+    fn homing(&self, speed: f64) -> Option<[f64; 3]> {
+        let odometry = &self.odometry;
+        let target = self.path.iter().min_by(|a, b| odometry.distance_squared(**a).total_cmp(&odometry.distance_squared(**b)))?;
+        let bearing = (target[1] - odometry.position[1]).atan2(target[0] - odometry.position[0]);
+        let off = wrap(bearing - odometry.heading);
+        // The target to the left (off > 0): steer left, the env's −1. Gas only once it is ahead.
+        let steer = (-off * HOME_STEER).clamp(-1.0, 1.0);
+        let gas = if off.abs() < std::f64::consts::FRAC_PI_2 && speed < HOME_SPEED { HOME_GAS } else { 0.0 };
+        Some([steer, gas, 0.0])
     }
 
     /// A scripted action (a turn round, a pull-away), with the recovery model's decision for the
@@ -306,6 +381,23 @@ pub fn road_under_car(obs: &[u8]) -> bool {
         }
     }
     road * 4 >= all
+}
+
+/// Road shows anywhere in the observation above the indicator panel: 20 pixels or more.
+pub fn road_in_view(obs: &[u8]) -> bool {
+    if obs.len() < SIDE * SIDE * 3 {
+        return false;
+    }
+    let mut road = 0;
+    for y in 0..84 {
+        for x in 0..SIDE {
+            let [r, g, b] = pixel(obs, x, y);
+            if (85..=125).contains(&r) && (r - g).abs() < 12 && (g - b).abs() < 12 {
+                road += 1;
+            }
+        }
+    }
+    road >= 20
 }
 
 /// The red, green and blue of pixel (`x`, `y`) of a 96x96 observation (at least that long).
