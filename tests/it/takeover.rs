@@ -8,7 +8,7 @@ use pitlane::drive::autopilot::Autopilot;
 use pitlane::drive::dagger::DaggerDriver;
 use pitlane::drive::eval::{self, TakeoverEpisode};
 use pitlane::drive::expert::{ClassExpert, Expert, ExpertConfig, Locator, car_heading, road_direction, wrap};
-use pitlane::drive::rejoin::{Facing, Mode, Rejoin, facing_along_road, road_under_car};
+use pitlane::drive::rejoin::{Facing, Mode, Odometry, Rejoin, facing_along_road, road_in_view, road_under_car};
 use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Sink};
 use pitlane::drive::takeover::Scenario;
 use pitlane::drive::{Driver, Source, View};
@@ -479,5 +479,86 @@ fn the_course_turns_a_car_left_facing_back_the_way_it_came_towards_it() {
     match step(Sensors { speed: 40.0, gyro: 3.0, ..still }, false) {
         Mode::TurnRound([s, gas, brake]) => assert!(s == 0.0 && gas == 0.0 && brake > 0.0, "{s} {gas} {brake}"),
         other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn the_odometry_follows_the_car_along_the_road() {
+    // The gyro and the speed alone, held to where the world has the car over the expert's laps:
+    // along the road the car moves where it points, so the position stays within a few units.
+    struct Track(Odometry, Option<(f64, f64, f64)>, Arc<Mutex<f64>>);
+    impl Sink for Track {
+        fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+            let pose = f.world.car.hull_pose();
+            // The odometry's frame is the car's at the start: heading 0 is the way it points,
+            // (−sin, cos) of the hull's angle.
+            let (x0, y0, a0) = *self.1.get_or_insert((pose.x, pose.y, pose.angle + std::f64::consts::FRAC_PI_2));
+            self.0.advance(&f.sensors, DT);
+            let [px, py] = self.0.position;
+            let (x, y) = (x0 + px * a0.cos() - py * a0.sin(), y0 + px * a0.sin() + py * a0.cos());
+            let mut worst = self.2.lock().unwrap();
+            *worst = worst.max((x - pose.x).hypot(y - pose.y));
+            Ok(())
+        }
+    }
+    for seed in [0, 1, 2] {
+        let worst = Arc::new(Mutex::new(0.0));
+        let sink = Track(Odometry::default(), None, worst.clone());
+        let score = eval::episode_with(class_expert(), seed, 1000, ObsMode::Off, vec![Box::new(sink)]).unwrap();
+        assert!(score.tiles > 200, "seed {seed}: {score:?}");
+        let worst = *worst.lock().unwrap();
+        assert!(worst < 6.0, "seed {seed}: the odometry strayed {worst:.1} units from the car");
+    }
+}
+
+#[test]
+fn with_no_road_in_sight_the_car_heads_back_to_the_road_it_drove() {
+    // The memory alone: a car that drove 30 units east along the road, was taken 60 units north
+    // across the grass by a person and left facing north-east, is steered right, towards where
+    // the road was, and given gas once that lies ahead.
+    let (road, grass) = ([105u8, 105, 105].repeat(96 * 96), [102u8, 204, 102].repeat(96 * 96));
+    assert!(road_in_view(&road) && !road_in_view(&grass));
+    let still = Sensors { speed: 0.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let mut rejoin = Rejoin::new(recovery_model());
+    let mut step = |obs: &[u8], sensors: Sensors, held: bool| rejoin.mode(&View { obs, sensors: &sensors, world: None }, DT, held);
+    for _ in 0..50 {
+        assert_eq!(step(&road, Sensors { speed: 30.0, ..still }, false), Mode::Lap);
+    }
+    for (sensors, steps) in [(Sensors { gyro: quarter, ..still }, 50), (Sensors { speed: 40.0, ..still }, 75), (Sensors { gyro: -quarter, ..still }, 30)] {
+        for _ in 0..steps {
+            step(&grass, sensors, true);
+        }
+    }
+    assert_eq!(step(&grass, still, false), Mode::Homing([1.0, 0.0, 0.0]));
+    // Turned right by the 126° to due south, the road lies ahead, and the car drives at it.
+    let modes: Vec<Mode> = (0..70).map(|_| step(&grass, Sensors { gyro: -quarter, speed: 2.0, ..still }, false)).collect();
+    let Some(Mode::Homing([steer, gas, 0.0])) = modes.last().copied() else { panic!("{modes:?}") };
+    assert!(steer.abs() < 0.3 && gas > 0.0, "steer {steer}, gas {gas}");
+    // Road in sight, the recovery model drives again.
+    assert_eq!(step(&[&road[..96 * 40 * 3], &grass[96 * 40 * 3..]].concat(), still, false), Mode::Recover);
+    // Never having driven a road, there is nowhere to head for.
+    let mut fresh = Rejoin::new(recovery_model());
+    fresh.mode(&View { obs: &grass, sensors: &still, world: None }, DT, true);
+    assert_eq!(fresh.mode(&View { obs: &grass, sensors: &still, world: None }, DT, false), Mode::Recover);
+}
+
+/// Take-overs after which the recovery model alone never gets back to the road: it drives off
+/// across the grass (`pitlane eval --model …mynet-recovery… --recovery-model none`).
+const OUT_OF_SIGHT_SEEDS: [(Scenario, u64); 3] = [(Scenario::ParkOffroad, 29), (Scenario::ParkOffroad, 33), (Scenario::Spin, 33)];
+
+#[test]
+fn a_car_left_with_no_road_in_sight_is_driven_back_to_it() {
+    let frames = Arc::new(Mutex::new(Vec::new()));
+    for (scenario, seed) in OUT_OF_SIGHT_SEEDS {
+        let alone = eval::takeover_episode(Pilot::RecoveryModel.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast).unwrap();
+        assert!(alone.outcome.recover_seconds.is_none(), "{} seed {seed}: the recovery model alone got back: {:?}", scenario.name(), alone.outcome);
+        frames.lock().unwrap().clear();
+        let sink = Activities(frames.clone());
+        let episode =
+            eval::takeover_episode_with(Pilot::Autopilot.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast, vec![Box::new(sink)]).unwrap();
+        assert!(episode.outcome.recovered, "{} seed {seed}: {:?}", scenario.name(), episode.outcome);
+        let seen = frames.lock().unwrap();
+        assert!(seen.iter().any(|(a, _)| a.is_some_and(|a| a.starts_with("heading back"))), "{} seed {seed}: never headed back", scenario.name());
     }
 }
