@@ -137,7 +137,9 @@ impl Driver for Autopilot {
 
     fn activity(&self) -> Option<&'static str> {
         match self.mode {
-            Mode::TurnRound(_) | Mode::PullAway(_) | Mode::Homing(_) if self.split == Split::SteerOnly => Some("the recovery model steers: the car is off the road or slow"),
+            Mode::TurnRound(_) | Mode::PullAway(_) | Mode::Homing(_) if self.split == Split::SteerOnly => {
+                Some("the recovery model steers: the car is off the road or slow")
+            }
             Mode::Lap => None,
             Mode::Recover => Some("the recovery model drives: the car is off the road or slow"),
             Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),

@@ -30,10 +30,10 @@
 //! hairpin, the car may join the stretch that runs the other way, in the course's direction.
 
 use super::View;
-use crate::sim::env::Sensors;
 use super::expert::wrap;
 use crate::data::pipeline::SIDE;
 use crate::learn::policy::{Decision, Policy};
+use crate::sim::env::Sensors;
 use std::sync::Arc;
 
 /// Pointing further than this from the course, on the road, the car faces back the way it came.
