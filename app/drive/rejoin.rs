@@ -63,6 +63,7 @@ const CLEAR: u32 = 3;
 /// Road driven is remembered a point every this many units, up to this many points.
 const PATH_STEP: f64 = 2.0;
 const PATH_POINTS: usize = 8192;
+const PATH_MATCH: f64 = 15.0;
 /// Homing: steering per radian off the target, gas below this speed (units/s).
 const HOME_STEER: f64 = 2.0;
 const HOME_SPEED: f64 = 25.0;
@@ -196,6 +197,13 @@ impl Rejoin {
                     self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
                 }
                 Some(Facing::Backward) if facing_course && !turning => self.course = self.odometry.heading + std::f64::consts::PI,
+                None if !turning && self.stage != Stage::Driving => {
+                    if let Some(direction) = self.path_direction() {
+                        if wrap(direction - self.course).abs() > std::f64::consts::FRAC_PI_2 {
+                            self.course = direction;
+                        }
+                    }
+                }
                 _ => {}
             }
         }
@@ -258,6 +266,17 @@ impl Rejoin {
             Some(Turn::Braking) => Mode::TurnRound([0.0, 0.0, TURN_BRAKE]),
             Some(Turn::Side(side)) => Mode::TurnRound([side, if speed < TURN_SPEED / 2.0 { TURN_GAS } else { 0.0 }, 0.0]),
         }
+    }
+
+    /// The direction the car drove the road here before, where it did within [`PATH_MATCH`].
+    fn path_direction(&self) -> Option<f64> {
+        let odometry = &self.odometry;
+        let (i, nearest) = self.path.iter().enumerate().min_by(|a, b| odometry.distance_squared(*a.1).total_cmp(&odometry.distance_squared(*b.1)))?;
+        if odometry.distance_squared(*nearest) > PATH_MATCH * PATH_MATCH {
+            return None;
+        }
+        let (a, b) = (self.path[i.saturating_sub(1)], self.path[(i + 1).min(self.path.len() - 1)]);
+        (a != b).then(|| (b[1] - a[1]).atan2(b[0] - a[0]))
     }
 
     /// With no road in sight: the action that drives towards the nearest point of road driven
