@@ -9,25 +9,35 @@
 //! drives every step, so a clean lap is the lap model's own.
 //!
 //! Neither net can tell from one frame which way along the road is forward once the car has been
-//! turned round: a stretch of road looks the same both ways. The autopilot remembers it. It
-//! integrates the gyro (a sensor the nets see too; no track knowledge) into a heading, and keeps
-//! the course: the heading averaged over the last [`COURSE_UNITS`] driven, followed until a
-//! person takes the wheel and, after that, whenever the car rolls along the road within 90° of
-//! it (road grey beside the car in the observation), so the road's
-//! bends turn it and a spin, a swerve or a U-turn (tighter than any bend) leave it behind.
+//! turned round: a stretch of road looks the same both ways. The autopilot remembers it. Its
+//! [`Odometry`] integrates the gyro into a heading and the speed along it into a position (sensors
+//! the nets see too; no track knowledge), and it keeps
+//! - the course: the heading averaged over the last [`COURSE_UNITS`] driven, followed until a
+//!   person takes the wheel and, after that, whenever the car rolls along the road within 90° of
+//!   it (road grey beside the car in the observation), so the road's bends turn it and a spin, a
+//!   swerve or a U-turn (tighter than any bend) leave it behind;
+//! - the path: where the lap model drove along the road, a point every [`PATH_STEP`] units.
+//!
 //! After a hand-back:
 //!
+//! - on the road, the course is set again where it disagrees with what says better which way is
+//!   forward: the road's shades ahead ([`facing_along_road`], the tiles not yet driven over), or
+//!   else the way the lap model drove this stretch before (the path within [`PATH_MATCH`]);
 //! - on the road, pointing more than [`TURN_ROUND`] off the course, the car faces back the way it
 //!   came: it is turned round towards the course (braking with straight wheels first while it
 //!   still slides) until it points within [`TURNED`] of it;
 //! - standing still for half a second, it pulls away straight ahead;
-//! - on the grass the recovery model finds the road; where it has gone round in circles
-//!   ([`CIRCLED`]), the lap model tries, and the two take turns until the road shows.
+//! - on the grass with road in sight the recovery model finds the road; where it has gone round in
+//!   circles ([`CIRCLED`]), the lap model tries, and the two take turns until the road shows;
+//! - with no road in sight it heads back towards the nearest point of the path;
+//! - back on the road, for the rest of the episode, shades that say the car drives the lap
+//!   backwards turn it round again.
 //!
 //! The window's autopilot, switched to in the middle of an episode, starts as after a hand-back.
 //!
-//! What it cannot know is which stretch of road it reaches: sent across the grass inside a
-//! hairpin, the car may join the stretch that runs the other way, in the course's direction.
+//! What it cannot know is which stretch of road it reaches where the shades are gone and the
+//! odometry is too far out to say: sent spinning across the grass inside a hairpin, the car may
+//! join the stretch that runs the other way, in the course's direction.
 
 use super::View;
 use super::expert::wrap;
@@ -60,9 +70,12 @@ const CIRCLED: f64 = 1.5 * std::f64::consts::TAU;
 /// 13).
 const DIRECTION_VOTES: u32 = 20;
 const CLEAR: u32 = 3;
-/// Road driven is remembered a point every this many units, up to this many points.
+/// The road the lap model drives is remembered a point every this many units, up to this many
+/// points (16,000 units: a dozen laps).
 const PATH_STEP: f64 = 2.0;
 const PATH_POINTS: usize = 8192;
+/// Back on the road within this many units of a remembered point (a spin leaves the odometry
+/// up to some 20 units out), the road there runs the way the lap model drove it.
 const PATH_MATCH: f64 = 15.0;
 /// Homing: steering per radian off the target, gas below this speed (units/s).
 const HOME_STEER: f64 = 2.0;
@@ -268,11 +281,17 @@ impl Rejoin {
         }
     }
 
-    /// The direction the car drove the road here before, where it did within [`PATH_MATCH`].
-    fn path_direction(&self) -> Option<f64> {
+    /// The remembered point of road nearest the car, with its index in the path.
+    fn nearest_driven(&self) -> Option<(usize, [f64; 2])> {
         let odometry = &self.odometry;
-        let (i, nearest) = self.path.iter().enumerate().min_by(|a, b| odometry.distance_squared(*a.1).total_cmp(&odometry.distance_squared(*b.1)))?;
-        if odometry.distance_squared(*nearest) > PATH_MATCH * PATH_MATCH {
+        let nearest = self.path.iter().enumerate().min_by(|a, b| odometry.distance_squared(*a.1).total_cmp(&odometry.distance_squared(*b.1)))?;
+        Some((nearest.0, *nearest.1))
+    }
+
+    /// The direction the lap model drove the road here, where it drove within [`PATH_MATCH`].
+    fn path_direction(&self) -> Option<f64> {
+        let (i, nearest) = self.nearest_driven()?;
+        if self.odometry.distance_squared(nearest) > PATH_MATCH * PATH_MATCH {
             return None;
         }
         let (a, b) = (self.path[i.saturating_sub(1)], self.path[(i + 1).min(self.path.len() - 1)]);
@@ -282,8 +301,8 @@ impl Rejoin {
     /// With no road in sight: the action that drives towards the nearest point of road driven
     /// before, at `speed` now (none where none was driven).
     fn homing(&self, speed: f64) -> Option<[f64; 3]> {
+        let (_, target) = self.nearest_driven()?;
         let odometry = &self.odometry;
-        let target = self.path.iter().min_by(|a, b| odometry.distance_squared(**a).total_cmp(&odometry.distance_squared(**b)))?;
         let bearing = (target[1] - odometry.position[1]).atan2(target[0] - odometry.position[0]);
         let off = wrap(bearing - odometry.heading);
         // The target to the left (off > 0): steer left, the env's −1. Gas only once it is ahead.
