@@ -197,9 +197,10 @@ impl Rejoin {
         // Where the road's shades say clearly which way the car points along it, and the course
         // says the other, the shades are right: the course is set again from them. (Not the
         // other way round in the middle of a turn round: the road may bend under a slow turn.)
-        // Back on the road after a hand-back, a car whose course led it the wrong way along
-        // the road (it rejoined past a bend, across the grass) is caught by the shades too: it
-        // turns round and recovers again.
+        // Where they say nothing (the stretch was driven, its shades are gone), the way the lap
+        // model drove it says. Back on the road after a hand-back, a car whose course led it
+        // the wrong way along the road (it rejoined past a bend, across the grass) is caught by
+        // the shades too: it turns round and recovers again.
         if on_road && (self.stage != Stage::Driving || self.handed_back && !held) {
             let facing_course = self.off_course().abs() < std::f64::consts::FRAC_PI_2;
             let turning = matches!(self.stage, Stage::Recovering { turning: Some(_), .. });
@@ -211,10 +212,8 @@ impl Rejoin {
                 }
                 Some(Facing::Backward) if facing_course && !turning => self.course = self.odometry.heading + std::f64::consts::PI,
                 None if !turning && self.stage != Stage::Driving => {
-                    if let Some(direction) = self.path_direction() {
-                        if wrap(direction - self.course).abs() > std::f64::consts::FRAC_PI_2 {
-                            self.course = direction;
-                        }
+                    if let Some(direction) = self.path_direction().filter(|d| wrap(d - self.course).abs() > std::f64::consts::FRAC_PI_2) {
+                        self.course = direction;
                     }
                 }
                 _ => {}
@@ -227,10 +226,9 @@ impl Rejoin {
             off = self.off_course();
         }
         self.circled = if held || on_road { 0.0 } else { self.circled + (view.sensors.gyro * dt).abs() };
-        if self.stage == Stage::Driving && !held && on_road && self.path.len() < PATH_POINTS {
-            if self.path.last().is_none_or(|&p| self.odometry.distance_squared(p) >= PATH_STEP * PATH_STEP) {
-                self.path.push(self.odometry.position);
-            }
+        let driving = self.stage == Stage::Driving && !held && on_road;
+        if driving && self.path.len() < PATH_POINTS && self.path.last().is_none_or(|&p| self.odometry.distance_squared(p) >= PATH_STEP * PATH_STEP) {
+            self.path.push(self.odometry.position);
         }
         if held {
             self.stage = Stage::Held;
