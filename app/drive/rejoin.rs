@@ -164,6 +164,8 @@ pub struct Rejoin {
     /// A person has held the wheel since the reset: from then on the road's shades are watched
     /// for the rest of the episode, also once the car is back on the road.
     handed_back: bool,
+    /// Since the last hand-back, the road's shades have said the car drives the lap's way.
+    confirmed: bool,
     /// Where the lap model has driven along the road (odometry positions, [`PATH_STEP`] apart):
     /// where road is, when none is in sight.
     path: Vec<[f64; 2]>,
@@ -171,7 +173,16 @@ pub struct Rejoin {
 
 impl Rejoin {
     pub fn new(policy: Arc<Policy>) -> Rejoin {
-        Rejoin { policy, odometry: Odometry::default(), course: 0.0, circled: 0.0, stage: Stage::Driving, handed_back: false, path: Vec::new() }
+        Rejoin {
+            policy,
+            odometry: Odometry::default(),
+            course: 0.0,
+            circled: 0.0,
+            stage: Stage::Driving,
+            handed_back: false,
+            confirmed: false,
+            path: Vec::new(),
+        }
     }
 
     pub fn reset(&mut self) {
@@ -180,6 +191,7 @@ impl Rejoin {
         self.circled = 0.0;
         self.stage = Stage::Driving;
         self.handed_back = false;
+        self.confirmed = false;
         self.path.clear();
     }
 
@@ -204,7 +216,9 @@ impl Rejoin {
         if on_road && (self.stage != Stage::Driving || self.handed_back && !held) {
             let facing_course = self.off_course().abs() < std::f64::consts::FRAC_PI_2;
             let turning = matches!(self.stage, Stage::Recovering { turning: Some(_), .. });
-            match facing_along_road(view.obs) {
+            let facing = facing_along_road(view.obs);
+            self.confirmed |= facing == Some(Facing::Forward) && self.stage == Stage::Driving;
+            match facing {
                 Some(Facing::Forward) if turning || !facing_course => self.course = self.odometry.heading,
                 Some(Facing::Backward) if self.stage == Stage::Driving => {
                     self.course = self.odometry.heading + std::f64::consts::PI;
@@ -226,13 +240,17 @@ impl Rejoin {
             off = self.off_course();
         }
         self.circled = if held || on_road { 0.0 } else { self.circled + (view.sensors.gyro * dt).abs() };
-        let driving = self.stage == Stage::Driving && !held && on_road;
+        // The path is the road driven the lap's way: the lap model's from the start, and after a
+        // hand-back once the shades have said it drives the right way again (a car that rejoined
+        // the wrong way must not remember that as the way the road runs).
+        let driving = self.stage == Stage::Driving && !held && on_road && (!self.handed_back || self.confirmed);
         if driving && self.path.len() < PATH_POINTS && self.path.last().is_none_or(|&p| self.odometry.distance_squared(p) >= PATH_STEP * PATH_STEP) {
             self.path.push(self.odometry.position);
         }
         if held {
             self.stage = Stage::Held;
             self.handed_back = true;
+            self.confirmed = false;
             return Mode::Lap;
         }
         let (steady, still, turning, pulling) = match self.stage {
