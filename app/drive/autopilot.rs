@@ -29,8 +29,8 @@ pub enum Split {
 
 pub struct Autopilot {
     policy: Arc<Policy>,
-    /// The recovery model and the heading memory that drive after a hand-back (`None`: the
-    /// lap model drives then too).
+    /// The recovery model and the memory (course, odometry, path) that drive after a hand-back
+    /// (`None`: the lap model drives then too).
     rejoin: Option<Rejoin>,
     person: Option<Teleop>,
     pub split: Split,
@@ -75,7 +75,9 @@ impl Autopilot {
             (Mode::Recover, Some(rejoin)) => decide(&rejoin.policy),
             // Beside a steering autopilot the person works the pedals: a scripted manoeuvre's
             // gas and brake would never reach the car, so the recovery model steers instead.
-            (Mode::TurnRound(_) | Mode::PullAway(_) | Mode::Homing(_), Some(rejoin)) if self.split == Split::SteerOnly => decide(&rejoin.policy),
+            // The person works the pedals: a turn round's or a pull-away's pedal work is theirs,
+            // so the recovery model steers. Heading back is steering, and stays.
+            (Mode::TurnRound(_) | Mode::PullAway(_), Some(rejoin)) if self.split == Split::SteerOnly => decide(&rejoin.policy),
             (Mode::TurnRound(action) | Mode::PullAway(action) | Mode::Homing(action), Some(rejoin)) => rejoin.scripted(view, action),
             _ => decide(&self.policy),
         }
@@ -137,9 +139,7 @@ impl Driver for Autopilot {
 
     fn activity(&self) -> Option<&'static str> {
         match self.mode {
-            Mode::TurnRound(_) | Mode::PullAway(_) | Mode::Homing(_) if self.split == Split::SteerOnly => {
-                Some("the recovery model steers: the car is off the road or slow")
-            }
+            Mode::TurnRound(_) | Mode::PullAway(_) if self.split == Split::SteerOnly => Some("the recovery model steers: the car is off the road or slow"),
             Mode::Lap => None,
             Mode::Recover => Some("the recovery model drives: the car is off the road or slow"),
             Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),

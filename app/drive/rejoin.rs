@@ -41,15 +41,16 @@
 
 use super::View;
 use super::expert::wrap;
-use crate::data::pipeline::SIDE;
+use crate::data::pipeline::{BAR_ROW, SIDE};
 use crate::learn::policy::{Decision, Policy};
 use crate::sim::env::Sensors;
+use std::f64::consts::{FRAC_PI_2, PI};
 use std::sync::Arc;
 
 /// Pointing further than this from the course, on the road, the car faces back the way it came.
-const TURN_ROUND: f64 = 100.0 * std::f64::consts::PI / 180.0;
+const TURN_ROUND: f64 = 100.0 * PI / 180.0;
 /// A turn round ends when the car points within this of the course.
-const TURNED: f64 = 45.0 * std::f64::consts::PI / 180.0;
+const TURNED: f64 = 45.0 * PI / 180.0;
 /// A turn round is made at full lock below this speed (units/s), with this gas below half of it.
 const TURN_SPEED: f64 = 20.0;
 const TURN_GAS: f64 = 0.3;
@@ -74,9 +75,13 @@ const CLEAR: u32 = 3;
 /// points (16,000 units: a dozen laps).
 const PATH_STEP: f64 = 2.0;
 const PATH_POINTS: usize = 8192;
-/// Back on the road within this many units of a remembered point (a spin leaves the odometry
-/// up to some 20 units out), the road there runs the way the lap model drove it.
+/// Back on the road within this many units of a remembered point, the road there runs the way
+/// the lap model drove it (a spin leaves the odometry 15–20 units out; 10 and 20 recovered
+/// fewer spins, 91% and 93% against 94% over seeds 0..100).
 const PATH_MATCH: f64 = 15.0;
+/// Back on the road, the shades must say this many steps in a row that the car drives the lap
+/// backwards before it is turned round again.
+const WATCH_STEPS: u32 = 3;
 /// Homing: steering per radian off the target, gas below this speed (units/s).
 const HOME_STEER: f64 = 2.0;
 const HOME_SPEED: f64 = 25.0;
@@ -141,6 +146,10 @@ pub struct Odometry {
 impl Odometry {
     /// Takes in the sensors after a step of `dt` seconds.
     pub fn advance(&mut self, sensors: &Sensors, dt: f64) {
+        // (A reading that is not a number would poison every position after it.)
+        if !(sensors.gyro.is_finite() && sensors.speed.is_finite() && dt.is_finite()) {
+            return;
+        }
         self.heading += sensors.gyro * dt;
         let step = sensors.speed * dt;
         self.position[0] += step * self.heading.cos();
@@ -166,6 +175,8 @@ pub struct Rejoin {
     handed_back: bool,
     /// Since the last hand-back, the road's shades have said the car drives the lap's way.
     confirmed: bool,
+    /// Steps in a row the shades have said the car drives the lap backwards, back on the road.
+    backwards: u32,
     /// Where the lap model has driven along the road (odometry positions, [`PATH_STEP`] apart):
     /// where road is, when none is in sight.
     path: Vec<[f64; 2]>,
@@ -181,6 +192,7 @@ impl Rejoin {
             stage: Stage::Driving,
             handed_back: false,
             confirmed: false,
+            backwards: 0,
             path: Vec::new(),
         }
     }
@@ -192,6 +204,7 @@ impl Rejoin {
         self.stage = Stage::Driving;
         self.handed_back = false;
         self.confirmed = false;
+        self.backwards = 0;
         self.path.clear();
     }
 
@@ -214,19 +227,29 @@ impl Rejoin {
         // the wrong way along the road (it rejoined past a bend, across the grass) is caught by
         // the shades too: it turns round and recovers again.
         if on_road && (self.stage != Stage::Driving || self.handed_back && !held) {
-            let facing_course = self.off_course().abs() < std::f64::consts::FRAC_PI_2;
+            let facing_course = self.off_course().abs() < FRAC_PI_2;
             let turning = matches!(self.stage, Stage::Recovering { turning: Some(_), .. });
             let facing = facing_along_road(view.obs);
-            self.confirmed |= facing == Some(Facing::Forward) && self.stage == Stage::Driving;
+            let driving = self.stage == Stage::Driving;
+            self.confirmed = match facing {
+                Some(Facing::Forward) => self.confirmed || driving,
+                Some(Facing::Backward) => false,
+                None => self.confirmed,
+            };
+            self.backwards = if facing == Some(Facing::Backward) && driving { self.backwards + 1 } else { 0 };
             match facing {
                 Some(Facing::Forward) if turning || !facing_course => self.course = self.odometry.heading,
-                Some(Facing::Backward) if self.stage == Stage::Driving => {
-                    self.course = self.odometry.heading + std::f64::consts::PI;
-                    self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
+                // Back on the road, a few steps in a row: one frame's verdict is not enough to
+                // take the car off a lap.
+                Some(Facing::Backward) if driving => {
+                    if self.backwards >= WATCH_STEPS {
+                        self.course = self.odometry.heading + PI;
+                        self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
+                    }
                 }
-                Some(Facing::Backward) if facing_course && !turning => self.course = self.odometry.heading + std::f64::consts::PI,
-                None if !turning && self.stage != Stage::Driving => {
-                    if let Some(direction) = self.path_direction().filter(|d| wrap(d - self.course).abs() > std::f64::consts::FRAC_PI_2) {
+                Some(Facing::Backward) if facing_course && !turning => self.course = self.odometry.heading + PI,
+                None if !turning && !driving => {
+                    if let Some(direction) = self.path_direction().filter(|d| wrap(d - self.course).abs() > FRAC_PI_2) {
                         self.course = direction;
                     }
                 }
@@ -234,7 +257,7 @@ impl Rejoin {
             }
         }
         let mut off = self.off_course();
-        let in_line = on_road && off.abs() < std::f64::consts::FRAC_PI_2 && speed >= ROLL_SPEED;
+        let in_line = on_road && off.abs() < FRAC_PI_2 && speed >= ROLL_SPEED;
         if in_line || self.stage == Stage::Driving && !held {
             self.course += off * (speed * dt / COURSE_UNITS).min(1.0);
             off = self.off_course();
@@ -260,7 +283,8 @@ impl Rejoin {
         };
         // Turned left of the course (off > 0): steer right, towards it. The side is chosen once
         // the car has slowed (a car still spinning may yet turn past 180°), and kept until the
-        // turn is done, also past 180°. On the grass the recovery model finds the road.
+        // turn is done, also past 180°. On the grass the recovery model finds the road, or the
+        // memory where none is in sight.
         let wants_turn = match turning {
             Some(_) => off.abs() > TURNED,
             None => on_road && off.abs() > TURN_ROUND,
@@ -284,11 +308,15 @@ impl Rejoin {
             // Rolling along the road the right way, the lap model drives: it is the better driver
             // there.
             None if in_line => Mode::Lap,
-            // With no road in sight neither model knows where to go; the memory does.
-            None if !on_road && !road_in_view(view.obs) => match self.homing(speed) {
-                Some(action) => Mode::Homing(action),
-                None => Mode::Recover,
-            },
+            // With no road in sight neither model knows where to go; the memory does, until the car
+            // is where it says road was (then the odometry is out, and the models search).
+            None if !on_road
+                && !road_in_view(view.obs)
+                && let Some(action) = self.homing(speed) =>
+            {
+                self.circled = 0.0;
+                Mode::Homing(action)
+            }
             // The two models take turns, one and a half circles each, until the road shows.
             None if self.circled % (2.0 * CIRCLED) > CIRCLED => Mode::Circling,
             None => Mode::Recover,
@@ -307,23 +335,32 @@ impl Rejoin {
     /// The direction the lap model drove the road here, where it drove within [`PATH_MATCH`].
     fn path_direction(&self) -> Option<f64> {
         let (i, nearest) = self.nearest_driven()?;
-        if self.odometry.distance_squared(nearest) > PATH_MATCH * PATH_MATCH {
+        if !(self.odometry.distance_squared(nearest) <= PATH_MATCH * PATH_MATCH) {
             return None;
         }
-        let (a, b) = (self.path[i.saturating_sub(1)], self.path[(i + 1).min(self.path.len() - 1)]);
+        // Its neighbours, where they were driven in one go (a take-over leaves a gap between one
+        // point and the next).
+        let beside = |j: usize| self.path.get(j).copied().filter(|p| (p[0] - nearest[0]).hypot(p[1] - nearest[1]) <= 2.0 * PATH_STEP);
+        let a = i.checked_sub(1).and_then(beside).unwrap_or(nearest);
+        let b = beside(i + 1).unwrap_or(nearest);
         (a != b).then(|| (b[1] - a[1]).atan2(b[0] - a[0]))
     }
 
     /// With no road in sight: the action that drives towards the nearest point of road driven
-    /// before, at `speed` now (none where none was driven).
+    /// before, at `speed` now (none where none was driven, or where the car is within
+    /// [`PATH_MATCH`] of it).
     fn homing(&self, speed: f64) -> Option<[f64; 3]> {
         let (_, target) = self.nearest_driven()?;
         let odometry = &self.odometry;
+        if odometry.distance_squared(target) <= PATH_MATCH * PATH_MATCH {
+            return None;
+        }
         let bearing = (target[1] - odometry.position[1]).atan2(target[0] - odometry.position[0]);
         let off = wrap(bearing - odometry.heading);
-        // The target to the left (off > 0): steer left, the env's −1. Gas only once it is ahead.
+        // The target to the left (off > 0): steer left, the env's −1. Gas once it lies ahead, and
+        // a little at a crawl so that a car standing still can turn towards it.
         let steer = (-off * HOME_STEER).clamp(-1.0, 1.0);
-        let gas = if off.abs() < std::f64::consts::FRAC_PI_2 && speed < HOME_SPEED { HOME_GAS } else { 0.0 };
+        let gas = if speed < HOME_SPEED && (off.abs() < FRAC_PI_2 || speed < TURN_SPEED / 2.0) { HOME_GAS } else { 0.0 };
         Some([steer, gas, 0.0])
     }
 
@@ -427,11 +464,8 @@ pub fn road_under_car(obs: &[u8]) -> bool {
     let mut all = 0;
     for y in ALONG {
         for x in BESIDE.iter().cloned().flatten() {
-            let [r, g, b] = pixel(obs, x, y);
             all += 1;
-            if (85..=125).contains(&r) && (r - g).abs() < 12 && (g - b).abs() < 12 {
-                road += 1;
-            }
+            road += usize::from(road_grey(pixel(obs, x, y)));
         }
     }
     road * 4 >= all
@@ -442,16 +476,14 @@ pub fn road_in_view(obs: &[u8]) -> bool {
     if obs.len() < SIDE * SIDE * 3 {
         return false;
     }
-    let mut road = 0;
-    for y in 0..84 {
-        for x in 0..SIDE {
-            let [r, g, b] = pixel(obs, x, y);
-            if (85..=125).contains(&r) && (r - g).abs() < 12 && (g - b).abs() < 12 {
-                road += 1;
-            }
-        }
-    }
+    let road = (0..BAR_ROW).flat_map(|y| (0..SIDE).map(move |x| (x, y))).filter(|&(x, y)| road_grey(pixel(obs, x, y))).count();
     road >= 20
+}
+
+/// The road's grey (any of its shades, also domain-randomised ones near grey), not grass, kerb
+/// or car.
+fn road_grey([r, g, b]: [i32; 3]) -> bool {
+    (85..=125).contains(&r) && (r - g).abs() < 12 && (g - b).abs() < 12
 }
 
 /// The red, green and blue of pixel (`x`, `y`) of a 96x96 observation (at least that long).
