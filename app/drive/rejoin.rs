@@ -241,12 +241,11 @@ impl Rejoin {
                 Some(Facing::Forward) if turning || !facing_course => self.course = self.odometry.heading,
                 // Back on the road, a few steps in a row: one frame's verdict is not enough to
                 // take the car off a lap.
-                Some(Facing::Backward) if driving => {
-                    if self.backwards >= WATCH_STEPS {
-                        self.course = self.odometry.heading + PI;
-                        self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
-                    }
+                Some(Facing::Backward) if driving && self.backwards >= WATCH_STEPS => {
+                    self.course = self.odometry.heading + PI;
+                    self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
                 }
+                Some(Facing::Backward) if driving => {}
                 Some(Facing::Backward) if facing_course && !turning => self.course = self.odometry.heading + PI,
                 None if !turning && !driving => {
                     if let Some(direction) = self.path_direction().filter(|d| wrap(d - self.course).abs() > FRAC_PI_2) {
@@ -335,7 +334,7 @@ impl Rejoin {
     /// The direction the lap model drove the road here, where it drove within [`PATH_MATCH`].
     fn path_direction(&self) -> Option<f64> {
         let (i, nearest) = self.nearest_driven()?;
-        if !(self.odometry.distance_squared(nearest) <= PATH_MATCH * PATH_MATCH) {
+        if self.odometry.distance_squared(nearest) > PATH_MATCH * PATH_MATCH {
             return None;
         }
         // Its neighbours, where they were driven in one go (a take-over leaves a gap between one

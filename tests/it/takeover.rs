@@ -514,8 +514,9 @@ fn the_odometry_follows_the_car_along_the_road() {
 #[test]
 fn with_no_road_in_sight_the_car_heads_back_to_the_road_it_drove() {
     // The memory alone: a car that drove 30 units east along the road, was taken 60 units north
-    // across the grass by a person and left facing north-east, is steered right, towards where
-    // the road was, and given gas once that lies ahead.
+    // across the grass by a person and left standing facing north-east, is steered right,
+    // towards where the road was (with a little gas to turn at a crawl), and given gas once that
+    // lies ahead.
     let (road, grass) = ([105u8, 105, 105].repeat(96 * 96), [102u8, 204, 102].repeat(96 * 96));
     assert!(road_in_view(&road) && !road_in_view(&grass));
     let still = Sensors { speed: 0.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
@@ -530,13 +531,23 @@ fn with_no_road_in_sight_the_car_heads_back_to_the_road_it_drove() {
             step(&grass, sensors, true);
         }
     }
-    assert_eq!(step(&grass, still, false), Mode::Homing([1.0, 0.0, 0.0]));
+    assert_eq!(step(&grass, still, false), Mode::Homing([1.0, 0.3, 0.0]));
+    // Rolling fast with the road behind: steering only.
+    assert_eq!(step(&grass, Sensors { speed: 20.0, ..still }, false), Mode::Homing([1.0, 0.0, 0.0]));
     // Turned right by the 126° to due south, the road lies ahead, and the car drives at it.
     let modes: Vec<Mode> = (0..70).map(|_| step(&grass, Sensors { gyro: -quarter, speed: 2.0, ..still }, false)).collect();
     let Some(Mode::Homing([steer, gas, 0.0])) = modes.last().copied() else { panic!("{modes:?}") };
     assert!(steer.abs() < 0.3 && gas > 0.0, "steer {steer}, gas {gas}");
     // Road in sight, the recovery model drives again.
     assert_eq!(step(&[&road[..96 * 40 * 3], &grass[96 * 40 * 3..]].concat(), still, false), Mode::Recover);
+    // Within 15 units of where road was, with none in sight, the odometry is out: the models
+    // search (45 units south at 30 units/s: 1.5 s).
+    let modes: Vec<Mode> = (0..75).map(|_| step(&grass, Sensors { speed: 30.0, ..still }, false)).collect();
+    assert!(matches!(modes[0], Mode::Homing(_)) && modes[74] == Mode::Recover, "{modes:?}");
+    // A reset forgets the road: the next episode's track is another.
+    rejoin.reset();
+    rejoin.mode(&View { obs: &grass, sensors: &still, world: None }, DT, true);
+    assert_eq!(rejoin.mode(&View { obs: &grass, sensors: &still, world: None }, DT, false), Mode::Recover);
     // Never having driven a road, there is nowhere to head for.
     let mut fresh = Rejoin::new(recovery_model());
     fresh.mode(&View { obs: &grass, sensors: &still, world: None }, DT, true);
@@ -549,16 +560,77 @@ const OUT_OF_SIGHT_SEEDS: [(Scenario, u64); 3] = [(Scenario::ParkOffroad, 29), (
 
 #[test]
 fn a_car_left_with_no_road_in_sight_is_driven_back_to_it() {
-    let frames = Arc::new(Mutex::new(Vec::new()));
-    for (scenario, seed) in OUT_OF_SIGHT_SEEDS {
-        let alone = eval::takeover_episode(Pilot::RecoveryModel.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast).unwrap();
-        assert!(alone.outcome.recover_seconds.is_none(), "{} seed {seed}: the recovery model alone got back: {:?}", scenario.name(), alone.outcome);
-        frames.lock().unwrap().clear();
-        let sink = Activities(frames.clone());
+    // The recovery model alone drives off across the grass on these seeds; the autopilot heads
+    // back and stays near the road (held to the world's track: the farthest the car gets from
+    // its centre line).
+    let farthest = |pilot: Pilot, scenario: Scenario, seed: u64| {
+        let frames = Arc::new(Mutex::new(Vec::new()));
         let episode =
-            eval::takeover_episode_with(Pilot::Autopilot.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast, vec![Box::new(sink)]).unwrap();
+            eval::takeover_episode_with(pilot.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast, vec![Box::new(Distances(frames.clone()))])
+                .unwrap();
+        let frames = frames.lock().unwrap().clone();
+        let far = frames.iter().map(|&(_, d)| d).fold(0.0, f64::max);
+        (episode, far, frames.iter().any(|(a, _)| a.is_some_and(|a| a.starts_with("heading back"))))
+    };
+    for (scenario, seed) in OUT_OF_SIGHT_SEEDS {
+        let (alone, alone_far, _) = farthest(Pilot::RecoveryModel, scenario, seed);
+        assert!(alone.outcome.recover_seconds.is_none(), "{} seed {seed}: the recovery model alone got back: {:?}", scenario.name(), alone.outcome);
+        let (episode, far, headed_back) = farthest(Pilot::Autopilot, scenario, seed);
         assert!(episode.outcome.recovered, "{} seed {seed}: {:?}", scenario.name(), episode.outcome);
-        let seen = frames.lock().unwrap();
-        assert!(seen.iter().any(|(a, _)| a.is_some_and(|a| a.starts_with("heading back"))), "{} seed {seed}: never headed back", scenario.name());
+        assert!(headed_back, "{} seed {seed}: never headed back", scenario.name());
+        assert!(
+            far * 2.0 < alone_far,
+            "{} seed {seed}: {far:.0} units from the road at the farthest, the recovery model alone {alone_far:.0}",
+            scenario.name()
+        );
     }
+}
+
+/// Every frame's `activity` and the car's distance from the track's centre line (units).
+struct Distances(Arc<Mutex<Vec<(Option<&'static str>, f64)>>>);
+
+impl Sink for Distances {
+    fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+        let pose = f.world.car.hull_pose();
+        let distance = f.world.track.points.iter().map(|p| (p.x - pose.x).hypot(p.y - pose.y)).fold(f64::INFINITY, f64::min);
+        self.0.lock().unwrap().push((f.activity, distance));
+        Ok(())
+    }
+}
+
+#[test]
+fn back_on_the_road_after_a_hand_back_shades_that_say_backwards_turn_the_car_round() {
+    // The memory alone. Ahead of the car the road's shades step down (107, 104, 102, 107, …
+    // from the car upwards): it drives the lap backwards. Three such frames in a row after a
+    // hand-back, once the lap model drives again, turn it round; without a hand-back the lap
+    // model's lap is its own.
+    let road = [105u8, 105, 105].repeat(96 * 96);
+    let mut backwards = road.clone();
+    for y in 8..64 {
+        let shade = [107u8, 104, 102][(63 - y) / 8 % 3];
+        for x in 42..55 {
+            backwards[(y * 96 + x) * 3..][..3].fill(shade);
+        }
+    }
+    assert_eq!(facing_along_road(&backwards), Some(Facing::Backward));
+    let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let mut clean = Rejoin::new(recovery_model());
+    let mut watched = Rejoin::new(recovery_model());
+    for rejoin in [&mut clean, &mut watched] {
+        for _ in 0..50 {
+            rejoin.mode(&View { obs: &road, sensors: &rolling, world: None }, DT, false);
+        }
+    }
+    // A person holds the wheel for a moment; handed back, the car rolls on in line for the
+    // half second that hands it to the lap model.
+    for held in [true; 10].into_iter().chain([false; 30]) {
+        watched.mode(&View { obs: &road, sensors: &rolling, world: None }, DT, held);
+    }
+    let modes =
+        |rejoin: &mut Rejoin| -> Vec<Mode> { (0..3).map(|_| rejoin.mode(&View { obs: &backwards, sensors: &rolling, world: None }, DT, false)).collect() };
+    assert_eq!(modes(&mut clean), [Mode::Lap; 3]);
+    let seen = modes(&mut watched);
+    assert_eq!(seen[..2], [Mode::Lap; 2], "{seen:?}");
+    // Still rolling at 30 units/s: it brakes with straight wheels first.
+    assert!(matches!(seen[2], Mode::TurnRound([0.0, 0.0, brake]) if brake > 0.0), "{seen:?}");
 }
