@@ -586,8 +586,11 @@ fn a_car_left_with_no_road_in_sight_is_driven_back_to_it() {
     }
 }
 
-/// Every frame's `activity` and the car's distance from the track's centre line (units).
-struct Distances(Arc<Mutex<Vec<(Option<&'static str>, f64)>>>);
+/// A frame's `activity` and the car's distance from the track's centre line (units).
+type Distance = (Option<&'static str>, f64);
+
+/// Every frame's [`Distance`].
+struct Distances(Arc<Mutex<Vec<Distance>>>);
 
 impl Sink for Distances {
     fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
