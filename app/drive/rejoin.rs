@@ -16,7 +16,8 @@
 //!   person takes the wheel and, after that, whenever the car rolls along the road within 90° of
 //!   it (road grey beside the car in the observation), so the road's bends turn it and a spin, a
 //!   swerve or a U-turn (tighter than any bend) leave it behind;
-//! - the path: where the lap model drove along the road, a point every [`PATH_STEP`] units.
+//! - the path: where the lap model drove along the road, a point every [`PATH_STEP`] units (after
+//!   a hand-back only once the shades have said the car drives the lap's way again).
 //!
 //! After a hand-back:
 //!
@@ -27,11 +28,12 @@
 //!   came: it is turned round towards the course (braking with straight wheels first while it
 //!   still slides) until it points within [`TURNED`] of it;
 //! - standing still for half a second, it pulls away straight ahead;
-//! - on the grass with road in sight the recovery model finds the road; where it has gone round in
-//!   circles ([`CIRCLED`]), the lap model tries, and the two take turns until the road shows;
-//! - with no road in sight it heads back towards the nearest point of the path;
-//! - back on the road, for the rest of the episode, shades that say the car drives the lap
-//!   backwards turn it round again.
+//! - with no road in sight it heads back towards the nearest point of the path, until it is within
+//!   [`PATH_MATCH`] of it;
+//! - otherwise on the grass the recovery model finds the road; where it has gone round in circles
+//!   ([`CIRCLED`]), the lap model tries, and the two take turns until the car is back on the road;
+//! - back on the road, for the rest of the episode, shades that say for [`WATCH_STEPS`] steps in a
+//!   row that the car drives the lap backwards turn it round again.
 //!
 //! The window's autopilot, switched to in the middle of an episode, starts as after a hand-back.
 //!
