@@ -33,7 +33,8 @@
 //! - otherwise on the grass the recovery model finds the road; where it has gone round in circles
 //!   ([`CIRCLED`]), the lap model tries, and the two take turns until the car is back on the road;
 //! - back on the road, for the rest of the episode, shades that say for [`WATCH_STEPS`] steps in a
-//!   row that the car drives the lap backwards turn it round again.
+//!   row that the car drives the lap backwards turn it round again, and so does driving against
+//!   the path's direction ([`PATH_AGAINST`]) for [`PATH_AGAINST_STEPS`].
 //!
 //! The window's autopilot, switched to in the middle of an episode, starts as after a hand-back.
 //!
@@ -81,6 +82,10 @@ const PATH_POINTS: usize = 8192;
 /// the lap model drove it (a spin leaves the odometry 15–20 units out; 10 and 20 recovered
 /// fewer spins, 91% and 93% against 94% over seeds 0..100).
 const PATH_MATCH: f64 = 15.0;
+/// Back on the road after a hand-back, pointing further than this from the path's direction for
+/// this many steps in a row, the car drives road it drove before the other way: it turns round.
+const PATH_AGAINST: f64 = 120.0 * PI / 180.0;
+const PATH_AGAINST_STEPS: u32 = 10;
 /// Back on the road, the shades must say this many steps in a row that the car drives the lap
 /// backwards before it is turned round again.
 const WATCH_STEPS: u32 = 3;
@@ -179,6 +184,8 @@ pub struct Rejoin {
     confirmed: bool,
     /// Steps in a row the shades have said the car drives the lap backwards, back on the road.
     backwards: u32,
+    /// Steps in a row the car has driven against the path's direction, back on the road.
+    path_against: u32,
     /// Where the lap model has driven along the road (odometry positions, [`PATH_STEP`] apart):
     /// where road is, when none is in sight.
     path: Vec<[f64; 2]>,
@@ -195,6 +202,7 @@ impl Rejoin {
             handed_back: false,
             confirmed: false,
             backwards: 0,
+            path_against: 0,
             path: Vec::new(),
         }
     }
@@ -207,6 +215,7 @@ impl Rejoin {
         self.handed_back = false;
         self.confirmed = false;
         self.backwards = 0;
+        self.path_against = 0;
         self.path.clear();
     }
 
@@ -252,6 +261,16 @@ impl Rejoin {
                 None if !turning && !driving => {
                     if let Some(direction) = self.path_direction().filter(|d| wrap(d - self.course).abs() > FRAC_PI_2) {
                         self.course = direction;
+                    }
+                }
+                // On road driven before, the path says so where the car drives against the way
+                // the lap model drove it, for long enough not to be a wiggle.
+                None if driving => {
+                    let against = self.path_direction().filter(|d| wrap(d - self.odometry.heading).abs() > PATH_AGAINST);
+                    self.path_against = if against.is_some() { self.path_against + 1 } else { 0 };
+                    if let Some(direction) = against.filter(|_| self.path_against >= PATH_AGAINST_STEPS) {
+                        self.course = direction;
+                        self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
                     }
                 }
                 _ => {}
