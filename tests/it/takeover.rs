@@ -637,3 +637,36 @@ fn back_on_the_road_after_a_hand_back_shades_that_say_backwards_turn_the_car_rou
     // Still rolling at 30 units/s: it brakes with straight wheels first.
     assert!(matches!(seen[2], Mode::TurnRound([0.0, 0.0, brake]) if brake > 0.0), "{seen:?}");
 }
+
+#[test]
+fn back_on_road_it_drove_before_the_car_driving_it_the_other_way_turns_round() {
+    // The memory alone. The lap model drove 60 units east; a person spun the car round on the
+    // spot; handed back, it is taken for driving the right way west (here shades that say so,
+    // as a stretch seen past a bend might) until the lap model drives again. On plain road,
+    // where the shades say nothing, the path it drove says east: ten steps against it, and it
+    // turns round.
+    let road = [105u8, 105, 105].repeat(96 * 96);
+    let mut forwards = road.clone();
+    for y in 8..64 {
+        let shade = [102u8, 104, 107][(63 - y) / 8 % 3];
+        for x in 42..55 {
+            forwards[(y * 96 + x) * 3..][..3].fill(shade);
+        }
+    }
+    assert_eq!(facing_along_road(&forwards), Some(Facing::Forward));
+    let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let spinning = Sensors { speed: 0.0, gyro: std::f64::consts::PI, ..rolling };
+    let mut rejoin = Rejoin::new(recovery_model());
+    let mut step = |obs: &[u8], sensors: Sensors, held: bool| rejoin.mode(&View { obs, sensors: &sensors, world: None }, DT, held);
+    for _ in 0..100 {
+        assert_eq!(step(&road, rolling, false), Mode::Lap);
+    }
+    for _ in 0..50 {
+        step(&road, spinning, true);
+    }
+    let back: Vec<Mode> = (0..30).map(|_| step(&forwards, rolling, false)).collect();
+    assert!(back.iter().all(|m| *m == Mode::Lap), "{back:?}");
+    let modes: Vec<Mode> = (0..10).map(|_| step(&road, rolling, false)).collect();
+    assert_eq!(modes[..9], [Mode::Lap; 9], "{modes:?}");
+    assert!(matches!(modes[9], Mode::TurnRound([0.0, 0.0, brake]) if brake > 0.0), "{modes:?}");
+}
