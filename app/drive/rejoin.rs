@@ -34,7 +34,8 @@
 //!   ([`CIRCLED`]), the lap model tries, and the two take turns until the car is back on the road;
 //! - back on the road, for the rest of the episode, shades that say for [`WATCH_STEPS`] steps in a
 //!   row that the car drives the lap backwards turn it round again, and so does driving against
-//!   the path's direction ([`PATH_AGAINST`]) for [`PATH_AGAINST_STEPS`].
+//!   the path's direction ([`PATH_AGAINST`]) for [`PATH_AGAINST_STEPS`]; a lap model that leaves
+//!   the road for [`OFF_ROAD_STEPS`] hands the car to the recovery again.
 //!
 //! The window's autopilot, switched to in the middle of an episode, starts as after a hand-back.
 //!
@@ -89,6 +90,9 @@ const PATH_AGAINST_STEPS: u32 = 10;
 /// Back on the road, the shades must say this many steps in a row that the car drives the lap
 /// backwards before it is turned round again.
 const WATCH_STEPS: u32 = 3;
+/// After a hand-back, the lap model driving off the road this many steps in a row hands the car
+/// to the recovery again.
+const OFF_ROAD_STEPS: u32 = 25;
 /// Homing: steering per radian off the target, gas below this speed (units/s).
 const HOME_STEER: f64 = 2.0;
 const HOME_SPEED: f64 = 25.0;
@@ -186,6 +190,8 @@ pub struct Rejoin {
     backwards: u32,
     /// Steps in a row the car has driven against the path's direction, back on the road.
     path_against: u32,
+    /// Steps in a row the lap model has driven off the road after a hand-back.
+    off_road: u32,
     /// Where the lap model has driven along the road (odometry positions, [`PATH_STEP`] apart):
     /// where road is, when none is in sight.
     path: Vec<[f64; 2]>,
@@ -203,6 +209,7 @@ impl Rejoin {
             confirmed: false,
             backwards: 0,
             path_against: 0,
+            off_road: 0,
             path: Vec::new(),
         }
     }
@@ -216,6 +223,7 @@ impl Rejoin {
         self.confirmed = false;
         self.backwards = 0;
         self.path_against = 0;
+        self.off_road = 0;
         self.path.clear();
     }
 
@@ -275,6 +283,12 @@ impl Rejoin {
                 }
                 _ => {}
             }
+        }
+        // After a hand-back, a lap model that has left the road for good hands back to the
+        // recovery (and the memory) too.
+        self.off_road = if self.stage == Stage::Driving && self.handed_back && !held && !on_road { self.off_road + 1 } else { 0 };
+        if self.off_road >= OFF_ROAD_STEPS {
+            self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
         }
         let mut off = self.off_course();
         let in_line = on_road && off.abs() < FRAC_PI_2 && speed >= ROLL_SPEED;

@@ -670,3 +670,29 @@ fn back_on_road_it_drove_before_the_car_driving_it_the_other_way_turns_round() {
     assert_eq!(modes[..9], [Mode::Lap; 9], "{modes:?}");
     assert!(matches!(modes[9], Mode::TurnRound([0.0, 0.0, brake]) if brake > 0.0), "{modes:?}");
 }
+
+#[test]
+fn after_a_hand_back_a_lap_model_that_leaves_the_road_hands_back_to_the_recovery() {
+    // The memory alone: once the lap model drives again after a hand-back, half a second off
+    // the road (grass beside and ahead of the car) hands the car to the recovery again; without
+    // a hand-back the lap model's lap is its own, on the grass too.
+    let (road, grass) = ([105u8, 105, 105].repeat(96 * 96), [102u8, 204, 102].repeat(96 * 96));
+    let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let (mut clean, mut watched) = (Rejoin::new(recovery_model()), Rejoin::new(recovery_model()));
+    let step = |rejoin: &mut Rejoin, obs: &[u8], held: bool| rejoin.mode(&View { obs, sensors: &rolling, world: None }, DT, held);
+    for _ in 0..50 {
+        step(&mut clean, &road, false);
+        step(&mut watched, &road, false);
+    }
+    for held in [true; 10].into_iter().chain([false; 30]) {
+        step(&mut watched, &road, held);
+    }
+    let clean_modes: Vec<Mode> = (0..25).map(|_| step(&mut clean, &grass, false)).collect();
+    assert!(clean_modes.iter().all(|m| *m == Mode::Lap), "{clean_modes:?}");
+    let modes: Vec<Mode> = (0..25).map(|_| step(&mut watched, &grass, false)).collect();
+    assert_eq!(modes[..24], [Mode::Lap; 24], "{modes:?}");
+    // 39 units past the end of the road it remembers (after a hand-back the path grows only
+    // once the shades say the car drives the lap's way), with no road in sight: it heads back,
+    // the road behind it, at full lock with no gas at 30 units/s.
+    assert!(matches!(modes[24], Mode::Homing([s, 0.0, 0.0]) if s.abs() == 1.0), "{modes:?}");
+}
