@@ -601,6 +601,18 @@ impl Sink for Distances {
     }
 }
 
+/// A 96x96 observation of grey road whose tiles ahead of the car take `shades` in turn, from
+/// the car upwards, 8 rows each.
+fn shaded_road(shades: [u8; 3]) -> Vec<u8> {
+    let mut obs = [105u8, 105, 105].repeat(96 * 96);
+    for y in 8..64 {
+        for x in 42..55 {
+            obs[(y * 96 + x) * 3..][..3].fill(shades[(63 - y) / 8 % 3]);
+        }
+    }
+    obs
+}
+
 #[test]
 fn back_on_the_road_after_a_hand_back_shades_that_say_backwards_turn_the_car_round() {
     // The memory alone. Ahead of the car the road's shades step down (107, 104, 102, 107, …
@@ -608,13 +620,7 @@ fn back_on_the_road_after_a_hand_back_shades_that_say_backwards_turn_the_car_rou
     // hand-back, once the lap model drives again, turn it round; without a hand-back the lap
     // model's lap is its own.
     let road = [105u8, 105, 105].repeat(96 * 96);
-    let mut backwards = road.clone();
-    for y in 8..64 {
-        let shade = [107u8, 104, 102][(63 - y) / 8 % 3];
-        for x in 42..55 {
-            backwards[(y * 96 + x) * 3..][..3].fill(shade);
-        }
-    }
+    let backwards = shaded_road([107, 104, 102]);
     assert_eq!(facing_along_road(&backwards), Some(Facing::Backward));
     let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
     let mut clean = Rejoin::new(recovery_model());
@@ -646,13 +652,7 @@ fn back_on_road_it_drove_before_the_car_driving_it_the_other_way_turns_round() {
     // where the shades say nothing, the path it drove says east: ten steps against it, and it
     // turns round.
     let road = [105u8, 105, 105].repeat(96 * 96);
-    let mut forwards = road.clone();
-    for y in 8..64 {
-        let shade = [102u8, 104, 107][(63 - y) / 8 % 3];
-        for x in 42..55 {
-            forwards[(y * 96 + x) * 3..][..3].fill(shade);
-        }
-    }
+    let forwards = shaded_road([102, 104, 107]);
     assert_eq!(facing_along_road(&forwards), Some(Facing::Forward));
     let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
     let spinning = Sensors { speed: 0.0, gyro: std::f64::consts::PI, ..rolling };
