@@ -73,10 +73,9 @@ impl Autopilot {
         };
         match (mode, &self.rejoin) {
             (Mode::Recover, Some(rejoin)) => decide(&rejoin.policy),
-            // Beside a steering autopilot the person works the pedals: a scripted manoeuvre's
-            // gas and brake would never reach the car, so the recovery model steers instead.
-            // The person works the pedals: a turn round's or a pull-away's pedal work is theirs,
-            // so the recovery model steers. Heading back is steering, and stays.
+            // Beside a steering autopilot the person works the pedals: a turn round's or a
+            // pull-away's gas and brake would never reach the car, so the recovery model steers
+            // instead. Heading back is steering, and stays.
             (Mode::TurnRound(_) | Mode::PullAway(_), Some(rejoin)) if self.split == Split::SteerOnly => decide(&rejoin.policy),
             (Mode::TurnRound(action) | Mode::PullAway(action) | Mode::Homing(action), Some(rejoin)) => rejoin.scripted(view, action),
             _ => decide(&self.policy),

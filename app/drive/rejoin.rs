@@ -132,6 +132,11 @@ enum Stage {
     Recovering { steady: u32, still: u32, turning: Option<Turn>, pulling: bool },
 }
 
+impl Stage {
+    /// Recovering from the start: nothing counted yet, no turn round or pull-away under way.
+    const AFRESH: Stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
+}
+
 /// A turn round under way.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Turn {
@@ -262,7 +267,7 @@ impl Rejoin {
                 // take the car off a lap.
                 Some(Facing::Backward) if driving && self.backwards >= WATCH_STEPS => {
                     self.course = self.odometry.heading + PI;
-                    self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
+                    self.stage = Stage::AFRESH;
                 }
                 Some(Facing::Backward) if driving => {}
                 Some(Facing::Backward) if facing_course && !turning => self.course = self.odometry.heading + PI,
@@ -278,7 +283,7 @@ impl Rejoin {
                     self.path_against = if against.is_some() { self.path_against + 1 } else { 0 };
                     if let Some(direction) = against.filter(|_| self.path_against >= PATH_AGAINST_STEPS) {
                         self.course = direction;
-                        self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
+                        self.stage = Stage::AFRESH;
                     }
                 }
                 _ => {}
@@ -288,7 +293,7 @@ impl Rejoin {
         // recovery (and the memory) too.
         self.off_road = if self.stage == Stage::Driving && self.handed_back && !held && !on_road { self.off_road + 1 } else { 0 };
         if self.off_road >= OFF_ROAD_STEPS {
-            self.stage = Stage::Recovering { steady: 0, still: 0, turning: None, pulling: false };
+            self.stage = Stage::AFRESH;
         }
         let mut off = self.off_course();
         let in_line = on_road && off.abs() < FRAC_PI_2 && speed >= ROLL_SPEED;
@@ -300,8 +305,8 @@ impl Rejoin {
         // The path is the road driven the lap's way: the lap model's from the start, and after a
         // hand-back once the shades have said it drives the right way again (a car that rejoined
         // the wrong way must not remember that as the way the road runs).
-        let driving = self.stage == Stage::Driving && !held && on_road && (!self.handed_back || self.confirmed);
-        if driving && self.path.len() < PATH_POINTS && self.path.last().is_none_or(|&p| self.odometry.distance_squared(p) >= PATH_STEP * PATH_STEP) {
+        let remembered = self.stage == Stage::Driving && !held && on_road && (!self.handed_back || self.confirmed);
+        if remembered && self.path.len() < PATH_POINTS && self.path.last().is_none_or(|&p| self.odometry.distance_squared(p) >= PATH_STEP * PATH_STEP) {
             self.path.push(self.odometry.position);
         }
         if held {

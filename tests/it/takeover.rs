@@ -444,7 +444,7 @@ fn the_course_turns_a_car_left_facing_back_the_way_it_came_towards_it() {
     // The memory alone, on a road that fills the picture: a car driving straight, spun at a
     // standstill by a person, then handed back.
     let road = vec![105u8; 96 * 96 * 3];
-    let still = Sensors { speed: 0.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let still = STILL;
     for (spin, steer) in [(120f64, 1.0), (-120.0, -1.0)] {
         let mut rejoin = Rejoin::new(recovery_model());
         let mut step = |sensors: Sensors, held: bool| rejoin.mode(&View { obs: &road, sensors: &sensors, world: None }, DT, held);
@@ -517,9 +517,9 @@ fn with_no_road_in_sight_the_car_heads_back_to_the_road_it_drove() {
     // across the grass by a person and left standing facing north-east, is steered right,
     // towards where the road was (with a little gas to turn at a crawl), and given gas once that
     // lies ahead.
-    let (road, grass) = ([105u8, 105, 105].repeat(96 * 96), [102u8, 204, 102].repeat(96 * 96));
+    let (road, grass) = (plain(ROAD), plain(GRASS));
     assert!(road_in_view(&road) && !road_in_view(&grass));
-    let still = Sensors { speed: 0.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let still = STILL;
     let quarter = std::f64::consts::FRAC_PI_2;
     let mut rejoin = Rejoin::new(recovery_model());
     let mut step = |obs: &[u8], sensors: Sensors, held: bool| rejoin.mode(&View { obs, sensors: &sensors, world: None }, DT, held);
@@ -601,10 +601,23 @@ impl Sink for Distances {
     }
 }
 
+/// The colours of synthetic observations: road grey and grass.
+const ROAD: [u8; 3] = [105, 105, 105];
+const GRASS: [u8; 3] = [102, 204, 102];
+
+/// The sensors of synthetic steps: standing still, and rolling straight at 30 units/s.
+const STILL: Sensors = Sensors { speed: 0.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+const ROLLING: Sensors = Sensors { speed: 30.0, ..STILL };
+
+/// A 96x96 observation all one colour.
+fn plain(rgb: [u8; 3]) -> Vec<u8> {
+    rgb.repeat(96 * 96)
+}
+
 /// A 96x96 observation of grey road whose tiles ahead of the car take `shades` in turn, from
 /// the car upwards, 8 rows each.
 fn shaded_road(shades: [u8; 3]) -> Vec<u8> {
-    let mut obs = [105u8, 105, 105].repeat(96 * 96);
+    let mut obs = plain(ROAD);
     for y in 8..64 {
         for x in 42..55 {
             obs[(y * 96 + x) * 3..][..3].fill(shades[(63 - y) / 8 % 3]);
@@ -619,10 +632,10 @@ fn back_on_the_road_after_a_hand_back_shades_that_say_backwards_turn_the_car_rou
     // from the car upwards): it drives the lap backwards. Three such frames in a row after a
     // hand-back, once the lap model drives again, turn it round; without a hand-back the lap
     // model's lap is its own.
-    let road = [105u8, 105, 105].repeat(96 * 96);
+    let road = plain(ROAD);
     let backwards = shaded_road([107, 104, 102]);
     assert_eq!(facing_along_road(&backwards), Some(Facing::Backward));
-    let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let rolling = ROLLING;
     let mut clean = Rejoin::new(recovery_model());
     let mut watched = Rejoin::new(recovery_model());
     for rejoin in [&mut clean, &mut watched] {
@@ -651,10 +664,10 @@ fn back_on_road_it_drove_before_the_car_driving_it_the_other_way_turns_round() {
     // as a stretch seen past a bend might) until the lap model drives again. On plain road,
     // where the shades say nothing, the path it drove says east: ten steps against it, and it
     // turns round.
-    let road = [105u8, 105, 105].repeat(96 * 96);
+    let road = plain(ROAD);
     let forwards = shaded_road([102, 104, 107]);
     assert_eq!(facing_along_road(&forwards), Some(Facing::Forward));
-    let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let rolling = ROLLING;
     let spinning = Sensors { speed: 0.0, gyro: std::f64::consts::PI, ..rolling };
     let mut rejoin = Rejoin::new(recovery_model());
     let mut step = |obs: &[u8], sensors: Sensors, held: bool| rejoin.mode(&View { obs, sensors: &sensors, world: None }, DT, held);
@@ -676,8 +689,8 @@ fn after_a_hand_back_a_lap_model_that_leaves_the_road_hands_back_to_the_recovery
     // The memory alone: once the lap model drives again after a hand-back, half a second off
     // the road (grass beside and ahead of the car) hands the car to the recovery again; without
     // a hand-back the lap model's lap is its own, on the grass too.
-    let (road, grass) = ([105u8, 105, 105].repeat(96 * 96), [102u8, 204, 102].repeat(96 * 96));
-    let rolling = Sensors { speed: 30.0, wheel_omega: [0.0; 4], steering: 0.0, gyro: 0.0 };
+    let (road, grass) = (plain(ROAD), plain(GRASS));
+    let rolling = ROLLING;
     let (mut clean, mut watched) = (Rejoin::new(recovery_model()), Rejoin::new(recovery_model()));
     let step = |rejoin: &mut Rejoin, obs: &[u8], held: bool| rejoin.mode(&View { obs, sensors: &rolling, world: None }, DT, held);
     for _ in 0..50 {
