@@ -116,7 +116,7 @@ const fn range(min: f64, open_min: bool, max: f64, what: &'static str) -> Range 
 
 /// Every numeric setting's range, by its key in `pitlane.toml`; the flags that override a
 /// setting are checked against the same entry.
-const RANGES: [(&str, Range); 16] = [
+const RANGES: [(&str, Range); 17] = [
     ("assists.brake_boost.gain", range(0.0, true, 100.0, "a brake multiplier")),
     ("assists.gas_cut.steer_threshold", range(0.0, false, 1.0, "a steering magnitude")),
     ("assists.steering.rate", range(0.0, true, 1000.0, "full steering ranges per second")),
@@ -133,6 +133,7 @@ const RANGES: [(&str, Range); 16] = [
     ("expert.brake_margin", range(0.0, false, 1000.0, "m/s")),
     ("expert.brake", range(0.0, false, 1.0, "a brake command")),
     ("expert.gas_cut_steer", range(0.0, false, 1.0, "a steering magnitude")),
+    ("expert.class_gas_hold", range(0.0, false, 0.8, "radians of wheel angle")),
 ];
 
 /// A numeric setting out of its range.

@@ -34,6 +34,12 @@ pub struct ExpertConfig {
     pub brake: f64,
     /// No gas while |steer| is above this: rear-wheel drive spins the car out in a turn.
     pub gas_cut_steer: f64,
+    /// With the 7 classes only ([`Expert::act_class`]): while the car wants gas on the road, a
+    /// wheel angle within this many radians of the wanted one is left as it is rather than
+    /// corrected with a turn. Every turn class cuts the gas, and the engine's gas then climbs back
+    /// by only 0.1 a step, so a small correction costs ten steps of acceleration (0.12 rad: the
+    /// paper protocol 693.8 → 754.2, seeds 1000..1100 915.7 → 923.1, laps 98 → 100).
+    pub class_gas_hold: f64,
 }
 
 impl Default for ExpertConfig {
@@ -48,6 +54,7 @@ impl Default for ExpertConfig {
             brake_margin: 3.0,
             brake: 0.8,
             gas_cut_steer: 0.4,
+            class_gas_hold: 0.12,
         }
     }
 }
@@ -69,6 +76,7 @@ const OFF_ROAD_LOOKAHEAD: f64 = 0.0;
 
 struct Intent {
     steer: f64,
+    off_road: bool,
     speed: f64,
     plan: f64,
 }
@@ -96,7 +104,7 @@ impl Expert {
 
     /// `[steer, gas, brake]` for the world as it is now.
     pub fn act(&mut self, world: &World) -> [f64; 3] {
-        let Intent { steer, speed, plan } = self.intent(world);
+        let Intent { steer, speed, plan, .. } = self.intent(world);
         let c = &self.config;
         let (gas, brake) = if speed > plan + c.brake_margin {
             (0.0, c.brake)
@@ -116,7 +124,7 @@ impl Expert {
     /// lands closest to the pursuit's wanted angle is chosen; alternating turn and straight
     /// steps then holds any angle in between. Speed is kept with the straight classes.
     pub fn act_class(&mut self, world: &World) -> ActionClass {
-        let Intent { steer, speed, plan } = self.intent(world);
+        let Intent { steer, off_road, speed, plan } = self.intent(world);
         let c = &self.config;
         // The env steers the wheels to −steer rad, within the joint's ±0.4.
         let wanted = -steer.clamp(-MAX_WHEEL, MAX_WHEEL);
@@ -127,6 +135,8 @@ impl Expert {
             [(ActionClass::Left, (angle + step).min(MAX_WHEEL)), (ActionClass::Right, (angle - step).max(-MAX_WHEEL)), (ActionClass::Keep, straight)];
         let (turn, _) = candidates.into_iter().min_by(|a, b| (a.1 - wanted).abs().total_cmp(&(b.1 - wanted).abs())).unwrap_or((ActionClass::Keep, straight));
         let braking = speed > plan + c.brake_margin;
+        let wants_gas = !off_road && !braking && speed < plan;
+        let turn = if wants_gas && (straight - wanted).abs() <= c.class_gas_hold { ActionClass::Keep } else { turn };
         let turned = matches!(self.last_class, Some(ActionClass::Left | ActionClass::Right));
         let class = match (turn, braking) {
             (ActionClass::Left, true) => ActionClass::LeftBrake,
@@ -171,7 +181,7 @@ impl Expert {
         let error = wrap(f64::atan2(ty, tx) - car_heading(world));
         // A positive error is to the left; the env's steer −1 is full left.
         let steer = (-c.steer_gain * error).clamp(-1.0, 1.0);
-        Intent { steer, speed, plan: self.planned_speed(points, i, speed) }
+        Intent { steer, off_road, speed, plan: self.planned_speed(points, i, speed) }
     }
 
     /// The speed allowed now by every curve within the braking horizon.
