@@ -36,6 +36,13 @@ pub fn bundled_recovery_model() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet-recovery.safetensors")
 }
 
+/// The faster lap model shipped beside the bundled one: cloned from the class expert with its gas
+/// hold, it gets further round in the paper's 600 steps, and recovers less often after a
+/// take-over (docs/autopilot.md).
+pub fn bundled_fast_model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet-fast.safetensors")
+}
+
 /// What `--recovery-model none` says: after a hand-back the autopilot's own model drives on.
 const NO_RECOVERY_MODEL: &str = "none";
 
