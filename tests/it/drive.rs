@@ -184,9 +184,11 @@ fn the_class_expert_drives_laps_with_the_seven_classes_only() {
 fn the_class_expert_keeps_its_gas_through_small_corrections() {
     // Each turn class cuts the gas, which climbs back by 0.1 a step: holding the wheel through
     // corrections of less than `class_gas_hold` keeps the car accelerating. Over the paper's
-    // 600 steps it gets further round, on seeds it was not tuned on, and still finishes laps.
+    // 600 steps it gets further round, on seeds it was not tuned on.
     let seeds: Vec<u64> = (5000..5004).collect();
-    let class_expert = |hold: f64| move || -> Box<dyn pitlane::drive::Driver> { Box::new(ClassExpert(Expert::new(ExpertConfig { class_gas_hold: hold, ..ExpertConfig::default() }))) };
+    let class_expert = |hold: f64| {
+        move || -> Box<dyn pitlane::drive::Driver> { Box::new(ClassExpert(Expert::new(ExpertConfig { class_gas_hold: hold, ..ExpertConfig::default() }))) }
+    };
     let held = eval::evaluate(&seeds, 600, ObsMode::Off, class_expert(ExpertConfig::default().class_gas_hold), &|| {}).unwrap();
     let corrected = eval::evaluate(&seeds, 600, ObsMode::Off, class_expert(0.0), &|| {}).unwrap();
     for (h, c) in held.episodes.iter().zip(&corrected.episodes) {
