@@ -35,10 +35,11 @@ pub struct ExpertConfig {
     /// No gas while |steer| is above this: rear-wheel drive spins the car out in a turn.
     pub gas_cut_steer: f64,
     /// With the 7 classes only ([`Expert::act_class`]): while the car wants gas on the road, a
-    /// wheel angle within this many radians of the wanted one is left as it is rather than
-    /// corrected with a turn. Every turn class cuts the gas, and the engine's gas then climbs back
-    /// by only 0.1 a step, so a small correction costs ten steps of acceleration (0.12 rad: the
-    /// paper protocol 693.8 → 754.2, seeds 1000..1100 915.7 → 923.1, laps 98 → 100).
+    /// wheel angle that a straight step leaves within this many radians of the wanted one is not
+    /// corrected with a turn (the step accelerates; the wheels drift back towards the centre).
+    /// Every turn class cuts the gas, and the engine's gas then climbs back by only 0.1 a step,
+    /// so a small correction costs the ten steps back to full gas (0.12 rad: the paper protocol
+    /// 693.8 → 754.2, seeds 1000..1100 915.7 → 923.1, laps 98 → 100).
     pub class_gas_hold: f64,
 }
 

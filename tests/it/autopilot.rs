@@ -53,16 +53,16 @@ fn the_bundled_autopilot_finishes_a_lap_on_an_unseen_seed() {
 
 #[test]
 fn the_fast_lap_model_gets_further_round_in_the_papers_600_steps() {
-    // mynet-fast, cloned from the class expert with its gas hold: on the paper's seeds it visits
-    // more tiles in 600 steps than the bundled model, and it still finishes a lap on a seed
-    // neither model was trained or chosen on.
+    // mynet-fast, cloned from the class expert with its gas hold: on three of the paper's seeds
+    // it visits more tiles in 600 steps than the bundled model (10–24 more), and it still
+    // finishes a lap on a seed neither model was trained or chosen on.
     let fast = Arc::new(Policy::load(&bundled_fast_model()).expect("the fast model loads"));
     assert_eq!(fast.meta.spec, policy().meta.spec, "the same net and inputs as the bundled model");
     let seeds = &PAPER_SEEDS[..3];
     let faster = eval::evaluate(seeds, PAPER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(fast.clone())), &|| {}).unwrap();
     let bundled = eval::evaluate(seeds, PAPER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(policy())), &|| {}).unwrap();
     for (f, b) in faster.episodes.iter().zip(&bundled.episodes) {
-        assert!(f.tiles > b.tiles, "seed {}: {} tiles against the bundled model's {}", f.seed, f.tiles, b.tiles);
+        assert!(f.tiles >= b.tiles + 5, "seed {}: {} tiles against the bundled model's {}", f.seed, f.tiles, b.tiles);
     }
     assert!(faster.mean >= 750.0, "{faster:?}");
     let lap = eval::episode(Box::new(Autopilot::new(fast)), 7, 1000, ObsMode::Fast).unwrap();

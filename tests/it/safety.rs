@@ -384,6 +384,7 @@ fn settings_from_the_file_and_the_flags_are_checked_alike() {
         ("[expert]\nlateral_accel = nan\n", "expert.lateral_accel"),
         ("[expert]\nmax_speed = -3.0\n", "expert.max_speed"),
         ("[expert]\nclass_gas_hold = -0.1\n", "expert.class_gas_hold"),
+        ("[expert]\nclass_gas_hold = 1.5\n", "expert.class_gas_hold"),
         ("[assists.steering]\nrate = 0.0\n", "assists.steering.rate"),
         ("[gamepad]\ndeadzone = inf\n", "gamepad.deadzone"),
         ("[record]\nerase_seconds = -1\n", "record.erase_seconds"),

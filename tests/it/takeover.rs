@@ -501,15 +501,18 @@ fn the_odometry_follows_the_car_along_the_road() {
             Ok(())
         }
     }
-    for seed in [0, 1, 2] {
-        let worst = Arc::new(Mutex::new(0.0));
-        let sink = Track(Odometry::default(), None, worst.clone());
-        let score = eval::episode_with(class_expert(), seed, 1000, ObsMode::Off, vec![Box::new(sink)]).unwrap();
-        assert!(score.tiles > 200, "seed {seed}: {score:?}");
-        let worst = *worst.lock().unwrap();
-        // (6.9 at worst, on seed 2: the class expert slides a little in the fast bends its gas
-        // hold brings it to.)
-        assert!(worst < 8.0, "seed {seed}: the odometry strayed {worst:.1} units from the car");
+    // The class expert without its gas hold strays 3.7 units at worst; with it, 6.9 (seed 2): it
+    // slides a little in the faster bends the hold brings it to.
+    for (hold, bound) in [(0.0, 6.0), (ExpertConfig::default().class_gas_hold, 8.0)] {
+        for seed in [0, 1, 2] {
+            let worst = Arc::new(Mutex::new(0.0));
+            let sink = Track(Odometry::default(), None, worst.clone());
+            let driver = Box::new(ClassExpert(Expert::new(ExpertConfig { class_gas_hold: hold, ..ExpertConfig::default() })));
+            let score = eval::episode_with(driver, seed, 1000, ObsMode::Off, vec![Box::new(sink)]).unwrap();
+            assert!(score.tiles > 200, "seed {seed}: {score:?}");
+            let worst = *worst.lock().unwrap();
+            assert!(worst < bound, "hold {hold}, seed {seed}: the odometry strayed {worst:.1} units from the car");
+        }
     }
 }
 
