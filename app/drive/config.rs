@@ -22,6 +22,7 @@
 //! crashes = "ask"          # a recorded episode that leaves the playfield: ask, keep, discard
 //! [expert]                 # the scripted expert's tuning (drive::expert::ExpertConfig)
 //! lateral_accel = 180.0
+//! class_gas_hold = 0.12    # with the 7 classes: wheel error (rad) left uncorrected while gassing
 //! ```
 
 use super::assists::AssistSettings;
