@@ -631,28 +631,33 @@ fn shaded_road(shades: [u8; 3]) -> Vec<u8> {
     obs
 }
 
+/// Two memories that rolled 50 steps along plain road at 30 units/s: `clean` never taken over,
+/// `watched` then held by a person for a moment and, handed back, rolled on in line for the half
+/// second that hands it to the lap model.
+fn clean_and_handed_back() -> (Rejoin, Rejoin) {
+    let road = plain(ROAD);
+    let (mut clean, mut watched) = (Rejoin::new(recovery_model()), Rejoin::new(recovery_model()));
+    for rejoin in [&mut clean, &mut watched] {
+        for _ in 0..50 {
+            rejoin.mode(&View { obs: &road, sensors: &ROLLING, world: None }, DT, false);
+        }
+    }
+    for held in [true; 10].into_iter().chain([false; 30]) {
+        watched.mode(&View { obs: &road, sensors: &ROLLING, world: None }, DT, held);
+    }
+    (clean, watched)
+}
+
 #[test]
 fn back_on_the_road_after_a_hand_back_shades_that_say_backwards_turn_the_car_round() {
     // The memory alone. Ahead of the car the road's shades step down (107, 104, 102, 107, …
     // from the car upwards): it drives the lap backwards. Three such frames in a row after a
     // hand-back, once the lap model drives again, turn it round; without a hand-back the lap
     // model's lap is its own.
-    let road = plain(ROAD);
     let backwards = shaded_road([107, 104, 102]);
     assert_eq!(facing_along_road(&backwards), Some(Facing::Backward));
     let rolling = ROLLING;
-    let mut clean = Rejoin::new(recovery_model());
-    let mut watched = Rejoin::new(recovery_model());
-    for rejoin in [&mut clean, &mut watched] {
-        for _ in 0..50 {
-            rejoin.mode(&View { obs: &road, sensors: &rolling, world: None }, DT, false);
-        }
-    }
-    // A person holds the wheel for a moment; handed back, the car rolls on in line for the
-    // half second that hands it to the lap model.
-    for held in [true; 10].into_iter().chain([false; 30]) {
-        watched.mode(&View { obs: &road, sensors: &rolling, world: None }, DT, held);
-    }
+    let (mut clean, mut watched) = clean_and_handed_back();
     let modes =
         |rejoin: &mut Rejoin| -> Vec<Mode> { (0..3).map(|_| rejoin.mode(&View { obs: &backwards, sensors: &rolling, world: None }, DT, false)).collect() };
     assert_eq!(modes(&mut clean), [Mode::Lap; 3]);
@@ -694,17 +699,10 @@ fn after_a_hand_back_a_lap_model_that_leaves_the_road_hands_back_to_the_recovery
     // The memory alone: once the lap model drives again after a hand-back, half a second off
     // the road (grass beside and ahead of the car) hands the car to the recovery again; without
     // a hand-back the lap model's lap is its own, on the grass too.
-    let (road, grass) = (plain(ROAD), plain(GRASS));
+    let grass = plain(GRASS);
     let rolling = ROLLING;
-    let (mut clean, mut watched) = (Rejoin::new(recovery_model()), Rejoin::new(recovery_model()));
+    let (mut clean, mut watched) = clean_and_handed_back();
     let step = |rejoin: &mut Rejoin, obs: &[u8], held: bool| rejoin.mode(&View { obs, sensors: &rolling, world: None }, DT, held);
-    for _ in 0..50 {
-        step(&mut clean, &road, false);
-        step(&mut watched, &road, false);
-    }
-    for held in [true; 10].into_iter().chain([false; 30]) {
-        step(&mut watched, &road, held);
-    }
     let clean_modes: Vec<Mode> = (0..25).map(|_| step(&mut clean, &grass, false)).collect();
     assert!(clean_modes.iter().all(|m| *m == Mode::Lap), "{clean_modes:?}");
     let modes: Vec<Mode> = (0..25).map(|_| step(&mut watched, &grass, false)).collect();
