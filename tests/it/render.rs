@@ -259,7 +259,9 @@ fn sdl_gfx_filled_spans(vx: &[i16], vy: &[i16], w: i32, h: i32) -> Vec<(i32, i32
 #[test]
 fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
     use pitlane::render::pygame::{self, Scanlines, Spans, Surface};
+    use pitlane::render::smoothscale::{Isa, Shrink};
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(17);
+    let (mut ints, mut held, mut plain) = (Vec::new(), Vec::new(), Vec::new());
     let (w, h) = (1000, 800);
     let mut scratch = Scanlines::default();
     let mut spans = Spans::default();
@@ -286,11 +288,28 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
         pygame::aapolygon(&mut whole, &vx, &vy, [200, 100, 50]);
         pygame::filled_polygon(&mut whole, &vx, &vy, [200, 100, 50], &mut scratch);
         let mut banded = Surface::new(w, h);
+        // And on a surface held in the x pass's cells: the same pixels once materialised, and
+        // the same x pass as of those pixels on every path.
+        let mut celled = Surface::with_cells(w, h, Shrink::new(w, h, 96, 96).segment_firsts());
+        let (xs, ys) = ([0, w as i32 - 1, w as i32 - 1, 0], [0, 0, h as i32 - 1, h as i32 - 1]);
         for start in (0..h).step_by(32) {
             banded.set_band(start..start + 32);
             banded.pixels.fill(0x0010_2030);
             pygame::aa_filled_polygon(&mut banded, &vx, &vy, [200, 100, 50], &mut spans);
             assert!(banded.pixels[..] == whole.pixels[start * w..(start + 32) * w], "polygon {k} rows {start}..: {vx:?} {vy:?}");
+            if k % 10 == 0 {
+                celled.set_band(start..start + 32);
+                pygame::draw_polygon(&mut celled, &xs, &ys, [16, 32, 48], &mut ints);
+                pygame::aa_filled_polygon(&mut celled, &vx, &vy, [200, 100, 50], &mut spans);
+                for &isa in &Isa::available() {
+                    let mut shrink = Shrink::with_isa(w, h, 96, 96, isa).unwrap();
+                    shrink.x_pass(&celled, &mut held);
+                    shrink.x_pass(&banded, &mut plain);
+                    assert!(held == plain, "polygon {k} rows {start}.. on {isa:?}: the x pass of the cells differs");
+                }
+                celled.materialise();
+                assert!(celled.pixels[..] == banded.pixels[..], "polygon {k} rows {start}..: the cells materialise differently");
+            }
         }
     }
 }

@@ -17,6 +17,111 @@ pub struct Surface {
     /// the flag leaves exactly what drawing plainly and then flipping
     /// (`pygame.transform.flip(surf, False, True)`) would, without moving any pixel.
     pub mirrored: bool,
+    /// Rows held cell by cell, where [`Surface::with_cells`] asked for it.
+    cells: Option<Cells>,
+}
+
+/// A row's columns in runs (cells), each of which may be held as one colour rather than in its
+/// pixels: filling a whole cell then writes a word, not its pixels, and `smoothscale`'s x pass,
+/// whose segments the cells are, sums a one-colour cell without reading them. The value of
+/// pixel `x` of stored row `r` is `flat[r · cells + cell(x)]` unless that is [`MIXED`], and then
+/// the pixel itself; a cell's pixels are written (and it becomes `MIXED`) only when something
+/// draws part of it.
+#[derive(Clone)]
+struct Cells {
+    /// The cell of each column.
+    of_column: Vec<u16>,
+    /// Each cell's columns, `first..=last`.
+    first: Vec<u32>,
+    last: Vec<u32>,
+    /// Each held row's cells, row after row.
+    flat: Vec<u32>,
+}
+
+/// A cell held in its pixels (any value with a top byte: pixels are `0x00RRGGBB`).
+pub const MIXED: u32 = 0xFF00_0000;
+
+impl Cells {
+    fn new(width: usize, firsts: &[usize]) -> Option<Cells> {
+        // Runs of whole columns from 0, left to right, and no more than u16 counts.
+        let ordered = firsts.first() == Some(&0) && firsts.windows(2).all(|w| w[0] < w[1]) && firsts.last().is_some_and(|&f| f < width);
+        if !ordered || firsts.len() > usize::from(u16::MAX) {
+            return None;
+        }
+        let last = firsts.iter().skip(1).map(|&f| f as u32 - 1).chain([width as u32 - 1]).collect();
+        let mut of_column = vec![0; width];
+        for (j, &f) in firsts.iter().enumerate() {
+            of_column[f..].fill(j as u16);
+        }
+        Some(Cells { of_column, first: firsts.iter().map(|&f| f as u32).collect(), last, flat: Vec::new() })
+    }
+
+    fn count(&self) -> usize {
+        self.first.len()
+    }
+
+    /// Held row `r`, whose pixels are `pixels`, to draw on.
+    #[inline(always)]
+    fn row<'a>(&'a mut self, pixels: &'a mut [u32], r: usize) -> CellRow<'a> {
+        let n = self.count();
+        let Cells { of_column, first, last, flat } = self;
+        CellRow { of_column, first, last, flat: &mut flat[r * n..(r + 1) * n], pixels }
+    }
+}
+
+/// One held row of a surface in cells: its cells and its pixels.
+struct CellRow<'a> {
+    of_column: &'a [u16],
+    first: &'a [u32],
+    last: &'a [u32],
+    flat: &'a mut [u32],
+    pixels: &'a mut [u32],
+}
+
+impl<'a> CellRow<'a> {
+    /// Writes cell `j` into its pixels, if it is held as one colour.
+    #[inline(always)]
+    fn materialise(&mut self, j: usize) {
+        let f = &mut self.flat[j];
+        if *f != MIXED {
+            fill(&mut self.pixels[self.first[j] as usize..=self.last[j] as usize], *f);
+            *f = MIXED;
+        }
+    }
+
+    /// Pixel `x`, to be written: its cell materialised first.
+    #[inline(always)]
+    fn pixel_mut(mut self, x: usize) -> &'a mut u32 {
+        self.materialise(usize::from(self.of_column[x]));
+        &mut self.pixels[x]
+    }
+
+    /// Columns `lo..=hi` of cell `j` filled with `value` in its pixels (unless it is held as
+    /// that colour already).
+    #[inline(always)]
+    fn fill_part(&mut self, j: usize, lo: usize, hi: usize, value: u32) {
+        if self.flat[j] != value {
+            self.materialise(j);
+            fill(&mut self.pixels[lo..=hi], value);
+        }
+    }
+
+    /// `hline`'s fill of columns `lo..=hi` (in range, `lo ≤ hi`): the cells it covers whole
+    /// are held as its colour, the one or two at its ends it may cover in part.
+    fn fill(&mut self, lo: usize, hi: usize, value: u32) {
+        let (ja, jb) = (usize::from(self.of_column[lo]), usize::from(self.of_column[hi]));
+        let (lo_whole, hi_whole) = (lo == self.first[ja] as usize, hi == self.last[jb] as usize);
+        if ja == jb && !(lo_whole && hi_whole) {
+            return self.fill_part(ja, lo, hi, value);
+        }
+        if !lo_whole {
+            self.fill_part(ja, lo, self.last[ja] as usize, value);
+        }
+        if !hi_whole {
+            self.fill_part(jb, self.first[jb] as usize, hi, value);
+        }
+        fill(&mut self.flat[ja + usize::from(!lo_whole)..jb + usize::from(hi_whole)], value);
+    }
 }
 
 pub fn pack(c: [u8; 3]) -> u32 {
@@ -29,7 +134,38 @@ pub fn unpack(p: u32) -> [u8; 3] {
 
 impl Surface {
     pub fn new(width: usize, height: usize) -> Surface {
-        Surface { width, height, pixels: vec![0; width * height], band_start: 0, mirrored: false }
+        Surface { width, height, pixels: vec![0; width * height], band_start: 0, mirrored: false, cells: None }
+    }
+
+    /// A surface whose rows are held in cells starting at columns `firsts` (0 first, rising,
+    /// inside the width; otherwise plainly, pixel by pixel) — `smoothscale`'s segments
+    /// ([`crate::render::smoothscale::Shrink::segment_firsts`]). Its pixels are then only whole
+    /// after [`Surface::materialise`].
+    pub fn with_cells(width: usize, height: usize, firsts: &[usize]) -> Surface {
+        let mut surface = Surface::new(width, height);
+        surface.cells = Cells::new(width, firsts);
+        if let Some(cells) = &mut surface.cells {
+            cells.flat = vec![MIXED; cells.count() * height];
+        }
+        surface
+    }
+
+    /// Writes every cell held as one colour into its pixels: after this `pixels` is the
+    /// picture.
+    pub fn materialise(&mut self) {
+        let Some(cells) = &mut self.cells else { return };
+        for (r, row) in self.pixels.chunks_exact_mut(self.width).enumerate() {
+            let mut row = cells.row(row, r);
+            for j in 0..row.flat.len() {
+                row.materialise(j);
+            }
+        }
+    }
+
+    /// The first column of each cell and every held row's cells (row after row; [`MIXED`]
+    /// where the pixels hold it), if the rows are held in cells.
+    pub fn cells(&self) -> Option<(&[u32], &[u32])> {
+        self.cells.as_ref().map(|c| (&c.first[..], &c.flat[..]))
     }
 
     /// Holds only the stored rows `rows` (rows after the flip) from now on; their pixels are
@@ -38,6 +174,10 @@ impl Surface {
         let rows = rows.start.min(self.height)..rows.end.min(self.height);
         self.band_start = rows.start;
         self.pixels.resize(self.width * rows.len(), 0);
+        if let Some(cells) = &mut self.cells {
+            let n = cells.count();
+            cells.flat.resize(n * rows.len(), MIXED);
+        }
     }
 
     /// The stored rows held.
@@ -60,20 +200,35 @@ impl Surface {
     }
 
     pub fn clear(&mut self) {
-        self.pixels.fill(0);
+        match &mut self.cells {
+            Some(cells) => cells.flat.fill(0),
+            None => self.pixels.fill(0),
+        }
     }
 
-    /// The pixels as RGB bytes, row by row.
+    /// The pixels as RGB bytes, row by row (cells held as one colour materialised in a copy).
     pub fn rgb(&self) -> Vec<u8> {
-        self.pixels.iter().flat_map(|&p| unpack(p)).collect()
+        let mut whole = self.clone();
+        whole.materialise();
+        whole.pixels.iter().flat_map(|&p| unpack(p)).collect()
     }
 
-    /// Where row `y` (in range) is stored, if it is in the band.
+    /// The held row that row `y` (in range) is stored in, if it is in the band.
     #[inline(always)]
-    fn row_start(&self, y: usize) -> Option<usize> {
+    fn held_row(&self, y: usize) -> Option<usize> {
         let row = if self.mirrored { self.height - 1 - y } else { y };
         let row = row.checked_sub(self.band_start)?;
-        (row * self.width < self.pixels.len()).then_some(row * self.width)
+        (row * self.width < self.pixels.len()).then_some(row)
+    }
+
+    /// Held row `r`'s pixel `x` (in range), to be written.
+    #[inline(always)]
+    fn pixel_mut(&mut self, r: usize, x: usize) -> &mut u32 {
+        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+        match &mut self.cells {
+            Some(cells) => cells.row(row, r).pixel_mut(x),
+            None => &mut row[x],
+        }
     }
 
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
@@ -84,8 +239,12 @@ impl Surface {
         if lo > hi {
             return;
         }
-        let Some(row) = self.row_start(y as usize) else { return };
-        fill(&mut self.pixels[row + lo as usize..=row + hi as usize], pack(color));
+        let Some(r) = self.held_row(y as usize) else { return };
+        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+        match &mut self.cells {
+            Some(cells) => cells.row(row, r).fill(lo as usize, hi as usize, pack(color)),
+            None => fill(&mut row[lo as usize..=hi as usize], pack(color)),
+        }
     }
 
     /// The columns `hline(x1, x2, …)` writes: either way round, clipped (empty when `lo > hi`).
@@ -98,9 +257,45 @@ impl Surface {
             && y >= 0
             && (x as usize) < self.width
             && (y as usize) < self.height
-            && let Some(row) = self.row_start(y as usize)
+            && let Some(r) = self.held_row(y as usize)
         {
-            self.pixels[row + x as usize] = pack(color);
+            *self.pixel_mut(r, x as usize) = pack(color);
+        }
+    }
+
+    /// `put` of `pixels` at (`x0`, `y`), (`x0 + 1`, `y`), …: clipped to the surface, one
+    /// colour held as a cell's where it covers one whole.
+    fn put_row(&mut self, x0: i32, y: i32, pixels: &[u32]) {
+        if y < 0 || y >= self.height as i32 {
+            return;
+        }
+        let Some(r) = self.held_row(y as usize) else { return };
+        // The columns in the surface, and where they start in `pixels`.
+        let (lo, hi) = (x0.max(0), (x0 + pixels.len() as i32).min(self.width as i32));
+        if lo >= hi {
+            return;
+        }
+        let (lo, hi) = (lo as usize, hi as usize);
+        let from = |x: usize| (x as i64 - i64::from(x0)) as usize;
+        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+        let Some(cells) = &mut self.cells else {
+            row[lo..hi].copy_from_slice(&pixels[from(lo)..from(hi)]);
+            return;
+        };
+        let mut row = cells.row(row, r);
+        let mut x = lo;
+        while x < hi {
+            let j = usize::from(row.of_column[x]);
+            let (first, last) = (row.first[j] as usize, row.last[j] as usize);
+            let end = hi.min(last + 1);
+            let part = &pixels[from(x)..from(end)];
+            if x == first && end == last + 1 && part.iter().all(|&p| p == part[0]) {
+                row.flat[j] = part[0];
+            } else {
+                row.materialise(j);
+                row.pixels[x..end].copy_from_slice(part);
+            }
+            x = end;
         }
     }
 
@@ -114,8 +309,8 @@ impl Surface {
         if alpha == 0 {
             return;
         }
-        let Some(row) = self.row_start(y as usize) else { return };
-        let px = &mut self.pixels[row + x as usize];
+        let Some(r) = self.held_row(y as usize) else { return };
+        let px = self.pixel_mut(r, x as usize);
         let mut rgb = unpack(*px);
         for c in 0..3 {
             let old = i32::from(rgb[c]);
@@ -682,10 +877,10 @@ pub fn blit_rendered(surf: &mut Surface, (w, h, grey): &(usize, usize, Vec<u8>))
     if !surf.touches(y0, y0 + h as i32) {
         return;
     }
-    for r in 0..h {
-        for c in 0..w {
-            let v = grey[r * w + c];
-            surf.put(x0 + c as i32, y0 + r as i32, [v; 3]);
-        }
+    let mut row = Vec::with_capacity(w);
+    for (r, grey) in grey.chunks_exact(w.max(1)).take(h).enumerate() {
+        row.clear();
+        row.extend(grey.iter().map(|&v| pack([v; 3])));
+        surf.put_row(x0, y0 + r as i32, &row);
     }
 }

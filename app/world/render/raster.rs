@@ -57,12 +57,14 @@ struct PreparedShape {
 
 impl Default for ExactRenderer {
     fn default() -> Self {
+        let shrink = Shrink::new(WINDOW_W, WINDOW_H, STATE_W, STATE_H);
         ExactRenderer {
             scene: Scene::default(),
             shapes: CarShapes::default(),
             font: Font::reference(),
-            surface: Surface::new(WINDOW_W, WINDOW_H),
-            shrink: Shrink::new(WINDOW_W, WINDOW_H, STATE_W, STATE_H),
+            // Held in the x pass's segments: most of a frame is whole segments of one colour.
+            surface: Surface::with_cells(WINDOW_W, WINDOW_H, shrink.segment_firsts()),
+            shrink,
             tmp: Vec::new(),
             ints: Vec::new(),
             spans: pygame::Spans::default(),
@@ -89,6 +91,7 @@ impl ExactRenderer {
         self.prepare(scene);
         self.surface.set_band(0..WINDOW_H);
         self.draw_band();
+        self.surface.materialise();
     }
 
     /// The full-size surface of the last [`ExactRenderer::draw_surface`] (after the flip), as

@@ -18,7 +18,7 @@
 //! Between the passes each output pixel is 4 bytes, `0x00RRGGBB` little-endian as the surface
 //! holds it (the fourth lane stays 0), so that vectors store whole pixels.
 
-use super::pygame::Surface;
+use super::pygame::{MIXED, Surface};
 
 /// The instructions the x pass runs with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -81,9 +81,13 @@ pub struct Shrink {
     ys: Plan,
     /// The portable path's lanes of one line.
     lanes: Lanes,
-    /// The vector paths' transposed columns of one group of rows, and its outputs.
+    /// The vector paths' transposed columns of one group of rows, its outputs, and its cells
+    /// held as one colour (transposed like the columns: vector j holds segment j of every row).
     columns: Vec<u32>,
     outputs: Vec<u32>,
+    flats: Vec<u32>,
+    /// The segments' first columns: the cells a surface drawn for this shrink holds its rows in.
+    firsts: Vec<usize>,
 }
 
 impl Shrink {
@@ -101,7 +105,16 @@ impl Shrink {
         let lanes = Lanes::new(&xs);
         // Room for 16 rows of the ring of columns and of every output, in whole vectors.
         let (columns, outputs) = (vec![0; xs.ring(16) * 16], vec![0; dst_w.next_multiple_of(16) * 16]);
-        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs }
+        let firsts = xs.segments.iter().map(|s| s.first).collect();
+        let flats = outputs.clone();
+        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs, flats, firsts }
+    }
+
+    /// The first column of each output's segment: the cells to draw a surface in
+    /// ([`Surface::with_cells`]) so that the x pass sums a cell of one colour without reading
+    /// its pixels.
+    pub fn segment_firsts(&self) -> &[usize] {
+        &self.firsts
     }
 
     pub fn isa(&self) -> Isa {
@@ -112,35 +125,53 @@ impl Shrink {
     /// `dst_w` 4-byte pixels, sized here).
     pub fn x_pass(&mut self, src: &Surface, tmp: &mut Vec<u8>) {
         let (sw, sh) = self.src;
+        // A surface held in cells other than the segments: its pixels made whole first.
+        let cells = match src.cells() {
+            Some((firsts, flat)) if firsts.len() == self.firsts.len() && firsts.iter().zip(&self.firsts).all(|(&a, &b)| a as usize == b) => Some(flat),
+            Some((_, flat)) if flat.iter().any(|&f| f != MIXED) => {
+                let mut whole = src.clone();
+                whole.materialise();
+                return self.x_pass(&whole, tmp);
+            }
+            _ => None,
+        };
         let line = self.dst.0 * 4;
         tmp.resize(line * sh, 0);
         let band = src.band();
         let rows = (src.pixels.len() / sw.max(1)).min(sh.saturating_sub(band.start));
         let (pixels, out) = (&src.pixels[..rows * sw], &mut tmp[band.start * line..(band.start + rows) * line]);
+        let flats = cells.map(|flat| (flat, self.firsts.len()));
         let done = match self.isa {
             // SAFETY: `isa` is a path this CPU runs (`Shrink::build` is only given those).
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { self.x_pass_avx512(pixels, out) },
+            Isa::Avx512 => unsafe { self.x_pass_avx512(pixels, flats, out) },
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { self.x_pass_avx2(pixels, out) },
+            Isa::Avx2 => unsafe { self.x_pass_avx2(pixels, flats, out) },
             _ => 0,
         };
         // The rows left over from whole groups (all of them on the portable path).
-        for (row, line) in pixels[done * sw..].chunks_exact(sw).zip(out[done * line..].chunks_exact_mut(line)) {
-            self.x_pass_row(row, line);
+        for (r, (row, line)) in pixels.chunks_exact(sw).zip(out.chunks_exact_mut(line)).enumerate().skip(done) {
+            self.x_pass_row(row, flats.map(|(flat, n)| &flat[r * n..(r + 1) * n]), line);
         }
     }
 
-    /// The portable x pass of one row.
-    fn x_pass_row(&mut self, row: &[u32], line: &mut [u8]) {
+    /// The portable x pass of one row, whose cells are `flats` if it is held in cells.
+    fn x_pass_row(&mut self, row: &[u32], flats: Option<&[u32]>, line: &mut [u8]) {
         let field = |sum: u64, shift: u32| ((sum >> shift) & 0x1F_FFFF) as u16;
         let lanes = &mut self.lanes;
         let outputs = lanes.whole.chunks_exact_mut(4).zip(lanes.boundary.chunks_exact_mut(4));
-        for (seg, (whole, boundary)) in self.xs.segments.iter().zip(outputs) {
+        for (j, (seg, (whole, boundary))) in self.xs.segments.iter().zip(outputs).enumerate() {
             // A 1000 → 96 segment has at most 11 pixels: every channel's sum stays in its field,
             // as it does up to 8,224 pixels a segment (pygame's own 16-bit lanes wrap past 257,
-            // and `as u16` wraps with them).
-            let (sum, b) = sum_and_boundary(&row[seg.first..=seg.boundary]);
+            // and `as u16` wraps with them). A segment of one colour is that colour times its
+            // whole pixels, wrapped the same way.
+            let (sum, b) = match flats.map_or(MIXED, |f| f[j]) {
+                MIXED => sum_and_boundary(&row[seg.first..=seg.boundary]),
+                colour => {
+                    let c = spread_channels(colour);
+                    (c.wrapping_mul(seg.whole as u64), c)
+                }
+            };
             // Blue, green, red: the bytes of a little-endian 0x00RRGGBB.
             for (c, shift) in [0, 21, 42].into_iter().enumerate() {
                 whole[c] = field(sum, shift);
@@ -152,26 +183,26 @@ impl Shrink {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512bw")]
-    fn x_pass_avx512(&mut self, pixels: &[u32], out: &mut [u8]) -> usize {
+    fn x_pass_avx512(&mut self, pixels: &[u32], flats: Option<(&[u32], usize)>, out: &mut [u8]) -> usize {
         // SAFETY: this function runs only where AVX-512 F and BW are (its target features).
-        unsafe { self.x_pass_wide::<wide::Avx512>(pixels, out) }
+        unsafe { self.x_pass_wide::<wide::Avx512>(pixels, flats, out) }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn x_pass_avx2(&mut self, pixels: &[u32], out: &mut [u8]) -> usize {
+    fn x_pass_avx2(&mut self, pixels: &[u32], flats: Option<(&[u32], usize)>, out: &mut [u8]) -> usize {
         // SAFETY: this function runs only where AVX2 is (its target feature).
-        unsafe { self.x_pass_wide::<wide::Avx2>(pixels, out) }
+        unsafe { self.x_pass_wide::<wide::Avx2>(pixels, flats, out) }
     }
 
-    /// The x pass of as many whole groups of `V::LANES` rows as `pixels` holds; returns the
-    /// rows done.
+    /// The x pass of as many whole groups of `V::LANES` rows as `pixels` holds (their cells
+    /// `flats`, `(cells, cells a row)`, if the rows are held in cells); returns the rows done.
     ///
     /// # Safety
     /// The CPU runs `V`'s instructions.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    unsafe fn x_pass_wide<V: wide::Wide>(&mut self, pixels: &[u32], out: &mut [u8]) -> usize {
+    unsafe fn x_pass_wide<V: wide::Wide>(&mut self, pixels: &[u32], flats: Option<(&[u32], usize)>, out: &mut [u8]) -> usize {
         let lanes = V::LANES;
         let (sw, dw) = (self.src.0, self.dst.0);
         let segments = &self.xs.segments[..self.xs.segments.len().min(dw)];
@@ -179,45 +210,89 @@ impl Shrink {
         // The ring of columns: a power of two that holds a whole segment and the block read
         // past it (`Shrink::build` sized the buffer for the widest vectors).
         let ring = self.xs.ring(lanes) - 1;
-        let (columns, outputs) = (self.columns.as_mut_ptr(), self.outputs.as_mut_ptr());
+        let (columns, outputs, flat_columns) = (self.columns.as_mut_ptr(), self.outputs.as_mut_ptr(), self.flats.as_mut_ptr());
+        let every_lane = (1u32 << lanes) - 1;
         // SAFETY (the whole body): the CPU runs `V` (the caller's promise); every pointer stays
-        // in its buffer — `pixels` holds `groups · lanes` rows of `sw` pixels and `out` as many
-        // lines of `dw` 4-byte pixels; `columns` holds the ring's columns (indices masked by
-        // `ring`) and `outputs` every output rounded up to 16, both at 16 lanes; each transpose
-        // reads and writes only the lanes and vectors its counts name; every segment's pixels
-        // lie in `0..sw`.
+        // in its buffer — `pixels` holds `groups · lanes` rows of `sw` pixels, `flats` as many
+        // rows of `cells ≥ segments` cells, and `out` as many lines of `dw` 4-byte pixels;
+        // `columns` holds the ring's columns (indices masked by `ring`), `outputs` and
+        // `flat_columns` every output rounded up to 16, all at 16 lanes; each transpose reads
+        // and writes only the lanes and vectors its counts name; every segment's pixels lie in
+        // `0..sw`.
         unsafe {
             let (rb_mask, g_mask) = (V::splat(0x00FF_00FF), V::splat(0xFF));
             let recip = V::splat16(self.xs.recip as u16);
             for g in 0..groups {
                 let src = pixels.as_ptr().add(g * lanes * sw);
+                // The group's cells, transposed: vector j holds segment j's cell of every row.
+                if let Some((flat, cells)) = flats {
+                    for j0 in (0..segments.len()).step_by(lanes) {
+                        let m = lanes.min(segments.len() - j0);
+                        let (src, src_stride, loads, load_len) = (flat.as_ptr().add(g * lanes * cells + j0), cells, lanes, m);
+                        V::transpose(wide::Block {
+                            src,
+                            src_stride,
+                            loads,
+                            load_len,
+                            dst: flat_columns.add(j0 * lanes),
+                            dst_stride: lanes,
+                            stores: m,
+                            store_len: lanes,
+                        });
+                    }
+                }
                 let (mut carry_rb, mut carry_g) = (V::splat(0), V::splat(0));
                 // The group's columns are transposed a block of `lanes` at a time, just before
                 // a segment needs them, into a ring that stays in L1: vector x holds column x
-                // of every row.
+                // of every row. Blocks no segment reads a pixel of (their cells all one
+                // colour) are skipped.
                 let mut ready = 0;
                 let column = |x: usize| columns.add((x & ring) * lanes);
                 for (j, seg) in segments.iter().enumerate() {
-                    while ready <= seg.boundary {
-                        let n = lanes.min(sw - ready);
-                        let (dst, dst_stride, stores, store_len) = (column(ready), lanes, n, lanes);
-                        V::transpose(wide::Block { src: src.add(ready), src_stride: sw, loads: lanes, load_len: n, dst, dst_stride, stores, store_len });
-                        ready += lanes;
+                    // (Each path splats the segment's shares for itself: shared from a block
+                    // before both, LLVM's instruction selection no longer sees `pmulhuw` in a
+                    // path's multiplies and widens them into 32-bit ones.)
+                    let shares = || (V::splat16(seg.counter as u16), V::splat16(seg.frac as u16));
+                    // The rows whose segment is held in its pixels.
+                    let cells = if flats.is_some() { V::load(flat_columns.add(j * lanes)) } else { V::splat(MIXED) };
+                    let (mixed, mixed_lanes) = cells.sign_lanes();
+                    let (mut rb, mut g, mut next_rb, mut next_g) = (carry_rb, carry_g, carry_rb, carry_g);
+                    if mixed_lanes != 0 {
+                        let (counter, frac) = shares();
+                        ready = ready.max(seg.first - seg.first % lanes);
+                        while ready <= seg.boundary {
+                            let n = lanes.min(sw - ready);
+                            let (dst, dst_stride, stores, store_len) = (column(ready), lanes, n, lanes);
+                            V::transpose(wide::Block { src: src.add(ready), src_stride: sw, loads: lanes, load_len: n, dst, dst_stride, stores, store_len });
+                            ready += lanes;
+                        }
+                        // Red and blue in the two 16-bit halves of each lane, green in the low one.
+                        for x in seg.first..seg.boundary {
+                            let p = V::load(column(x));
+                            rb = rb.add16(p.and(rb_mask));
+                            g = g.add16(p.shr8().and(g_mask));
+                        }
+                        let p = V::load(column(seg.boundary));
+                        let (b_rb, b_g) = (p.and(rb_mask).shl2(), p.shr8().and(g_mask).shl2());
+                        rb = rb.add16(b_rb.mulhi16(counter));
+                        g = g.add16(b_g.mulhi16(counter));
+                        next_rb = b_rb.mulhi16(frac);
+                        next_g = b_g.mulhi16(frac);
                     }
-                    // Red and blue in the two 16-bit halves of each lane, green in the low one.
-                    let (mut rb, mut g) = (carry_rb, carry_g);
-                    for x in seg.first..seg.boundary {
-                        let p = V::load(column(x));
-                        rb = rb.add16(p.and(rb_mask));
-                        g = g.add16(p.shr8().and(g_mask));
+                    if mixed_lanes != every_lane {
+                        // One colour: its whole pixels' sum is the colour times their count.
+                        let (counter, frac) = shares();
+                        let (c_rb, c_g) = (cells.and(rb_mask), cells.shr8().and(g_mask));
+                        let whole = V::splat16(seg.whole as u16);
+                        let (b_rb, b_g) = (c_rb.shl2(), c_g.shl2());
+                        let flat_rb = carry_rb.add16(c_rb.mullo16(whole)).add16(b_rb.mulhi16(counter));
+                        let flat_g = carry_g.add16(c_g.mullo16(whole)).add16(b_g.mulhi16(counter));
+                        rb = V::select(mixed, rb, flat_rb);
+                        g = V::select(mixed, g, flat_g);
+                        next_rb = V::select(mixed, next_rb, b_rb.mulhi16(frac));
+                        next_g = V::select(mixed, next_g, b_g.mulhi16(frac));
                     }
-                    let p = V::load(column(seg.boundary));
-                    let (b_rb, b_g) = (p.and(rb_mask).shl2(), p.shr8().and(g_mask).shl2());
-                    let (counter, frac) = (V::splat16(seg.counter as u16), V::splat16(seg.frac as u16));
-                    rb = rb.add16(b_rb.mulhi16(counter));
-                    g = g.add16(b_g.mulhi16(counter));
-                    carry_rb = b_rb.mulhi16(frac);
-                    carry_g = b_g.mulhi16(frac);
+                    (carry_rb, carry_g) = (next_rb, next_g);
                     let pixel = rb.mulhi16(recip).clamp_u8().or(g.mulhi16(recip).clamp_u8().shl8());
                     pixel.store(outputs.add(j * lanes));
                 }
@@ -422,6 +497,17 @@ mod wide {
         unsafe fn add16(self, o: Self) -> Self;
         /// `pmulhuw` of 16-bit halves.
         unsafe fn mulhi16(self, o: Self) -> Self;
+        /// Wrapping products of 16-bit halves.
+        unsafe fn mullo16(self, o: Self) -> Self;
+        /// The lanes whose sign bit is set: as lanes of all ones, and as bits.
+        unsafe fn sign_lanes(self) -> (Self, u32);
+        /// `a` in the lanes `mask` sets (all ones), `b` in the rest.
+        #[inline(always)]
+        unsafe fn select(mask: Self, a: Self, b: Self) -> Self {
+            unsafe { a.and(mask).or(mask.andnot(b)) }
+        }
+        /// `!self & o`.
+        unsafe fn andnot(self, o: Self) -> Self;
         /// `packus_epi16`'s saturation of 16-bit halves (negative → 0, above 255 → 255), kept
         /// in 16 bits.
         unsafe fn clamp_u8(self) -> Self;
@@ -463,7 +549,7 @@ mod wide {
     /// The one-instruction methods of [`Wide`], the same for every width but for the
     /// intrinsics' names.
     macro_rules! lane_ops {
-        ($t:ident: $load:ident, $store:ident, $set1_32:ident, $set1_16:ident, $and:ident, $or:ident, $srli:ident, $slli:ident, $add16:ident, $mulhi16:ident, $max16:ident, $min16:ident, $zero:ident) => {
+        ($t:ident: $load:ident, $store:ident, $set1_32:ident, $set1_16:ident, $and:ident, $or:ident, $andnot:ident, $srli:ident, $slli:ident, $add16:ident, $mulhi16:ident, $mullo16:ident, $max16:ident, $min16:ident, $zero:ident) => {
             #[inline(always)]
             unsafe fn load(p: *const u32) -> Self {
                 unsafe { $t($load(p.cast())) }
@@ -480,7 +566,7 @@ mod wide {
             unsafe fn splat16(v: u16) -> Self {
                 unsafe { $t($set1_16(v as i16)) }
             }
-            lane_ops!(@binary $t: and $and, or $or, add16 $add16, mulhi16 $mulhi16);
+            lane_ops!(@binary $t: and $and, or $or, andnot $andnot, add16 $add16, mulhi16 $mulhi16, mullo16 $mullo16);
             lane_ops!(@shift $t: shr8 $srli 8, shl2 $slli 2, shl8 $slli 8);
             #[inline(always)]
             unsafe fn clamp_u8(self) -> Self {
@@ -510,8 +596,12 @@ mod wide {
 
     impl Wide for Avx512 {
         const LANES: usize = 16;
-        lane_ops!(Avx512: _mm512_loadu_epi32, _mm512_storeu_epi32, _mm512_set1_epi32, _mm512_set1_epi16, _mm512_and_si512, _mm512_or_si512,
-            _mm512_srli_epi32, _mm512_slli_epi32, _mm512_add_epi16, _mm512_mulhi_epu16, _mm512_max_epi16, _mm512_min_epi16, _mm512_setzero_si512);
+        lane_ops!(Avx512: _mm512_loadu_epi32, _mm512_storeu_epi32, _mm512_set1_epi32, _mm512_set1_epi16, _mm512_and_si512, _mm512_or_si512, _mm512_andnot_si512,
+            _mm512_srli_epi32, _mm512_slli_epi32, _mm512_add_epi16, _mm512_mulhi_epu16, _mm512_mullo_epi16, _mm512_max_epi16, _mm512_min_epi16, _mm512_setzero_si512);
+        #[inline(always)]
+        unsafe fn sign_lanes(self) -> (Self, u32) {
+            unsafe { (Avx512(_mm512_srai_epi32::<31>(self.0)), u32::from(_mm512_cmplt_epi32_mask(self.0, _mm512_setzero_si512()))) }
+        }
         #[inline(always)]
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
             unsafe {
@@ -562,8 +652,12 @@ mod wide {
 
     impl Wide for Avx2 {
         const LANES: usize = 8;
-        lane_ops!(Avx2: _mm256_loadu_si256, _mm256_storeu_si256, _mm256_set1_epi32, _mm256_set1_epi16, _mm256_and_si256, _mm256_or_si256,
-            _mm256_srli_epi32, _mm256_slli_epi32, _mm256_add_epi16, _mm256_mulhi_epu16, _mm256_max_epi16, _mm256_min_epi16, _mm256_setzero_si256);
+        lane_ops!(Avx2: _mm256_loadu_si256, _mm256_storeu_si256, _mm256_set1_epi32, _mm256_set1_epi16, _mm256_and_si256, _mm256_or_si256, _mm256_andnot_si256,
+            _mm256_srli_epi32, _mm256_slli_epi32, _mm256_add_epi16, _mm256_mulhi_epu16, _mm256_mullo_epi16, _mm256_max_epi16, _mm256_min_epi16, _mm256_setzero_si256);
+        #[inline(always)]
+        unsafe fn sign_lanes(self) -> (Self, u32) {
+            unsafe { (Avx2(_mm256_srai_epi32::<31>(self.0)), _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) as u32) }
+        }
         #[inline(always)]
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
             unsafe {
