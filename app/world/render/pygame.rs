@@ -96,6 +96,24 @@ impl<'a> CellRow<'a> {
         &mut self.pixels[x]
     }
 
+    /// Pixel `x` set to `f` of its value. (A cell of one colour is left so where that is its
+    /// value still; the value is taken from the cell rather than from the pixels just written,
+    /// which a load right after the wide stores would wait for.)
+    #[inline(always)]
+    fn update(mut self, x: usize, f: impl FnOnce(u32) -> u32) {
+        let j = usize::from(self.of_column[x]);
+        let held = self.flat[j];
+        if held == MIXED {
+            self.pixels[x] = f(self.pixels[x]);
+            return;
+        }
+        let new = f(held);
+        if new != held {
+            self.materialise(j);
+            self.pixels[x] = new;
+        }
+    }
+
     /// Columns `lo..=hi` of cell `j` filled with `value` in its pixels (unless it is held as
     /// that colour already).
     #[inline(always)]
@@ -310,20 +328,38 @@ impl Surface {
             return;
         }
         let Some(r) = self.held_row(y as usize) else { return };
-        let px = self.pixel_mut(r, x as usize);
-        let mut rgb = unpack(*px);
-        for c in 0..3 {
-            let old = i32::from(rgb[c]);
-            rgb[c] = (old + (((i32::from(color[c]) - old) * alpha) >> 8)) as u8;
+        self.update(r, x as usize, |p| {
+            let mut rgb = unpack(p);
+            for c in 0..3 {
+                let old = i32::from(rgb[c]);
+                rgb[c] = (old + (((i32::from(color[c]) - old) * alpha) >> 8)) as u8;
+            }
+            pack(rgb)
+        });
+    }
+
+    /// Held row `r`'s pixel `x` (in range) set to `f` of its value.
+    #[inline(always)]
+    fn update(&mut self, r: usize, x: usize, f: impl FnOnce(u32) -> u32) {
+        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+        match &mut self.cells {
+            Some(cells) => cells.row(row, r).update(x, f),
+            None => row[x] = f(row[x]),
         }
-        *px = pack(rgb);
     }
 }
 
 /// `span.fill(value)`: most of what drawing a frame stores, so with the widest stores the CPU
-/// has (a plain `fill` compiles to SSE2's 16 bytes).
+/// has (a plain `fill` compiles to SSE2's 16 bytes). Spans of a cell or fewer (the parts of
+/// cells, the cells of a short span) are stored in place: a call costs more than they do.
 #[inline(always)]
 fn fill(span: &mut [u32], value: u32) {
+    if span.len() <= 12 {
+        for p in span {
+            *p = value;
+        }
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
