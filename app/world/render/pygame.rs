@@ -89,31 +89,6 @@ impl<'a> CellRow<'a> {
         }
     }
 
-    /// Pixel `x`, to be written: its cell materialised first.
-    #[inline(always)]
-    fn pixel_mut(mut self, x: usize) -> &'a mut u32 {
-        self.materialise(usize::from(self.of_column[x]));
-        &mut self.pixels[x]
-    }
-
-    /// Pixel `x` set to `f` of its value. (A cell of one colour is left so where that is its
-    /// value still; the value is taken from the cell rather than from the pixels just written,
-    /// which a load right after the wide stores would wait for.)
-    #[inline(always)]
-    fn update(mut self, x: usize, f: impl FnOnce(u32) -> u32) {
-        let j = usize::from(self.of_column[x]);
-        let held = self.flat[j];
-        if held == MIXED {
-            self.pixels[x] = f(self.pixels[x]);
-            return;
-        }
-        let new = f(held);
-        if new != held {
-            self.materialise(j);
-            self.pixels[x] = new;
-        }
-    }
-
     /// Columns `lo..=hi` of cell `j` filled with `value` in its pixels (unless it is held as
     /// that colour already).
     #[inline(always)]
@@ -239,14 +214,15 @@ impl Surface {
         (row * self.width < self.pixels.len()).then_some(row)
     }
 
-    /// Held row `r`'s pixel `x` (in range), to be written.
+    /// The held rows, to draw on pixel by pixel.
     #[inline(always)]
-    fn pixel_mut(&mut self, r: usize, x: usize) -> &mut u32 {
-        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        match &mut self.cells {
-            Some(cells) => cells.row(row, r).pixel_mut(x),
-            None => &mut row[x],
-        }
+    fn pen(&mut self) -> Pen<'_> {
+        let rows = self.pixels.len() / self.width.max(1);
+        let cells = self.cells.as_mut().map(|c| {
+            let n = c.count();
+            PenCells { of_column: &c.of_column, first: &c.first, last: &c.last, flat: &mut c.flat, n }
+        });
+        Pen { width: self.width, height: self.height, mirrored: self.mirrored, band_start: self.band_start, rows, pixels: &mut self.pixels, cells }
     }
 
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
@@ -268,17 +244,6 @@ impl Surface {
     /// The columns `hline(x1, x2, …)` writes: either way round, clipped (empty when `lo > hi`).
     fn span_pixels(&self, x1: i32, x2: i32) -> [i32; 2] {
         [x1.min(x2).max(0), x1.max(x2).min(self.width as i32 - 1)]
-    }
-
-    fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
-        if x >= 0
-            && y >= 0
-            && (x as usize) < self.width
-            && (y as usize) < self.height
-            && let Some(r) = self.held_row(y as usize)
-        {
-            *self.pixel_mut(r, x as usize) = pack(color);
-        }
     }
 
     /// `put` of `pixels` at (`x0`, `y`), (`x0 + 1`, `y`), …: clipped to the surface, one
@@ -316,18 +281,88 @@ impl Surface {
             x = end;
         }
     }
+}
+
+/// A surface's held rows borrowed field by field, to draw on pixel by pixel (the outline's
+/// walk: two blends a step): what locates a pixel — the width, the band, the mirror, the cells —
+/// then stays in registers while pixels are written, where through `&mut Surface` every
+/// write might have changed it.
+struct Pen<'a> {
+    width: usize,
+    height: usize,
+    mirrored: bool,
+    band_start: usize,
+    rows: usize,
+    pixels: &'a mut [u32],
+    cells: Option<PenCells<'a>>,
+}
+
+struct PenCells<'a> {
+    of_column: &'a [u16],
+    first: &'a [u32],
+    last: &'a [u32],
+    flat: &'a mut [u32],
+    n: usize,
+}
+
+impl Pen<'_> {
+    /// The held row that drawing row `y` is stored in, if it is on the surface and in the band.
+    #[inline(always)]
+    fn held_row(&self, y: i32) -> Option<usize> {
+        if y < 0 || y as usize >= self.height {
+            return None;
+        }
+        let row = if self.mirrored { self.height - 1 - y as usize } else { y as usize };
+        let row = row.checked_sub(self.band_start)?;
+        (row < self.rows).then_some(row)
+    }
+
+    /// Held row `r`'s pixel `x` (in range) set to `f` of its value. A cell of one colour stays
+    /// so where `f` leaves that colour; otherwise the value comes from the cell, not from the
+    /// pixels its materialising just stored (a load right after wide stores waits for them).
+    #[inline(always)]
+    fn update(&mut self, r: usize, x: usize, f: impl FnOnce(u32) -> u32) {
+        let i = r * self.width + x;
+        let Some(c) = &mut self.cells else {
+            self.pixels[i] = f(self.pixels[i]);
+            return;
+        };
+        let j = usize::from(c.of_column[x]);
+        let held = c.flat[r * c.n + j];
+        if held == MIXED {
+            self.pixels[i] = f(self.pixels[i]);
+            return;
+        }
+        let new = f(held);
+        if new != held {
+            let row = r * self.width;
+            fill(&mut self.pixels[row + c.first[j] as usize..=row + c.last[j] as usize], held);
+            c.flat[r * c.n + j] = MIXED;
+            self.pixels[i] = new;
+        }
+    }
+
+    #[inline(always)]
+    fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
+        if x >= 0
+            && (x as usize) < self.width
+            && let Some(r) = self.held_row(y)
+        {
+            self.update(r, x as usize, |_| pack(color));
+        }
+    }
 
     /// SDL_gfx's weighted pixel blend: alpha = (255·w) >> 8, new = old + ⌊(src − old)·α/256⌋.
     #[inline(always)]
     fn blend(&mut self, x: i32, y: i32, color: [u8; 3], weight: u32) {
-        if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
+        if x < 0 || x as usize >= self.width {
             return;
         }
         let alpha = ((255 * weight) >> 8) as i32;
         if alpha == 0 {
             return;
         }
-        let Some(r) = self.held_row(y as usize) else { return };
+        let Some(r) = self.held_row(y) else { return };
         self.update(r, x as usize, |p| {
             let mut rgb = unpack(p);
             for c in 0..3 {
@@ -336,16 +371,6 @@ impl Surface {
             }
             pack(rgb)
         });
-    }
-
-    /// Held row `r`'s pixel `x` (in range) set to `f` of its value.
-    #[inline(always)]
-    fn update(&mut self, r: usize, x: usize, f: impl FnOnce(u32) -> u32) {
-        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        match &mut self.cells {
-            Some(cells) => cells.row(row, r).update(x, f),
-            None => row[x] = f(row[x]),
-        }
     }
 }
 
@@ -647,15 +672,16 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
     let dx = xb - xa;
     let dy = yb - ya;
     if dx == 0 {
+        let (lo, hi) = surf.drawing_rows();
+        let mut pen = surf.pen();
         if dy > 0 {
-            let (lo, hi) = surf.drawing_rows();
             for y in ya.max(lo)..=yb.min(hi) {
                 if !skip.overwrites(x1, y) {
-                    surf.put(x1, y, color);
+                    pen.put(x1, y, color);
                 }
             }
         } else if !skip.overwrites(x1, y1) {
-            surf.put(x1, y1, color);
+            pen.put(x1, y1, color);
         }
         return;
     }
@@ -663,15 +689,16 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
         surf.hline(xa, xb, y1, color);
         return;
     }
+    let (band_lo, band_hi) = surf.drawing_rows();
+    let mut pen = surf.pen();
     let xdir = dx.signum();
     let dx = dx.abs();
     if !skip.overwrites(x1, y1) {
-        surf.put(x1, y1, color);
+        pen.put(x1, y1, color);
     }
     // Wu's walk: after k steps the accumulator is k·e mod 2³² and has wrapped ⌊k·e / 2³²⌋
     // times (e = 0 stands for 2³², which wraps every step: the 45° line). So the walk can
     // start at the first step whose pixels reach the band's rows and stop after the last.
-    let (band_lo, band_hi) = surf.drawing_rows();
     let walked = |e: u32, k: i32| -> (u32, i32) {
         let step = if e == 0 { 1u64 << 32 } else { u64::from(e) };
         let total = step * k as u64;
@@ -695,10 +722,10 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             let r = ya + k;
             let w = acc >> 24;
             if !skip.overwrites(c, r) {
-                surf.blend(c, r, color, 255 - w);
+                pen.blend(c, r, color, 255 - w);
             }
             if !skip.overwrites(c + xdir, r) {
-                surf.blend(c + xdir, r, color, w);
+                pen.blend(c + xdir, r, color, w);
             }
         }
     } else {
@@ -723,10 +750,10 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             let c = xa + xdir * k;
             let w = acc >> 24;
             if !skip.overwrites(c, r) {
-                surf.blend(c, r, color, 255 - w);
+                pen.blend(c, r, color, 255 - w);
             }
             if !skip.overwrites(c, r + 1) {
-                surf.blend(c, r + 1, color, w);
+                pen.blend(c, r + 1, color, w);
             }
         }
     }

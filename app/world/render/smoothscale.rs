@@ -252,13 +252,16 @@ impl Shrink {
                     // (Each path splats the segment's shares for itself: shared from a block
                     // before both, LLVM's instruction selection no longer sees `pmulhuw` in a
                     // path's multiplies and widens them into 32-bit ones.)
-                    let shares = || (V::splat16(seg.counter as u16), V::splat16(seg.frac as u16));
+                    let shares = (seg.counter as u16, seg.frac as u16);
                     // The rows whose segment is held in its pixels.
                     let cells = if flats.is_some() { V::load(flat_columns.add(j * lanes)) } else { V::splat(MIXED) };
                     let (mixed, mixed_lanes) = cells.sign_lanes();
-                    let (mut rb, mut g, mut next_rb, mut next_g) = (carry_rb, carry_g, carry_rb, carry_g);
-                    if mixed_lanes != 0 {
-                        let (counter, frac) = shares();
+                    // Where the rows' segments are of one colour: the sum of its whole pixels is
+                    // the colour times their count.
+                    let [rb, g, next_rb, next_g] = if mixed_lanes == 0 {
+                        one_colour_sums(cells, [carry_rb, carry_g], seg, shares, [rb_mask, g_mask])
+                    } else {
+                        let (counter, frac) = (V::splat16(shares.0), V::splat16(shares.1));
                         ready = ready.max(seg.first - seg.first % lanes);
                         while ready <= seg.boundary {
                             let n = lanes.min(sw - ready);
@@ -267,6 +270,7 @@ impl Shrink {
                             ready += lanes;
                         }
                         // Red and blue in the two 16-bit halves of each lane, green in the low one.
+                        let (mut rb, mut g) = (carry_rb, carry_g);
                         for x in seg.first..seg.boundary {
                             let p = V::load(column(x));
                             rb = rb.add16(p.and(rb_mask));
@@ -274,25 +278,19 @@ impl Shrink {
                         }
                         let p = V::load(column(seg.boundary));
                         let (b_rb, b_g) = (p.and(rb_mask).shl2(), p.shr8().and(g_mask).shl2());
-                        rb = rb.add16(b_rb.mulhi16(counter));
-                        g = g.add16(b_g.mulhi16(counter));
-                        next_rb = b_rb.mulhi16(frac);
-                        next_g = b_g.mulhi16(frac);
-                    }
-                    if mixed_lanes != every_lane {
-                        // One colour: its whole pixels' sum is the colour times their count.
-                        let (counter, frac) = shares();
-                        let (c_rb, c_g) = (cells.and(rb_mask), cells.shr8().and(g_mask));
-                        let whole = V::splat16(seg.whole as u16);
-                        let (b_rb, b_g) = (c_rb.shl2(), c_g.shl2());
-                        let flat_rb = carry_rb.add16(c_rb.mullo16(whole)).add16(b_rb.mulhi16(counter));
-                        let flat_g = carry_g.add16(c_g.mullo16(whole)).add16(b_g.mulhi16(counter));
-                        rb = V::select(mixed, rb, flat_rb);
-                        g = V::select(mixed, g, flat_g);
-                        next_rb = V::select(mixed, next_rb, b_rb.mulhi16(frac));
-                        next_g = V::select(mixed, next_g, b_g.mulhi16(frac));
-                    }
+                        let summed = [rb.add16(b_rb.mulhi16(counter)), g.add16(b_g.mulhi16(counter)), b_rb.mulhi16(frac), b_g.mulhi16(frac)];
+                        if mixed_lanes == every_lane {
+                            summed
+                        } else {
+                            let flat = one_colour_sums(cells, [carry_rb, carry_g], seg, shares, [rb_mask, g_mask]);
+                            let ([rb, g, next_rb, next_g], [f_rb, f_g, f_next_rb, f_next_g]) = (summed, flat);
+                            [V::select(mixed, rb, f_rb), V::select(mixed, g, f_g), V::select(mixed, next_rb, f_next_rb), V::select(mixed, next_g, f_next_g)]
+                        }
+                    };
                     (carry_rb, carry_g) = (next_rb, next_g);
+                    // (Opaque to LLVM: knowing the splat, it widens the multiplies into 32-bit
+                    // lanes and packs them back.)
+                    let recip = std::hint::black_box(recip);
                     let pixel = rb.mulhi16(recip).clamp_u8().or(g.mulhi16(recip).clamp_u8().shl8());
                     pixel.store(outputs.add(j * lanes));
                 }
@@ -349,6 +347,33 @@ impl Shrink {
                 rgb.copy_from_slice(&[bgrx[2], bgrx[1], bgrx[0]]);
             }
         }
+    }
+}
+
+/// A segment's red-and-blue and green sums, and the shares of its boundary pixel carried to
+/// the next, in rows where every pixel of it is `cells`' colour: the colour times the whole
+/// pixels, exactly what summing them gives (pygame's 16-bit lanes wrap alike).
+///
+/// # Safety
+/// The CPU runs `V`'s instructions.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn one_colour_sums<V: wide::Wide>(
+    cells: V,
+    [carry_rb, carry_g]: [V; 2],
+    seg: &Segment,
+    (counter, frac): (u16, u16),
+    [rb_mask, g_mask]: [V; 2],
+) -> [V; 4] {
+    // SAFETY: the caller's promise.
+    unsafe {
+        let (counter, frac) = (V::splat16(counter), V::splat16(frac));
+        let (c_rb, c_g) = (cells.and(rb_mask), cells.shr8().and(g_mask));
+        let whole = V::splat16(seg.whole as u16);
+        let (b_rb, b_g) = (c_rb.shl2(), c_g.shl2());
+        let rb = carry_rb.add16(c_rb.mullo16(whole)).add16(b_rb.mulhi16(counter));
+        let g = carry_g.add16(c_g.mullo16(whole)).add16(b_g.mulhi16(counter));
+        [rb, g, b_rb.mulhi16(frac), b_g.mulhi16(frac)]
     }
 }
 
