@@ -93,10 +93,21 @@ impl<'a> CellRow<'a> {
     /// that colour already).
     #[inline(always)]
     fn fill_part(&mut self, j: usize, lo: usize, hi: usize, value: u32) {
-        if self.flat[j] != value {
-            self.materialise(j);
-            fill(&mut self.pixels[lo..=hi], value);
+        let held = self.flat[j];
+        if held == value {
+            return;
         }
+        if held == MIXED {
+            return fill(&mut self.pixels[lo..=hi], value);
+        }
+        // The cell's colour where the span leaves it, the span's where it covers it: each
+        // pixel stored once.
+        let cell = &mut self.pixels[self.first[j] as usize..=self.last[j] as usize];
+        let (lo, hi) = (lo - self.first[j] as usize, hi - self.first[j] as usize);
+        cell[..lo].fill(held);
+        cell[lo..=hi].fill(value);
+        cell[hi + 1..].fill(held);
+        self.flat[j] = MIXED;
     }
 
     /// `hline`'s fill of columns `lo..=hi` (in range, `lo ≤ hi`): the cells it covers whole
@@ -363,13 +374,13 @@ impl Pen<'_> {
             return;
         }
         let Some(r) = self.held_row(y) else { return };
-        self.update(r, x as usize, |p| {
-            let mut rgb = unpack(p);
-            for c in 0..3 {
-                let old = i32::from(rgb[c]);
-                rgb[c] = (old + (((i32::from(color[c]) - old) * alpha) >> 8)) as u8;
-            }
-            pack(rgb)
+        // Each channel old + ⌊(src − old)·α / 256⌋ = ⌊(old·(256 − α) + src·α) / 256⌋ (old·256
+        // is a whole multiple), which for red and blue at once and green stays within its field.
+        let (src, alpha) = (pack(color), alpha as u32);
+        self.update(r, x as usize, |old| {
+            let rb = ((old & 0xFF_00FF) * (256 - alpha) + (src & 0xFF_00FF) * alpha) >> 8;
+            let g = ((old & 0xFF00) * (256 - alpha) + (src & 0xFF00) * alpha) >> 8;
+            (rb & 0xFF_00FF) | (g & 0xFF00)
         });
     }
 }
