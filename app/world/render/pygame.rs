@@ -237,19 +237,7 @@ impl Surface {
     }
 
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
-        if y < 0 || y >= self.height as i32 {
-            return;
-        }
-        let [lo, hi] = self.span_pixels(x1, x2);
-        if lo > hi {
-            return;
-        }
-        let Some(r) = self.held_row(y as usize) else { return };
-        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        match &mut self.cells {
-            Some(cells) => cells.row(row, r).fill(lo as usize, hi as usize, pack(color)),
-            None => fill(&mut row[lo as usize..=hi as usize], pack(color)),
-        }
+        self.pen().hline(x1, x2, y, color);
     }
 
     /// The columns `hline(x1, x2, …)` writes: either way round, clipped (empty when `lo > hi`).
@@ -354,6 +342,24 @@ impl Pen<'_> {
     }
 
     #[inline(always)]
+    fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
+        let (lo, hi) = (x1.min(x2).max(0), x1.max(x2).min(self.width as i32 - 1));
+        if lo > hi {
+            return;
+        }
+        let Some(r) = self.held_row(y) else { return };
+        let (lo, hi, value) = (lo as usize, hi as usize, pack(color));
+        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+        match &mut self.cells {
+            Some(c) => {
+                let flat = &mut c.flat[r * c.n..(r + 1) * c.n];
+                CellRow { of_column: c.of_column, first: c.first, last: c.last, flat, pixels: row }.fill(lo, hi, value);
+            }
+            None => fill(&mut row[lo..=hi], value),
+        }
+    }
+
+    #[inline(always)]
     fn put(&mut self, x: i32, y: i32, color: [u8; 3]) {
         if x >= 0
             && (x as usize) < self.width
@@ -454,8 +460,9 @@ pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8;
     for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| all.push((y, xa, xb)));
     spans.find_overwritten(surf);
     aapolygon_outside(surf, vx, vy, color, spans);
+    let mut pen = surf.pen();
     for &(y, xa, xb) in &spans.all {
-        surf.hline(xa, xb, y, color);
+        pen.hline(xa, xb, y, color);
     }
 }
 
@@ -584,13 +591,17 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
         let start = if divide { 0 } else { 65536 * (first - y1) };
         edges.push(Edge { first, last, y1, x1, x2, d, q: start / d, r: start % d, step_q: 65536 / d, step_r: 65536 % d, divide });
     }
+    // (A scanline crosses at most every edge: the crossings are written in place, not pushed.)
+    ints.resize(edges.len(), 0);
     for y in lo..=hi {
-        ints.clear();
+        let mut crossings = 0;
         for e in edges.iter_mut() {
             if e.first <= y && y <= e.last {
-                ints.push(e.cross(y));
+                ints[crossings] = e.cross(y);
+                crossings += 1;
             }
         }
+        let ints = &mut ints[..crossings];
         sort_crossings(ints);
         let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
         for pair in ints.chunks_exact(2) {
