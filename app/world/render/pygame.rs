@@ -454,12 +454,16 @@ pub fn filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]
 /// where each row has one span (every convex shape) those blends are skipped: the pixels come
 /// out as drawing both in full leaves them.
 pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], spans: &mut Spans) {
-    let (rows, height) = (surf.drawing_rows(), surf.height as i32);
-    let Spans { all, scanlines, .. } = spans;
-    all.clear();
-    for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| all.push((y, xa, xb)));
-    spans.find_overwritten(surf);
-    aapolygon_outside(surf, vx, vy, color, spans);
+    spans.compute(surf, vx, vy);
+    aa_filled_polygon_spanned(surf, vx, vy, color, spans, &Spans::default());
+}
+
+/// [`aa_filled_polygon`] with its spans computed ([`Spans::compute`]) and those of the shape
+/// drawn right after it, `next` (or none): the outline's blends that the next shape's fill
+/// overwrites are skipped too — nothing in between reads them (the next shape's own outline
+/// skips the pixels under its fill).
+pub fn aa_filled_polygon_spanned(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], spans: &Spans, next: &Spans) {
+    aapolygon_outside(surf, vx, vy, color, [spans, next]);
     let mut pen = surf.pen();
     for &(y, xa, xb) in &spans.all {
         pen.hline(xa, xb, y, color);
@@ -528,6 +532,16 @@ impl Edge {
 }
 
 impl Spans {
+    /// The spans `filled_polygon` of the polygon fills in `surf`'s band, and the pixels they
+    /// overwrite.
+    pub fn compute(&mut self, surf: &Surface, vx: &[i16], vy: &[i16]) {
+        let (rows, height) = (surf.drawing_rows(), surf.height as i32);
+        let Spans { all, scanlines, .. } = self;
+        all.clear();
+        for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| all.push((y, xa, xb)));
+        self.find_overwritten(surf);
+    }
+
     fn find_overwritten(&mut self, surf: &Surface) {
         self.overwritten.clear();
         let Some(&(first, ..)) = self.all.first() else { return };
@@ -683,8 +697,9 @@ fn clip_line(surf: &Surface, p: &mut [i32; 4]) -> bool {
 }
 
 /// One anti-aliased line without its end point (SDL_gfx `_aalineColor`, draw_endpoint 0),
-/// leaving out the pixels `skip`'s fill overwrites.
-fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], skip: &Spans) {
+/// leaving out the pixels either of `skip`'s fills overwrites.
+fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], [own, next]: [&Spans; 2]) {
+    let skip = |x: i32, y: i32| own.overwrites(x, y) || next.overwrites(x, y);
     let mut p = [i32::from(x1), i32::from(y1), i32::from(x2), i32::from(y2)];
     if !clip_line(surf, &mut p) {
         return;
@@ -698,11 +713,11 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
         let mut pen = surf.pen();
         if dy > 0 {
             for y in ya.max(lo)..=yb.min(hi) {
-                if !skip.overwrites(x1, y) {
+                if !skip(x1, y) {
                     pen.put(x1, y, color);
                 }
             }
-        } else if !skip.overwrites(x1, y1) {
+        } else if !skip(x1, y1) {
             pen.put(x1, y1, color);
         }
         return;
@@ -715,7 +730,7 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
     let mut pen = surf.pen();
     let xdir = dx.signum();
     let dx = dx.abs();
-    if !skip.overwrites(x1, y1) {
+    if !skip(x1, y1) {
         pen.put(x1, y1, color);
     }
     // Wu's walk: after k steps the accumulator is k·e mod 2³² and has wrapped ⌊k·e / 2³²⌋
@@ -743,10 +758,10 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             acc = new;
             let r = ya + k;
             let w = acc >> 24;
-            if !skip.overwrites(c, r) {
+            if !skip(c, r) {
                 pen.blend(c, r, color, 255 - w);
             }
-            if !skip.overwrites(c + xdir, r) {
+            if !skip(c + xdir, r) {
                 pen.blend(c + xdir, r, color, w);
             }
         }
@@ -771,10 +786,10 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             acc = new;
             let c = xa + xdir * k;
             let w = acc >> 24;
-            if !skip.overwrites(c, r) {
+            if !skip(c, r) {
                 pen.blend(c, r, color, 255 - w);
             }
-            if !skip.overwrites(c, r + 1) {
+            if !skip(c, r + 1) {
                 pen.blend(c, r + 1, color, w);
             }
         }
@@ -783,11 +798,12 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
 
 /// `gfxdraw.aapolygon`: the outline as separate lines, each blended onto the last.
 pub fn aapolygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]) {
-    aapolygon_outside(surf, vx, vy, color, &Spans::default());
+    let none = Spans::default();
+    aapolygon_outside(surf, vx, vy, color, [&none, &none]);
 }
 
-/// [`aapolygon`] but for the pixels `skip`'s fill overwrites.
-fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], skip: &Spans) {
+/// [`aapolygon`] but for the pixels either of `skip`'s fills overwrites.
+fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], skip: [&Spans; 2]) {
     let n = vx.len();
     for i in 0..n {
         let j = (i + 1) % n;

@@ -20,7 +20,8 @@ pub struct ExactRenderer {
     shrink: Shrink,
     tmp: Vec<u8>,
     ints: Vec<i32>,
-    spans: pygame::Spans,
+    /// The spans of the shape drawn and of the next one.
+    spans: [pygame::Spans; 2],
     /// The frame's shapes, ready to draw band after band.
     prepared: Prepared,
 }
@@ -67,7 +68,7 @@ impl Default for ExactRenderer {
             shrink,
             tmp: Vec::new(),
             ints: Vec::new(),
-            spans: pygame::Spans::default(),
+            spans: Default::default(),
             prepared: Prepared::default(),
         }
     }
@@ -151,17 +152,37 @@ impl ExactRenderer {
         if !p.covered && first == 0 {
             surf.clear();
         }
-        for shape in &p.shapes[first..] {
+        // The spans of each anti-aliased shape are computed while the shape before it is drawn
+        // (its outline skips what they will overwrite), then drawn with it.
+        let [spans, next] = &mut self.spans;
+        let mut next_ready = false;
+        for (i, shape) in p.shapes.iter().enumerate().skip(first) {
             surf.mirrored = shape.mirrored;
             if !surf.touches(shape.rows.0, shape.rows.1) {
+                next_ready = false;
                 continue;
             }
             let v = shape.vertices.clone();
-            if shape.anti_aliased {
-                pygame::aa_filled_polygon(surf, &p.vx[v.clone()], &p.vy[v], shape.color, &mut self.spans);
-            } else {
+            if !shape.anti_aliased {
                 pygame::draw_polygon(surf, &p.ix[v.clone()], &p.iy[v], shape.color, &mut self.ints);
+                next_ready = false;
+                continue;
             }
+            if next_ready {
+                std::mem::swap(spans, next);
+            } else {
+                spans.compute(surf, &p.vx[v.clone()], &p.vy[v.clone()]);
+            }
+            next_ready = match p.shapes.get(i + 1) {
+                Some(n) if n.anti_aliased && n.mirrored == shape.mirrored && surf.touches(n.rows.0, n.rows.1) => {
+                    let w = n.vertices.clone();
+                    next.compute(surf, &p.vx[w.clone()], &p.vy[w]);
+                    true
+                }
+                _ => false,
+            };
+            let none = &pygame::Spans::default();
+            pygame::aa_filled_polygon_spanned(surf, &p.vx[v.clone()], &p.vy[v], shape.color, spans, if next_ready { next } else { none });
         }
         surf.mirrored = false;
         pygame::blit_rendered(surf, &p.text);
