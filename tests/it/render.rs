@@ -217,6 +217,64 @@ fn the_exact_observation_drawn_band_by_band_is_the_whole_surface_shrunk() {
     assert!(frames > 100);
 }
 
+#[test]
+fn the_exact_observation_is_the_primitives_drawn_one_after_another() {
+    // The renderer's shortcuts — bands, cells of one colour, the panel's bands, the outline's
+    // skipped pixels under its own and the next shape's fill — against the reference's calls
+    // made plainly, one after another, on a whole surface: `aapolygon` then `filled_polygon`
+    // for each ground shape, `draw.polygon` for the car and the panel, the text, the flip
+    // (drawing mirrored), then `smoothscale`.
+    use pitlane::render::pygame::{self, Font, Scanlines, Surface};
+    use pitlane::render::scene::{self, CarShapes, Fill, Scene};
+    use pitlane::render::smoothscale::smoothscale;
+    let mut env = new_env(EnvConfig::default(), ObsMode::Off);
+    let mut renderer = ExactRenderer::default();
+    let (font, mut scene, mut scratch, mut ints) = (Font::reference(), Scene::default(), Scanlines::default(), Vec::new());
+    let (mut obs, mut expected, mut tmp) = (Vec::new(), vec![0u8; 96 * 96 * 3], Vec::new());
+    let mut rng = pitlane::sim::rng::Pcg64::from_seed(11);
+    let mut frames = 0;
+    for seed in [1, 8] {
+        env.reset(Some(seed));
+        for k in 0..300 {
+            let action = if k < 50 { [0.0, 0.4, 0.0] } else { [rng.uniform(-1.0, 1.0), rng.uniform(0.0, 1.0), rng.uniform(0.0, 0.2)] };
+            if env.step(Action::Continuous(action)).unwrap().terminated {
+                break;
+            }
+            if k % 9 != 0 {
+                continue;
+            }
+            let world = env.world().unwrap();
+            scene::build(world, &CarShapes::default(), &mut scene);
+            let mut plain = Surface::new(1000, 800);
+            let layers = scene.world.iter().map(|s| (s, true)).chain(scene.hud.iter().map(|s| (s, false)));
+            for (shape, mirrored) in layers {
+                plain.mirrored = mirrored;
+                let pts = scene.shape_points(shape);
+                if mirrored && shape.fill == Fill::AntiAliased {
+                    let vx: Vec<i16> = pts.iter().map(|q| pygame::gfx_coord(q[0])).collect();
+                    let vy: Vec<i16> = pts.iter().map(|q| pygame::gfx_coord(q[1])).collect();
+                    pygame::aapolygon(&mut plain, &vx, &vy, shape.color);
+                    pygame::filled_polygon(&mut plain, &vx, &vy, shape.color, &mut scratch);
+                } else {
+                    let xs: Vec<i32> = pts.iter().map(|q| q[0] as i32).collect();
+                    let ys: Vec<i32> = pts.iter().map(|q| q[1] as i32).collect();
+                    pygame::draw_polygon(&mut plain, &xs, &ys, shape.color, &mut ints);
+                }
+            }
+            plain.mirrored = false;
+            pygame::blit_rendered(&mut plain, &font.render(&scene.reward_text));
+            renderer.draw_surface(&scene);
+            let at = renderer.surface().pixels.iter().zip(&plain.pixels).position(|(a, b)| a != b);
+            assert!(at.is_none(), "seed {seed} step {k}: the surface differs at pixel {at:?}");
+            renderer.observe(world, &mut obs);
+            smoothscale(&plain, 96, 96, &mut expected, &mut tmp);
+            assert!(obs == expected, "seed {seed} step {k}: the observation differs");
+            frames += 1;
+        }
+    }
+    assert!(frames > 50);
+}
+
 /// SDL_gfx's `filledPolygonRGBAMT` scanline loop as written (a division per edge and scanline),
 /// the spans it fills on a surface `w` × `h`.
 fn sdl_gfx_filled_spans(vx: &[i16], vy: &[i16], w: i32, h: i32) -> Vec<(i32, i32, i32)> {
