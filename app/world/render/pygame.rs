@@ -607,17 +607,29 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
     }
     // (A scanline crosses at most every edge: the crossings are written in place, not pushed.)
     ints.resize(edges.len(), 0);
+    let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
     for y in lo..=hi {
-        let mut crossings = 0;
+        let (mut crossings, mut first_two) = (0, [0; 2]);
         for e in edges.iter_mut() {
             if e.first <= y && y <= e.last {
-                ints[crossings] = e.cross(y);
+                let x = e.cross(y);
+                ints[crossings] = x;
+                if crossings < 2 {
+                    first_two[crossings] = x;
+                }
                 crossings += 1;
             }
         }
+        // Most scanlines of the quads drawn here cross two edges: those two are ordered in
+        // registers (read back from `ints`, two stores would stall one wider load).
+        if crossings == 2 {
+            let [a, b] = first_two;
+            let (a, b) = if a > b { (b, a) } else { (a, b) };
+            f(y, round(a.wrapping_add(1)), round(b.wrapping_sub(1)));
+            continue;
+        }
         let ints = &mut ints[..crossings];
-        sort_crossings(ints);
-        let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
+        ints.sort_unstable();
         for pair in ints.chunks_exact(2) {
             f(y, round(pair[0].wrapping_add(1)), round(pair[1].wrapping_sub(1)));
         }
