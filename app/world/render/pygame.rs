@@ -536,25 +536,31 @@ impl Spans {
     /// overwrite.
     pub fn compute(&mut self, surf: &Surface, vx: &[i16], vy: &[i16]) {
         let (rows, height) = (surf.drawing_rows(), surf.height as i32);
-        let Spans { all, scanlines, .. } = self;
+        let Spans { all, first, overwritten, scanlines } = self;
         all.clear();
-        for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| all.push((y, xa, xb)));
-        self.find_overwritten(surf);
-    }
-
-    fn find_overwritten(&mut self, surf: &Surface) {
-        self.overwritten.clear();
-        let Some(&(first, ..)) = self.all.first() else { return };
-        self.first = first;
-        for &(y, xa, xb) in &self.all {
-            let row = (y - first) as usize;
-            if row < self.overwritten.len() {
-                // Two spans on a row: nothing is skipped (the outline is drawn in full).
-                self.overwritten.clear();
+        overwritten.clear();
+        // (The overwritten columns are kept as the spans come, not read back from `all` after:
+        // each load of a span just stored would wait for the store.)
+        let mut one_a_row = true;
+        for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| {
+            all.push((y, xa, xb));
+            if !one_a_row {
                 return;
             }
-            self.overwritten.resize(row, [1, 0]);
-            self.overwritten.push(surf.span_pixels(xa, xb));
+            if all.len() == 1 {
+                *first = y;
+            }
+            let row = (y - *first) as usize;
+            if row < overwritten.len() {
+                // Two spans on a row: nothing is skipped (the outline is drawn in full).
+                one_a_row = false;
+                return;
+            }
+            overwritten.resize(row, [1, 0]);
+            overwritten.push(surf.span_pixels(xa, xb));
+        });
+        if !one_a_row {
+            overwritten.clear();
         }
     }
 
