@@ -308,18 +308,28 @@ impl Shrink {
 
     /// The y pass over all of `tmp` into `out` (`dst_h` rows of `dst_w` RGB pixels).
     pub fn y_pass(&self, tmp: &[u8], out: &mut [u8]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.isa != Isa::Portable {
-            // SAFETY: both vector paths need AVX2, and `isa` is a path this CPU runs.
-            return unsafe { self.y_pass_avx2(tmp, out) };
+        match self.isa {
+            // SAFETY: `isa` is a path this CPU runs.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => unsafe { self.y_pass_avx512(tmp, out) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => unsafe { self.y_pass_avx2(tmp, out) },
+            _ => self.y_pass_lanes(tmp, out),
         }
-        self.y_pass_lanes(tmp, out);
     }
 
     /// [`Shrink::y_pass`]'s lanes vectorised by LLVM 16 at a time rather than SSE2's 8.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn y_pass_avx2(&self, tmp: &[u8], out: &mut [u8]) {
+        self.y_pass_lanes(tmp, out);
+    }
+
+    /// … and 32 at a time.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw")]
+    fn y_pass_avx512(&self, tmp: &[u8], out: &mut [u8]) {
         self.y_pass_lanes(tmp, out);
     }
 
