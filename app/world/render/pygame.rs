@@ -487,6 +487,9 @@ pub struct Spans {
 pub struct Scanlines {
     ints: Vec<i32>,
     edges: Vec<Edge>,
+    /// The rows where the edges crossing a scanline change, and those edges.
+    cuts: Vec<i32>,
+    active: Vec<usize>,
 }
 
 /// One edge of a filled polygon over the scanlines it crosses, `y1 < y2`. SDL_gfx computes its
@@ -556,7 +559,9 @@ impl Spans {
                 one_a_row = false;
                 return;
             }
-            overwritten.resize(row, [1, 0]);
+            if row > overwritten.len() {
+                overwritten.resize(row, [1, 0]);
+            }
             overwritten.push(surf.span_pixels(xa, xb));
         });
         if !one_a_row {
@@ -583,7 +588,7 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
     let maxy = i32::from(*vy.iter().max().unwrap_or(&0));
     // Scanlines are independent: only the band's are computed.
     let (lo, hi) = (miny.max(0).max(band_lo), maxy.min(height - 1).min(band_hi));
-    let Scanlines { ints, edges } = scratch;
+    let edges = &mut scratch.edges;
     edges.clear();
     for i in 0..n {
         let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
@@ -611,34 +616,55 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
         let start = if divide { 0 } else { 65536 * (first - y1) };
         edges.push(Edge { first, last, y1, x1, x2, d, q: start / d, r: start % d, step_q: 65536 / d, step_r: 65536 % d, divide });
     }
-    // (A scanline crosses at most every edge: the crossings are written in place, not pushed.)
-    ints.resize(edges.len(), 0);
+    // The scanlines come in runs over which the same edges cross them (from one edge's first or
+    // last row to the next): each run is walked with its edges, and a run of two (every run of a
+    // convex shape) without testing which edges cross each scanline.
+    let Scanlines { ints, edges, cuts, active } = scratch;
+    cuts.clear();
+    cuts.push(lo);
+    cuts.push(hi + 1);
+    for e in edges.iter() {
+        cuts.push(e.first);
+        cuts.push(e.last.min(hi) + 1);
+    }
+    cuts.sort_unstable();
+    cuts.dedup();
     let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
-    for y in lo..=hi {
-        let (mut crossings, mut first_two) = (0, [0; 2]);
-        for e in edges.iter_mut() {
-            if e.first <= y && y <= e.last {
-                let x = e.cross(y);
-                ints[crossings] = x;
-                if crossings < 2 {
-                    first_two[crossings] = x;
-                }
-                crossings += 1;
-            }
-        }
-        // Most scanlines of the quads drawn here cross two edges: those two are ordered in
-        // registers (read back from `ints`, two stores would stall one wider load).
-        if crossings == 2 {
-            let [a, b] = first_two;
-            let (a, b) = if a > b { (b, a) } else { (a, b) };
-            f(y, round(a.wrapping_add(1)), round(b.wrapping_sub(1)));
+    for run in cuts.windows(2) {
+        let (from, to) = (run[0].max(lo), (run[1] - 1).min(hi));
+        if from > to {
             continue;
         }
-        let ints = &mut ints[..crossings];
-        ints.sort_unstable();
-        for pair in ints.chunks_exact(2) {
-            f(y, round(pair[0].wrapping_add(1)), round(pair[1].wrapping_sub(1)));
+        active.clear();
+        active.extend((0..edges.len()).filter(|&k| edges[k].first <= from && from <= edges[k].last));
+        if let [a, b] = active[..] {
+            let (a, b) = pair_mut(edges, a, b);
+            for y in from..=to {
+                let (xa, xb) = (a.cross(y), b.cross(y));
+                let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
+                f(y, round(xa.wrapping_add(1)), round(xb.wrapping_sub(1)));
+            }
+            continue;
         }
+        for y in from..=to {
+            ints.clear();
+            ints.extend(active.iter().map(|&k| edges[k].cross(y)));
+            ints.sort_unstable();
+            for pair in ints.chunks_exact(2) {
+                f(y, round(pair[0].wrapping_add(1)), round(pair[1].wrapping_sub(1)));
+            }
+        }
+    }
+}
+
+/// Two distinct elements of a slice, both mutable.
+fn pair_mut<T>(items: &mut [T], a: usize, b: usize) -> (&mut T, &mut T) {
+    if a < b {
+        let (head, tail) = items.split_at_mut(b);
+        (&mut head[a], &mut tail[0])
+    } else {
+        let (head, tail) = items.split_at_mut(a);
+        (&mut tail[0], &mut head[b])
     }
 }
 
