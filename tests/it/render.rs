@@ -319,7 +319,10 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
     use pitlane::render::pygame::{self, Scanlines, Spans, Surface};
     use pitlane::render::smoothscale::{Isa, Shrink};
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(17);
-    let (mut ints, mut held, mut plain) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut ints, mut held, mut plain_tmp) = (Vec::new(), Vec::new(), Vec::new());
+    let mut plain = Surface::new(1000, 800);
+    let sizes = Isa::available().into_iter().flat_map(|isa| [(96, 96), (600, 400)].map(|(dw, dh)| (isa, dw, dh)));
+    let mut shrinks: Vec<Shrink> = sizes.map(|(isa, dw, dh)| Shrink::with_isa(1000, 800, dw, dh, isa).unwrap()).collect();
     let (w, h) = (1000, 800);
     let mut scratch = Scanlines::default();
     let mut spans = Spans::default();
@@ -346,28 +349,34 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
         pygame::aapolygon(&mut whole, &vx, &vy, [200, 100, 50]);
         pygame::filled_polygon(&mut whole, &vx, &vy, [200, 100, 50], &mut scratch);
         let mut banded = Surface::new(w, h);
-        // And on a surface held in the x pass's cells: the same pixels once materialised, and
-        // the same x pass as of those pixels on every path.
-        let mut celled = Surface::with_cells(w, h, Shrink::new(w, h, 96, 96).segment_firsts());
-        let (xs, ys) = ([0, w as i32 - 1, w as i32 - 1, 0], [0, 0, h as i32 - 1, h as i32 - 1]);
         for start in (0..h).step_by(32) {
             banded.set_band(start..start + 32);
             banded.pixels.fill(0x0010_2030);
             pygame::aa_filled_polygon(&mut banded, &vx, &vy, [200, 100, 50], &mut spans);
             assert!(banded.pixels[..] == whole.pixels[start * w..(start + 32) * w], "polygon {k} rows {start}..: {vx:?} {vy:?}");
-            if k % 10 == 0 {
-                celled.set_band(start..start + 32);
-                pygame::draw_polygon(&mut celled, &xs, &ys, [16, 32, 48], &mut ints);
-                pygame::aa_filled_polygon(&mut celled, &vx, &vy, [200, 100, 50], &mut spans);
-                for &isa in &Isa::available() {
-                    let mut shrink = Shrink::with_isa(w, h, 96, 96, isa).unwrap();
-                    shrink.x_pass(&celled, &mut held);
-                    shrink.x_pass(&banded, &mut plain);
-                    assert!(held == plain, "polygon {k} rows {start}.. on {isa:?}: the x pass of the cells differs");
-                }
-                celled.materialise();
-                assert!(celled.pixels[..] == banded.pixels[..], "polygon {k} rows {start}..: the cells materialise differently");
+        }
+        // And on a surface held in the x pass's cells, in bands of 20 rows (groups of 16 and 8
+        // rows left over): the same pixels once materialised, and the same x pass as of those
+        // pixels on every path, and through another shrink's plan (the cells then materialised).
+        if k % 25 != 0 {
+            continue;
+        }
+        let mut celled = Surface::with_cells(w, h, Shrink::new(w, h, 96, 96).segment_firsts());
+        let (xs, ys) = ([0, w as i32 - 1, w as i32 - 1, 0], [0, 0, h as i32 - 1, h as i32 - 1]);
+        for start in (0..h).step_by(20) {
+            let rows = start..(start + 20).min(h);
+            celled.set_band(rows.clone());
+            pygame::draw_polygon(&mut celled, &xs, &ys, [16, 32, 48], &mut ints);
+            pygame::aa_filled_polygon(&mut celled, &vx, &vy, [200, 100, 50], &mut spans);
+            plain.set_band(rows.clone());
+            plain.pixels.copy_from_slice(&whole.pixels[rows.start * w..rows.end * w]);
+            for shrink in &mut shrinks {
+                shrink.x_pass(&celled, &mut held);
+                shrink.x_pass(&plain, &mut plain_tmp);
+                assert!(held == plain_tmp, "polygon {k} rows {rows:?} on {:?}: the x pass of the cells differs", shrink.isa());
             }
+            celled.materialise();
+            assert!(celled.pixels[..] == plain.pixels[..], "polygon {k} rows {rows:?}: the cells materialise differently");
         }
     }
 }

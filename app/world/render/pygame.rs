@@ -8,7 +8,9 @@ pub struct Surface {
     pub width: usize,
     pub height: usize,
     /// The stored rows `band_start..` that are held (all of them unless
-    /// [`Surface::set_band`] says otherwise); drawing elsewhere is dropped. Drawing every shape
+    /// [`Surface::set_band`] says otherwise); drawing elsewhere is dropped. On a surface held
+    /// in cells ([`Surface::with_cells`]) they are the picture only after
+    /// [`Surface::materialise`]. Drawing every shape
     /// band by band leaves each band exactly as drawing the whole surface would: every
     /// primitive decides each pixel from its own coordinates and that pixel's previous value.
     pub pixels: Vec<u32>,
@@ -86,6 +88,24 @@ impl<'a> CellRow<'a> {
         if *f != MIXED {
             fill(&mut self.pixels[self.first[j] as usize..=self.last[j] as usize], *f);
             *f = MIXED;
+        }
+    }
+
+    /// Pixel `x` set to `f` of its value. A cell of one colour stays so where `f` leaves that
+    /// colour; otherwise the value comes from the cell, not from the pixels its materialising
+    /// just stored (a load right after those stores would wait for them).
+    #[inline(always)]
+    fn update(mut self, x: usize, f: impl FnOnce(u32) -> u32) {
+        let j = usize::from(self.of_column[x]);
+        let held = self.flat[j];
+        if held == MIXED {
+            self.pixels[x] = f(self.pixels[x]);
+            return;
+        }
+        let new = f(held);
+        if new != held {
+            self.materialise(j);
+            self.pixels[x] = new;
         }
     }
 
@@ -217,14 +237,6 @@ impl Surface {
         whole.pixels.iter().flat_map(|&p| unpack(p)).collect()
     }
 
-    /// The held row that row `y` (in range) is stored in, if it is in the band.
-    #[inline(always)]
-    fn held_row(&self, y: usize) -> Option<usize> {
-        let row = if self.mirrored { self.height - 1 - y } else { y };
-        let row = row.checked_sub(self.band_start)?;
-        (row * self.width < self.pixels.len()).then_some(row)
-    }
-
     /// The held rows, to draw on pixel by pixel.
     #[inline(always)]
     fn pen(&mut self) -> Pen<'_> {
@@ -240,18 +252,10 @@ impl Surface {
         self.pen().hline(x1, x2, y, color);
     }
 
-    /// The columns `hline(x1, x2, …)` writes: either way round, clipped (empty when `lo > hi`).
-    fn span_pixels(&self, x1: i32, x2: i32) -> [i32; 2] {
-        [x1.min(x2).max(0), x1.max(x2).min(self.width as i32 - 1)]
-    }
-
     /// `put` of `pixels` at (`x0`, `y`), (`x0 + 1`, `y`), …: clipped to the surface, one
     /// colour held as a cell's where it covers one whole.
     fn put_row(&mut self, x0: i32, y: i32, pixels: &[u32]) {
-        if y < 0 || y >= self.height as i32 {
-            return;
-        }
-        let Some(r) = self.held_row(y as usize) else { return };
+        let Some(r) = self.pen().held_row(y) else { return };
         // The columns in the surface, and where they start in `pixels`.
         let (lo, hi) = (x0.max(0), (x0 + pixels.len() as i32).min(self.width as i32));
         if lo >= hi {
@@ -304,6 +308,15 @@ struct PenCells<'a> {
     n: usize,
 }
 
+impl PenCells<'_> {
+    /// Held row `r`, whose pixels are `pixels`.
+    #[inline(always)]
+    fn row<'b>(&'b mut self, pixels: &'b mut [u32], r: usize) -> CellRow<'b> {
+        let (of_column, first, last) = (self.of_column, self.first, self.last);
+        CellRow { of_column, first, last, flat: &mut self.flat[r * self.n..(r + 1) * self.n], pixels }
+    }
+}
+
 impl Pen<'_> {
     /// The held row that drawing row `y` is stored in, if it is on the surface and in the band.
     #[inline(always)]
@@ -316,34 +329,19 @@ impl Pen<'_> {
         (row < self.rows).then_some(row)
     }
 
-    /// Held row `r`'s pixel `x` (in range) set to `f` of its value. A cell of one colour stays
-    /// so where `f` leaves that colour; otherwise the value comes from the cell, not from the
-    /// pixels its materialising just stored (a load right after wide stores waits for them).
+    /// Held row `r`'s pixel `x` (in range) set to `f` of its value.
     #[inline(always)]
     fn update(&mut self, r: usize, x: usize, f: impl FnOnce(u32) -> u32) {
-        let i = r * self.width + x;
-        let Some(c) = &mut self.cells else {
-            self.pixels[i] = f(self.pixels[i]);
-            return;
-        };
-        let j = usize::from(c.of_column[x]);
-        let held = c.flat[r * c.n + j];
-        if held == MIXED {
-            self.pixels[i] = f(self.pixels[i]);
-            return;
-        }
-        let new = f(held);
-        if new != held {
-            let row = r * self.width;
-            fill(&mut self.pixels[row + c.first[j] as usize..=row + c.last[j] as usize], held);
-            c.flat[r * c.n + j] = MIXED;
-            self.pixels[i] = new;
+        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+        match &mut self.cells {
+            Some(c) => c.row(row, r).update(x, f),
+            None => row[x] = f(row[x]),
         }
     }
 
     #[inline(always)]
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
-        let (lo, hi) = (x1.min(x2).max(0), x1.max(x2).min(self.width as i32 - 1));
+        let [lo, hi] = span_columns(x1, x2, self.width);
         if lo > hi {
             return;
         }
@@ -351,10 +349,7 @@ impl Pen<'_> {
         let (lo, hi, value) = (lo as usize, hi as usize, pack(color));
         let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
         match &mut self.cells {
-            Some(c) => {
-                let flat = &mut c.flat[r * c.n..(r + 1) * c.n];
-                CellRow { of_column: c.of_column, first: c.first, last: c.last, flat, pixels: row }.fill(lo, hi, value);
-            }
+            Some(c) => c.row(row, r).fill(lo, hi, value),
             None => fill(&mut row[lo..=hi], value),
         }
     }
@@ -389,6 +384,13 @@ impl Pen<'_> {
             (rb & 0xFF_00FF) | (g & 0xFF00)
         });
     }
+}
+
+/// The columns `hline(x1, x2, …)` writes on a surface `width` wide: either way round, clipped
+/// (empty when `lo > hi`).
+#[inline(always)]
+fn span_columns(x1: i32, x2: i32, width: usize) -> [i32; 2] {
+    [x1.min(x2).max(0), x1.max(x2).min(width as i32 - 1)]
 }
 
 /// `span.fill(value)`: most of what drawing a frame stores, so with the widest stores the CPU
@@ -459,9 +461,10 @@ pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8;
 }
 
 /// [`aa_filled_polygon`] with its spans computed ([`Spans::compute`]) and those of the shape
-/// drawn right after it, `next` (or none): the outline's blends that the next shape's fill
-/// overwrites are skipped too — nothing in between reads them (the next shape's own outline
-/// skips the pixels under its fill).
+/// drawn right after it, `next` (or none): the outline's pixels that the next shape's fill
+/// overwrites are skipped too. Whatever runs in between — this shape's fill, the next one's
+/// outline — writes such a pixel from its own value or over it, never another pixel from it,
+/// and the next fill then overwrites it whatever it holds.
 pub fn aa_filled_polygon_spanned(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], spans: &Spans, next: &Spans) {
     aapolygon_outside(surf, vx, vy, color, [spans, next]);
     let mut pen = surf.pen();
@@ -562,7 +565,7 @@ impl Spans {
             if row > overwritten.len() {
                 overwritten.resize(row, [1, 0]);
             }
-            overwritten.push(surf.span_pixels(xa, xb));
+            overwritten.push(span_columns(xa, xb, surf.width));
         });
         if !one_a_row {
             overwritten.clear();

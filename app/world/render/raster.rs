@@ -96,7 +96,7 @@ impl ExactRenderer {
     }
 
     /// The full-size surface of the last [`ExactRenderer::draw_surface`] (after the flip), as
-    /// pygame holds it.
+    /// pygame holds it (an observation drawn since leaves only its last band there, in cells).
     pub fn surface(&self) -> &Surface {
         &self.surface
     }
@@ -155,6 +155,7 @@ impl ExactRenderer {
         // The spans of each anti-aliased shape are computed while the shape before it is drawn
         // (its outline skips what they will overwrite), then drawn with it.
         let [spans, next] = &mut self.spans;
+        let none = &pygame::Spans::default();
         let mut next_ready = false;
         for (i, shape) in p.shapes.iter().enumerate().skip(first) {
             surf.mirrored = shape.mirrored;
@@ -181,7 +182,6 @@ impl ExactRenderer {
                 }
                 _ => false,
             };
-            let none = &pygame::Spans::default();
             pygame::aa_filled_polygon_spanned(surf, &p.vx[v.clone()], &p.vy[v], shape.color, spans, if next_ready { next } else { none });
         }
         surf.mirrored = false;

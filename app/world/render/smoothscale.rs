@@ -127,7 +127,9 @@ impl Shrink {
         let (sw, sh) = self.src;
         // A surface held in cells other than the segments: its pixels made whole first.
         let cells = match src.cells() {
-            Some((firsts, flat)) if firsts.len() == self.firsts.len() && firsts.iter().zip(&self.firsts).all(|(&a, &b)| a as usize == b) => Some(flat),
+            Some((firsts, flat)) if src.width == sw && firsts.len() == self.firsts.len() && firsts.iter().zip(&self.firsts).all(|(&a, &b)| a as usize == b) => {
+                Some(flat)
+            }
             Some((_, flat)) if flat.iter().any(|&f| f != MIXED) => {
                 let mut whole = src.clone();
                 whole.materialise();
@@ -199,7 +201,9 @@ impl Shrink {
     /// `flats`, `(cells, cells a row)`, if the rows are held in cells); returns the rows done.
     ///
     /// # Safety
-    /// The CPU runs `V`'s instructions.
+    /// The CPU runs `V`'s instructions, and `flats` (if any) holds `cells ≥` the segments' count
+    /// cells for every row of `pixels` (as [`Shrink::x_pass`] checks: the surface is this
+    /// shrink's width, held in its segments).
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     unsafe fn x_pass_wide<V: wide::Wide>(&mut self, pixels: &[u32], flats: Option<(&[u32], usize)>, out: &mut [u8]) -> usize {
@@ -207,6 +211,7 @@ impl Shrink {
         let (sw, dw) = (self.src.0, self.dst.0);
         let segments = &self.xs.segments[..self.xs.segments.len().min(dw)];
         let groups = pixels.len() / (sw * lanes);
+        debug_assert!(flats.is_none_or(|(flat, cells)| cells >= segments.len() && flat.len() >= groups * lanes * cells));
         // The ring of columns: a power of two that holds a whole segment and the block read
         // past it (`Shrink::build` sized the buffer for the widest vectors).
         let ring = self.xs.ring(lanes) - 1;
