@@ -1019,16 +1019,32 @@ pub fn reward_text_origin(w: usize, h: usize) -> (i32, i32) {
 
 /// Blits the reward text, as [`Font::render`] rendered it (`(width, height, grey)`), centred at
 /// [`REWARD_TEXT_CENTRE`] as an opaque grey-on-black box.
-pub fn blit_rendered(surf: &mut Surface, (w, h, grey): &(usize, usize, Vec<u8>)) {
-    let (w, h) = (*w, *h);
-    let (x0, y0) = reward_text_origin(w, h);
-    if !surf.touches(y0, y0 + h as i32) {
+pub fn blit_rendered(surf: &mut Surface, rendered: &(usize, usize, Vec<u8>)) {
+    blit_text(surf, &Text::new(rendered));
+}
+
+/// A text [`Font::render`] rendered, as the surface's pixels: kept, it is blitted without
+/// converting its greys again.
+#[derive(Clone, Default)]
+pub struct Text {
+    width: usize,
+    height: usize,
+    pixels: Vec<u32>,
+}
+
+impl Text {
+    pub fn new((w, h, grey): &(usize, usize, Vec<u8>)) -> Text {
+        Text { width: *w, height: *h, pixels: grey.iter().map(|&v| pack([v; 3])).collect() }
+    }
+}
+
+/// [`blit_rendered`] of a [`Text`].
+pub fn blit_text(surf: &mut Surface, text: &Text) {
+    let (x0, y0) = reward_text_origin(text.width, text.height);
+    if !surf.touches(y0, y0 + text.height as i32) {
         return;
     }
-    let mut row = Vec::with_capacity(w);
-    for (r, grey) in grey.chunks_exact(w.max(1)).take(h).enumerate() {
-        row.clear();
-        row.extend(grey.iter().map(|&v| pack([v; 3])));
-        surf.put_row(x0, y0 + r as i32, &row);
+    for (r, row) in text.pixels.chunks_exact(text.width.max(1)).take(text.height).enumerate() {
+        surf.put_row(x0, y0 + r as i32, row);
     }
 }

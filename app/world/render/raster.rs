@@ -42,7 +42,8 @@ struct Prepared {
     /// A solid rectangle across the whole surface (the indicator panel): its index and the
     /// stored rows it paints over, where nothing drawn before it shows.
     panel: Option<(usize, std::ops::RangeInclusive<usize>)>,
-    text: (usize, usize, Vec<u8>),
+    /// The reward text, and what it reads.
+    text: (String, pygame::Text),
 }
 
 struct PreparedShape {
@@ -136,7 +137,10 @@ impl ExactRenderer {
             }
             p.shapes.push(PreparedShape { anti_aliased, mirrored, color: shape.color, vertices, rows });
         }
-        p.text = self.font.render(&scene.reward_text);
+        // (The text changes only when the rounded reward does.)
+        if p.text.0 != scene.reward_text {
+            p.text = (scene.reward_text.clone(), pygame::Text::new(&self.font.render(&scene.reward_text)));
+        }
     }
 
     /// Draws the prepared frame onto the rows the surface holds; shapes that miss them are
@@ -185,7 +189,7 @@ impl ExactRenderer {
             pygame::aa_filled_polygon_spanned(surf, &p.vx[v.clone()], &p.vy[v], shape.color, spans, if next_ready { next } else { none });
         }
         surf.mirrored = false;
-        pygame::blit_rendered(surf, &p.text);
+        pygame::blit_text(surf, &p.text.1);
     }
 
     /// Gymnasium's `render()` in `rgb_array` mode: the same 1000x800 surface as the observation,
