@@ -75,6 +75,9 @@ impl Default for ExactRenderer {
     }
 }
 
+/// The most shapes a frame is drawn in cells with (a frame zoomed in has under a hundred).
+const CELLS_SHAPES: usize = 200;
+
 /// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 32 rows of
 /// 1000 pixels (128 kB) stay in the cache from the first shape drawn over them to the x pass of
 /// `smoothscale`, where the whole 3.2 MB surface would go out to memory and back several times;
@@ -137,6 +140,10 @@ impl ExactRenderer {
             }
             p.shapes.push(PreparedShape { anti_aliased, mirrored, color: shape.color, vertices, rows });
         }
+        // Cells pay where shapes are large, as the reference's camera shows them once zoomed
+        // in; zooming in, it shows the whole track in hundreds of shapes a few pixels across,
+        // most of which would only split cells, and the surface is drawn pixel by pixel.
+        self.surface.hold_in_cells(p.shapes.len() <= CELLS_SHAPES);
         // (The text changes only when the rounded reward does.)
         if p.text.0 != scene.reward_text {
             p.text = (scene.reward_text.clone(), pygame::Text::new(&self.font.render(&scene.reward_text)));
