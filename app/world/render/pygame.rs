@@ -182,18 +182,16 @@ impl Surface {
         self.in_cells = on;
     }
 
-    /// The cells, while the rows are held in them.
+    /// The cells, while the rows are held in them (the field alone borrowed, beside the pixels).
     #[inline(always)]
-    fn live_cells(&mut self) -> Option<&mut Cells> {
-        let on = self.in_cells;
-        self.cells.as_mut().filter(|_| on)
+    fn live_cells(cells: &mut Option<Cells>, in_cells: bool) -> Option<&mut Cells> {
+        cells.as_mut().filter(|_| in_cells)
     }
 
     /// Writes every cell held as one colour into its pixels: after this `pixels` is the
     /// picture.
     pub fn materialise(&mut self) {
-        let on = self.in_cells;
-        let Some(cells) = self.cells.as_mut().filter(|_| on) else { return };
+        let Some(cells) = Surface::live_cells(&mut self.cells, self.in_cells) else { return };
         for (r, row) in self.pixels.chunks_exact_mut(self.width).enumerate() {
             let mut row = cells.row(row, r);
             for j in 0..row.flat.len() {
@@ -240,7 +238,7 @@ impl Surface {
     }
 
     pub fn clear(&mut self) {
-        match self.live_cells() {
+        match Surface::live_cells(&mut self.cells, self.in_cells) {
             Some(cells) => cells.flat.fill(0),
             None => self.pixels.fill(0),
         }
@@ -257,8 +255,7 @@ impl Surface {
     #[inline(always)]
     fn pen(&mut self) -> Pen<'_> {
         let rows = self.pixels.len() / self.width.max(1);
-        let on = self.in_cells;
-        let cells = self.cells.as_mut().filter(|_| on).map(|c| {
+        let cells = Surface::live_cells(&mut self.cells, self.in_cells).map(|c| {
             let n = c.count();
             PenCells { of_column: &c.of_column, first: &c.first, last: &c.last, flat: &mut c.flat, n }
         });
@@ -281,8 +278,7 @@ impl Surface {
         let (lo, hi) = (lo as usize, hi as usize);
         let from = |x: usize| (x as i64 - i64::from(x0)) as usize;
         let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        let on = self.in_cells;
-        let Some(cells) = self.cells.as_mut().filter(|_| on) else {
+        let Some(cells) = Surface::live_cells(&mut self.cells, self.in_cells) else {
             row[lo..hi].copy_from_slice(&pixels[from(lo)..from(hi)]);
             return;
         };
