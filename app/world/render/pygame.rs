@@ -390,7 +390,8 @@ impl Pen<'_> {
         }
         let Some(r) = self.held_row(y) else { return };
         // Each channel old + ⌊(src − old)·α / 256⌋ = ⌊(old·(256 − α) + src·α) / 256⌋ (old·256
-        // is a whole multiple), which for red and blue at once and green stays within its field.
+        // is a whole multiple of 256), computed for red and blue at once and for green: each
+        // sum stays below 2¹⁶ within its field, so none carries into the next.
         let (src, alpha) = (pack(color), alpha as u32);
         self.update(r, x as usize, |old| {
             let rb = ((old & 0xFF_00FF) * (256 - alpha) + (src & 0xFF_00FF) * alpha) >> 8;
