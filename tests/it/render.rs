@@ -361,7 +361,7 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
         if k % 25 != 0 {
             continue;
         }
-        let mut celled = Surface::with_cells(w, h, Shrink::new(w, h, 96, 96).segment_firsts());
+        let mut celled = Surface::with_cells(w, h, &Shrink::new(w, h, 96, 96).segment_firsts());
         let (xs, ys) = ([0, w as i32 - 1, w as i32 - 1, 0], [0, 0, h as i32 - 1, h as i32 - 1]);
         for start in (0..h).step_by(20) {
             let rows = start..(start + 20).min(h);

@@ -606,7 +606,7 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
     let maxy = i32::from(*vy.iter().max().unwrap_or(&0));
     // Scanlines are independent: only the band's are computed.
     let (lo, hi) = (miny.max(0).max(band_lo), maxy.min(height - 1).min(band_hi));
-    let edges = &mut scratch.edges;
+    let Scanlines { ints, edges, cuts, active } = scratch;
     edges.clear();
     for i in 0..n {
         let (i1, i2) = (if i == 0 { n - 1 } else { i - 1 }, i);
@@ -637,7 +637,6 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
     // The scanlines come in runs over which the same edges cross them (from one edge's first or
     // last row to the next): each run is walked with its edges, and a run of two (every run of a
     // convex shape) without testing which edges cross each scanline.
-    let Scanlines { ints, edges, cuts, active } = scratch;
     cuts.clear();
     cuts.push(lo);
     cuts.push(hi + 1);
@@ -655,8 +654,9 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
         }
         active.clear();
         active.extend((0..edges.len()).filter(|&k| edges[k].first <= from && from <= edges[k].last));
-        if let [a, b] = active[..] {
-            let (a, b) = pair_mut(edges, a, b);
+        if let [a, b] = active[..]
+            && let Ok([a, b]) = edges.get_disjoint_mut([a, b])
+        {
             for y in from..=to {
                 let (xa, xb) = (a.cross(y), b.cross(y));
                 let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
@@ -672,17 +672,6 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
                 f(y, round(pair[0].wrapping_add(1)), round(pair[1].wrapping_sub(1)));
             }
         }
-    }
-}
-
-/// Two distinct elements of a slice, both mutable.
-fn pair_mut<T>(items: &mut [T], a: usize, b: usize) -> (&mut T, &mut T) {
-    if a < b {
-        let (head, tail) = items.split_at_mut(b);
-        (&mut head[a], &mut tail[0])
-    } else {
-        let (head, tail) = items.split_at_mut(a);
-        (&mut tail[0], &mut head[b])
     }
 }
 

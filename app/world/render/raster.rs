@@ -65,7 +65,7 @@ impl Default for ExactRenderer {
             shapes: CarShapes::default(),
             font: Font::reference(),
             // Held in the x pass's segments: most of a frame is whole segments of one colour.
-            surface: Surface::with_cells(WINDOW_W, WINDOW_H, shrink.segment_firsts()),
+            surface: Surface::with_cells(WINDOW_W, WINDOW_H, &shrink.segment_firsts()),
             shrink,
             tmp: Vec::new(),
             ints: Vec::new(),

@@ -86,8 +86,6 @@ pub struct Shrink {
     columns: Vec<u32>,
     outputs: Vec<u32>,
     flats: Vec<u32>,
-    /// The segments' first columns: the cells a surface drawn for this shrink holds its rows in.
-    firsts: Vec<usize>,
 }
 
 impl Shrink {
@@ -105,16 +103,15 @@ impl Shrink {
         let lanes = Lanes::new(&xs);
         // Room for 16 rows of the ring of columns and of every output, in whole vectors.
         let (columns, outputs) = (vec![0; xs.ring(16) * 16], vec![0; dst_w.next_multiple_of(16) * 16]);
-        let firsts = xs.segments.iter().map(|s| s.first).collect();
         let flats = outputs.clone();
-        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs, flats, firsts }
+        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs, flats }
     }
 
     /// The first column of each output's segment: the cells to draw a surface in
     /// ([`Surface::with_cells`]) so that the x pass sums a cell of one colour without reading
     /// its pixels.
-    pub fn segment_firsts(&self) -> &[usize] {
-        &self.firsts
+    pub fn segment_firsts(&self) -> Vec<usize> {
+        self.xs.segments.iter().map(|s| s.first).collect()
     }
 
     pub fn isa(&self) -> Isa {
@@ -127,7 +124,9 @@ impl Shrink {
         let (sw, sh) = self.src;
         // A surface held in cells other than the segments: its pixels made whole first.
         let cells = match src.cells() {
-            Some((firsts, flat)) if src.width == sw && firsts.len() == self.firsts.len() && firsts.iter().zip(&self.firsts).all(|(&a, &b)| a as usize == b) => {
+            Some((firsts, flat))
+                if src.width == sw && firsts.len() == self.xs.segments.len() && firsts.iter().zip(&self.xs.segments).all(|(&a, s)| a as usize == s.first) =>
+            {
                 Some(flat)
             }
             Some((_, flat)) if flat.iter().any(|&f| f != MIXED) => {
@@ -142,7 +141,7 @@ impl Shrink {
         let band = src.band();
         let rows = (src.pixels.len() / sw.max(1)).min(sh.saturating_sub(band.start));
         let (pixels, out) = (&src.pixels[..rows * sw], &mut tmp[band.start * line..(band.start + rows) * line]);
-        let flats = cells.map(|flat| (flat, self.firsts.len()));
+        let flats = cells.map(|flat| (flat, self.xs.segments.len()));
         let done = match self.isa {
             // SAFETY: `isa` is a path this CPU runs (`Shrink::build` is only given those).
             #[cfg(target_arch = "x86_64")]
