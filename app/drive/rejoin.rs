@@ -10,12 +10,14 @@
 //!
 //! Neither net can tell from one frame which way along the road is forward once the car has been
 //! turned round: a stretch of road looks the same both ways. The autopilot remembers it. Its
-//! [`Odometry`] integrates the gyro into a heading and the speed along it into a position (sensors
-//! the nets see too; no track knowledge), and it keeps
-//! - the course: the heading averaged over the last [`COURSE_UNITS`] driven, followed until a
-//!   person takes the wheel and, after that, whenever the car rolls along the road within 90° of
-//!   it (road grey beside the car in the observation), so the road's bends turn it and a spin, a
-//!   swerve or a U-turn (tighter than any bend) leave it behind;
+//! [`Odometry`] integrates the gyro into a heading, turns the direction of travel after it as
+//! fast as the tyres' grip allows, and integrates the speed along that into a position (sensors
+//! the nets see too, and the car's friction; no track knowledge), and it keeps
+//! - the course: the direction of travel averaged over the last [`COURSE_UNITS`] driven, followed
+//!   until a person takes the wheel and, after that, whenever the car rolls along the road within
+//!   90° of it (road grey beside the car in the observation), so the road's bends turn it and a
+//!   spin, a swerve or a U-turn (tighter than any bend, and sliding: the car's heading turns
+//!   faster than its travel) leave it behind;
 //! - the path: where the lap model drove along the road, a point every [`PATH_STEP`] units (after
 //!   a hand-back only once the shades have said the car drives the lap's way again).
 //!
@@ -47,6 +49,7 @@ use super::View;
 use super::expert::wrap;
 use crate::data::pipeline::{BAR_ROW, SIDE};
 use crate::learn::policy::{Decision, Policy};
+use crate::sim::consts::GRASS_FRICTION_FACTOR;
 use crate::sim::env::Sensors;
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::sync::Arc;
@@ -60,7 +63,7 @@ const TURN_SPEED: f64 = 20.0;
 const TURN_GAS: f64 = 0.3;
 /// Faster than that, the car brakes with its wheels straight first.
 const TURN_BRAKE: f64 = 0.8;
-/// The course follows the heading over this distance (units).
+/// The course follows the direction of travel over this distance (units).
 const COURSE_UNITS: f64 = 20.0;
 /// Standing still, below this speed (units/s), for this many steps after a hand-back, the car
 /// pulls away straight ahead with this gas until it rolls.
@@ -97,6 +100,12 @@ const OFF_ROAD_STEPS: u32 = 25;
 const HOME_STEER: f64 = 2.0;
 const HOME_SPEED: f64 = 25.0;
 const HOME_GAS: f64 = 0.3;
+/// The acceleration the tyres' friction gives the car on the road (units/s²): four wheels at
+/// `FRICTION_LIMIT` over the car's mass is 219, the most a clean lap reaches across its travel;
+/// a sliding car's travel turns at 96% of it (chosen on spins and swerves of seeds 1000..1100:
+/// the four tyres never all push straight across the travel). On the grass the friction is
+/// `GRASS_FRICTION_FACTOR` of it.
+const GRIP: f64 = 210.0;
 /// Rolling means at least this speed (units/s).
 const ROLL_SPEED: f64 = 5.0;
 /// Back on the road: rolling along it in line at this speed (units/s) or more, for this many steps
@@ -147,29 +156,45 @@ enum Turn {
     Side(f64),
 }
 
-/// Where the car is and where it points, from its own sensors: the gyro integrated into a
-/// heading, the speed along that heading into a position. Neither knows the track; the frame is
-/// the car's at the reset (position 0, heading 0). A sliding car moves across its heading, so a
-/// spin leaves the position some units out; along the road it stays within a few units a lap.
+/// Where the car is, where it points and where it goes, from its own sensors: the gyro
+/// integrated into a heading; the direction of travel, which follows the heading as fast as the
+/// tyres' grip allows ([`GRIP`]); and the speed along that direction integrated into a position.
+/// None of it knows the track; the frame is the car's at the reset (position 0, heading 0).
+/// Along the road the car goes where it points; in a spin or a swerve it slides, its heading
+/// turning faster than its travel can, and the position stays within a few units where the
+/// heading alone would leave it 25–55 units out.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Odometry {
-    /// Radians, counter-clockwise positive.
+    /// Where the car points: radians, counter-clockwise positive.
     pub heading: f64,
+    /// Where the car goes: radians, as the heading.
+    pub travel: f64,
     /// World units.
     pub position: [f64; 2],
+    /// The speed at the last step (units/s).
+    speed: f64,
 }
 
 impl Odometry {
-    /// Takes in the sensors after a step of `dt` seconds.
-    pub fn advance(&mut self, sensors: &Sensors, dt: f64) {
+    /// Takes in the sensors after a step of `dt` seconds, with the car's wheels on the road or
+    /// on the grass (`on_road`: the grip there).
+    pub fn advance(&mut self, sensors: &Sensors, dt: f64, on_road: bool) {
         // (A reading that is not a number would poison every position after it.)
-        if !(sensors.gyro.is_finite() && sensors.speed.is_finite() && dt.is_finite()) {
+        if !(sensors.gyro.is_finite() && sensors.speed.is_finite() && dt.is_finite() && dt > 0.0) {
             return;
         }
         self.heading += sensors.gyro * dt;
+        // The friction the tyres have is shared between speeding up or slowing down and turning
+        // the car's travel; a car that slides on has its travel turned at what is left of it.
+        let grip = if on_road { GRIP } else { GRIP * GRASS_FRICTION_FACTOR };
+        let along = (sensors.speed - self.speed) / dt;
+        let across = (grip * grip - along * along).max(0.0).sqrt();
+        let turn = across * dt / sensors.speed.max(ROLL_SPEED);
+        self.travel += wrap(self.heading - self.travel).clamp(-turn, turn);
+        self.speed = sensors.speed;
         let step = sensors.speed * dt;
-        self.position[0] += step * self.heading.cos();
-        self.position[1] += step * self.heading.sin();
+        self.position[0] += step * self.travel.cos();
+        self.position[1] += step * self.travel.sin();
     }
 
     fn distance_squared(&self, point: [f64; 2]) -> f64 {
@@ -240,9 +265,9 @@ impl Rejoin {
     /// Takes in the step just driven (`held`: its action was a person's) and says who drives the
     /// next one.
     pub fn mode(&mut self, view: &View<'_>, dt: f64, held: bool) -> Mode {
-        self.odometry.advance(view.sensors, dt);
-        let speed = view.sensors.speed;
         let on_road = road_under_car(view.obs);
+        self.odometry.advance(view.sensors, dt, on_road);
+        let speed = view.sensors.speed;
         // Where the road's shades say clearly which way the car points along it, and the course
         // says the other, the shades are right: the course is set again from them. (Not the
         // other way round in the middle of a turn round: the road may bend under a slow turn.)
@@ -298,7 +323,7 @@ impl Rejoin {
         let mut off = self.off_course();
         let in_line = on_road && off.abs() < FRAC_PI_2 && speed >= ROLL_SPEED;
         if in_line || self.stage == Stage::Driving && !held {
-            self.course += off * (speed * dt / COURSE_UNITS).min(1.0);
+            self.course += wrap(self.odometry.travel - self.course) * (speed * dt / COURSE_UNITS).min(1.0);
             off = self.off_course();
         }
         self.circled = if held || on_road { 0.0 } else { self.circled + (view.sensors.gyro * dt).abs() };

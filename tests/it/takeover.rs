@@ -482,36 +482,65 @@ fn the_course_turns_a_car_left_facing_back_the_way_it_came_towards_it() {
     }
 }
 
-#[test]
-fn the_odometry_follows_the_car_along_the_road() {
-    // The gyro and the speed alone, held to where the world has the car over the expert's laps:
-    // along the road the car moves where it points, so the position stays within a few units.
-    struct Track(Odometry, Option<(f64, f64, f64)>, Arc<Mutex<f64>>);
-    impl Sink for Track {
-        fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
-            let pose = f.world.car.hull_pose();
-            // The odometry's frame is the car's at the start: heading 0 is the way it points,
-            // (−sin, cos) of the hull's angle.
-            let (x0, y0, a0) = *self.1.get_or_insert((pose.x, pose.y, pose.angle + std::f64::consts::FRAC_PI_2));
-            self.0.advance(&f.sensors, DT);
-            let [px, py] = self.0.position;
-            let (x, y) = (x0 + px * a0.cos() - py * a0.sin(), y0 + px * a0.sin() + py * a0.cos());
-            let mut worst = self.2.lock().unwrap();
-            *worst = worst.max((x - pose.x).hypot(y - pose.y));
-            Ok(())
-        }
+/// How far the odometry is from the car the world has, each frame of an episode, and whether a
+/// person drove it.
+struct OdometryError {
+    odometry: Odometry,
+    /// The world's pose of the odometry's origin: position and the heading 0 points along.
+    origin: Option<(f64, f64, f64)>,
+    errors: Arc<Mutex<Vec<(f64, bool)>>>,
+}
+
+impl Sink for OdometryError {
+    fn frame(&mut self, f: &Frame<'_>) -> anyhow::Result<()> {
+        let pose = f.world.car.hull_pose();
+        // The odometry's frame is the car's at the start: heading 0 is the way it points,
+        // (−sin, cos) of the hull's angle.
+        let (x0, y0, a0) = *self.origin.get_or_insert((pose.x, pose.y, pose.angle + std::f64::consts::FRAC_PI_2));
+        self.odometry.advance(&f.sensors, DT, road_under_car(f.obs));
+        let [px, py] = self.odometry.position;
+        let (x, y) = (x0 + px * a0.cos() - py * a0.sin(), y0 + px * a0.sin() + py * a0.cos());
+        self.errors.lock().unwrap().push(((x - pose.x).hypot(y - pose.y), f.intervention));
+        Ok(())
     }
-    // The class expert without its gas hold strays 3.7 units at worst; with it, 6.9 (seed 2): it
-    // slides a little in the faster bends the hold brings it to.
+}
+
+/// The odometry's error over each frame of `driver`'s episode, with the person of `scenario`.
+fn odometry_errors(driver: Box<dyn Driver>, scenario: Option<Scenario>, seed: u64, steps: u32) -> Vec<(f64, bool)> {
+    let errors = Arc::new(Mutex::new(Vec::new()));
+    let sink = Box::new(OdometryError { odometry: Odometry::default(), origin: None, errors: errors.clone() });
+    match scenario {
+        Some(scenario) => drop(eval::takeover_episode_with(driver, scenario, seed, steps, ObsMode::Fast, vec![sink]).unwrap()),
+        None => assert!(eval::episode_with(driver, seed, steps, ObsMode::Fast, vec![sink]).unwrap().tiles > 200, "seed {seed}"),
+    }
+    std::mem::take(&mut *errors.lock().unwrap())
+}
+
+#[test]
+fn the_odometry_follows_the_car_along_the_road_and_through_a_spin() {
+    // The gyro, the speed and the road under the car in the observation, held to where the
+    // world has the car. Along the road the car moves where it points, so the position stays
+    // within a few units over a lap. The class expert without its gas hold strays 3.7 units at
+    // worst; with it, 6.9 (seed 2): it slides a little in the faster bends the hold brings it to.
     for (hold, bound) in [(0.0, 6.0), (ExpertConfig::default().class_gas_hold, 8.0)] {
         for seed in [0, 1, 2] {
-            let worst = Arc::new(Mutex::new(0.0));
-            let sink = Track(Odometry::default(), None, worst.clone());
             let driver = Box::new(ClassExpert(Expert::new(ExpertConfig { class_gas_hold: hold, ..ExpertConfig::default() })));
-            let score = eval::episode_with(driver, seed, 1000, ObsMode::Off, vec![Box::new(sink)]).unwrap();
-            assert!(score.tiles > 200, "seed {seed}: {score:?}");
-            let worst = *worst.lock().unwrap();
+            let worst = odometry_errors(driver, None, seed, 1000).iter().map(|e| e.0).fold(0.0, f64::max);
             assert!(worst < bound, "hold {hold}, seed {seed}: the odometry strayed {worst:.1} units from the car");
+        }
+    }
+    // Spun or swerved by a person, the car slides: its heading turns faster than its travel can,
+    // and the odometry follows the travel as far as the tyres' grip allows. From the take-over
+    // to a second after the hand-back it strays a few units further (following the heading
+    // alone, 25–55 units after a spin, 13–45 after a swerve).
+    for scenario in [Scenario::Spin, Scenario::Swerve] {
+        for seed in [0, 1, 2, 3] {
+            let errors = odometry_errors(class_expert(), Some(scenario), seed, 1000);
+            let taken = errors.iter().position(|e| e.1).expect("the person took over");
+            let handed_back = errors.iter().rposition(|e| e.1).unwrap();
+            let after = errors[taken..(handed_back + 50).min(errors.len())].iter().map(|e| e.0).fold(0.0, f64::max);
+            let strayed = after - errors[taken].0;
+            assert!(strayed < 6.0, "{scenario:?}, seed {seed}: the odometry strayed {strayed:.1} units further over the take-over");
         }
     }
 }
