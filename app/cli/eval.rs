@@ -60,7 +60,7 @@ pub struct EvalArgs {
     /// Who drives: the autopilot (a trained model, the default), or a scripted expert.
     #[arg(long, value_enum, default_value_t = super::driver::DriverKind::Autopilot)]
     pub driver: super::driver::DriverKind,
-    /// Checkpoint of the autopilot (default: the bundled assets/models/mynet.safetensors).
+    /// Checkpoint of the autopilot (default: the bundled assets/models/mynet-fast.safetensors).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// The model that drives after a person hands the car back, until the car is back on the

@@ -30,7 +30,7 @@ pub struct RunArgs {
     /// for --headless runs, so that scripted runs never record into the person's dataset.
     #[arg(long)]
     pub dataset: Option<String>,
-    /// The autopilot's checkpoint (default: the bundled assets/models/mynet.safetensors).
+    /// The autopilot's checkpoint (default: the bundled assets/models/mynet-fast.safetensors).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// The model that drives after you hand the car back, until it is back on the road

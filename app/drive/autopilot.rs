@@ -142,7 +142,7 @@ impl Driver for Autopilot {
             Mode::Lap => None,
             Mode::Recover => Some("the recovery model drives: the car is off the road or slow"),
             Mode::TurnRound(_) => Some("turning round: the car points back the way it came"),
-            Mode::Homing(_) => Some("heading back: no road in sight, the car drives towards the road it drove before"),
+            Mode::Homing(_) => Some("heading back: too little road in sight, the car drives towards the road it drove before"),
             Mode::PullAway(_) => Some("pulling away: the recovery model left the car standing"),
             Mode::Circling => Some("the lap model drives again: the recovery model went round in circles on the grass"),
         }

@@ -30,8 +30,8 @@
 //!   came: it is turned round towards the course (braking with straight wheels first while it
 //!   still slides) until it points within [`TURNED`] of it;
 //! - standing still for half a second, it pulls away straight ahead;
-//! - with no road in sight it heads back towards the nearest point of the path, until it is within
-//!   [`PATH_MATCH`] of it;
+//! - with too little road in sight to steer by it heads back towards the nearest point of the
+//!   path, until it is within [`PATH_MATCH`] of it;
 //! - otherwise on the grass the recovery model finds the road; where it has gone round in circles
 //!   ([`CIRCLED`]), the lap model tries, and the two take turns until the car is back on the road;
 //! - back on the road, for the rest of the episode, shades that say for [`WATCH_STEPS`] steps in a
@@ -122,7 +122,7 @@ pub enum Mode {
     Recover,
     /// Turning round towards the course: this action.
     TurnRound([f64; 3]),
-    /// No road in sight: driving towards the road driven before, this action.
+    /// Too little road in sight to steer by: driving towards the road driven before, this action.
     Homing([f64; 3]),
     /// Pulling away from a standstill the recovery model does not leave: this action.
     PullAway([f64; 3]),
@@ -372,10 +372,10 @@ impl Rejoin {
             // Rolling along the road the right way, the lap model drives: it is the better driver
             // there.
             None if in_line => Mode::Lap,
-            // With no road in sight neither model knows where to go; the memory does, until the car
-            // is where it says road was (then the odometry is out, and the models search).
+            // With too little road in sight neither model knows where to go; the memory does, until
+            // the car is where it says road was (then the odometry is out, and the models search).
             None if !on_road
-                && !road_in_view(view.obs)
+                && !road_to_steer_by(view.obs)
                 && let Some(action) = self.homing(speed) =>
             {
                 self.circled = 0.0;
@@ -410,7 +410,7 @@ impl Rejoin {
         (a != b).then(|| (b[1] - a[1]).atan2(b[0] - a[0]))
     }
 
-    /// With no road in sight: the action that drives towards the nearest point of road driven
+    /// With too little road in sight: the action that drives towards the nearest point of road driven
     /// before, at `speed` now (none where none was driven, or where the car is within
     /// [`PATH_MATCH`] of it).
     fn homing(&self, speed: f64) -> Option<[f64; 3]> {
@@ -535,13 +535,18 @@ pub fn road_under_car(obs: &[u8]) -> bool {
     road * 4 >= all
 }
 
-/// Road shows anywhere in the observation above the indicator panel: 20 pixels or more.
-pub fn road_in_view(obs: &[u8]) -> bool {
+/// Enough road shows in the observation for a net to steer by: a tenth of the picture above the
+/// indicator panel. Less — none, or a sliver at the picture's edge — and the recovery model
+/// drives on across the grass, or along beside the road with the sliver in sight; the memory
+/// heads back instead (over the fast lap model's swerves, park-offroads and spins of seeds
+/// 2000..2100, any road at all (20 pixels) left 16 episodes unrecovered, 150 pixels 15, 400 10,
+/// a tenth 7, 1500 pixels 9).
+pub fn road_to_steer_by(obs: &[u8]) -> bool {
     if obs.len() < SIDE * SIDE * 3 {
         return false;
     }
     let road = (0..BAR_ROW).flat_map(|y| (0..SIDE).map(move |x| (x, y))).filter(|&(x, y)| road_grey(pixel(obs, x, y))).count();
-    road >= 20
+    road * 10 >= BAR_ROW * SIDE
 }
 
 /// The road's grey (any of its shades, also domain-randomised ones near grey), not grass, kerb

@@ -25,9 +25,10 @@ impl Decision {
     }
 }
 
-/// The autopilot that ships in `assets/models/` (used when no `--model` is named).
+/// The lap model of the autopilot that ships in `assets/models/` (used when no `--model` is
+/// named): `mynet-fast`, cloned from the class expert with its gas hold (docs/autopilot.md).
 pub fn bundled_model() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet-fast.safetensors")
 }
 
 /// The model that drives after a person hands the car back, shipped beside the bundled one
@@ -36,11 +37,11 @@ pub fn bundled_recovery_model() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet-recovery.safetensors")
 }
 
-/// The faster lap model shipped beside the bundled one: cloned from the class expert with its gas
-/// hold, it gets further round in the paper's 600 steps, and recovers less often after a
-/// take-over (docs/autopilot.md).
-pub fn bundled_fast_model() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet-fast.safetensors")
+/// The lap model bundled before `mynet-fast`, kept for comparison: `mynet`, cloned from the
+/// class expert before its gas hold. It drives clean laps as well (920.4 against 924.2 over seeds
+/// 0..100) and slower, so it gets less far round in the paper's 600 steps (718.1 against 771.4).
+pub fn previous_bundled_model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/mynet.safetensors")
 }
 
 /// What `--recovery-model none` says: after a hand-back the autopilot's own model drives on.

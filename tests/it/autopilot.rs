@@ -13,7 +13,7 @@ use pitlane::drive::session::{EpisodeEnd, EpisodeStart, Frame, Pacing, Seeds, Se
 use pitlane::drive::{Decision, Driver};
 use pitlane::learn::nets::{Arch, InputMode, NetSpec};
 use pitlane::learn::policy::Policy;
-use pitlane::learn::policy::{bundled_fast_model, bundled_model};
+use pitlane::learn::policy::{bundled_model, previous_bundled_model};
 use pitlane::render::{ObsMode, new_env};
 use pitlane::sim::EnvConfig;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -52,21 +52,19 @@ fn the_bundled_autopilot_finishes_a_lap_on_an_unseen_seed() {
 }
 
 #[test]
-fn the_fast_lap_model_gets_further_round_in_the_papers_600_steps() {
+fn the_bundled_model_gets_further_round_in_the_papers_600_steps_than_the_one_before() {
     // mynet-fast, cloned from the class expert with its gas hold: on three of the paper's seeds
-    // it visits more tiles in 600 steps than the bundled model (10–24 more), and it still
-    // finishes a lap on a seed neither model was trained or chosen on.
-    let fast = Arc::new(Policy::load(&bundled_fast_model()).expect("the fast model loads"));
-    assert_eq!(fast.meta.spec, policy().meta.spec, "the same net and inputs as the bundled model");
+    // it visits more tiles in 600 steps than mynet, bundled before it (10–24 more), and the
+    // paper protocol's mean over them is over 750.
+    let before = Arc::new(Policy::load(&previous_bundled_model()).expect("the model bundled before loads"));
+    assert_eq!(before.meta.spec, policy().meta.spec, "the same net and inputs as the bundled model");
     let seeds = &PAPER_SEEDS[..3];
-    let faster = eval::evaluate(seeds, PAPER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(fast.clone())), &|| {}).unwrap();
     let bundled = eval::evaluate(seeds, PAPER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(policy())), &|| {}).unwrap();
-    for (f, b) in faster.episodes.iter().zip(&bundled.episodes) {
-        assert!(f.tiles >= b.tiles + 5, "seed {}: {} tiles against the bundled model's {}", f.seed, f.tiles, b.tiles);
+    let slower = eval::evaluate(seeds, PAPER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(before.clone())), &|| {}).unwrap();
+    for (b, s) in bundled.episodes.iter().zip(&slower.episodes) {
+        assert!(b.tiles >= s.tiles + 5, "seed {}: {} tiles against the model before's {}", b.seed, b.tiles, s.tiles);
     }
-    assert!(faster.mean >= 750.0, "{faster:?}");
-    let lap = eval::episode(Box::new(Autopilot::new(fast)), 7, 1000, ObsMode::Fast).unwrap();
-    assert!(lap.lap_finished && lap.score > 900.0, "{lap:?}");
+    assert!(bundled.mean >= 750.0, "{bundled:?}");
 }
 
 #[test]

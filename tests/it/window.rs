@@ -140,13 +140,17 @@ fn the_autopilot_drives_shows_its_decision_and_a_person_takes_over_and_hands_bac
     assert!(frames.iter().filter(|f| f.intervention).all(|f| f.source == Source::Human as i64));
     assert!(frames.iter().filter(|f| !f.intervention).all(|f| f.source == Source::Autopilot as i64));
     assert_eq!(dataset.episodes[0].meta.as_ref().unwrap().driver, "autopilot");
-    // Handed back a car braked to a standstill, the recovery model drives, and the panel says
-    // so.
+    // Handed back a car braked to a standstill, the recovery model drives (until the car rolls
+    // along the road again: a tenth of a second or so), and the panel says so.
     h.key_down(Key::ArrowDown);
-    self::frames(&mut h, 150);
+    self::frames(&mut h, 250);
+    assert!(h.state().session.world().is_some_and(|w| w.sensors().speed < 1.0), "braked to a standstill");
     h.key_up(Key::ArrowDown);
-    self::frames(&mut h, 5);
-    h.get_by_label_contains("the recovery model drives");
+    let said = (0..5).any(|_| {
+        self::frames(&mut h, 1);
+        h.query_by_label_contains("the recovery model drives").is_some()
+    });
+    assert!(said, "the panel never said the recovery model drives");
 }
 
 #[test]
