@@ -340,7 +340,7 @@ fn a_car_handed_back_facing_the_way_it_came_is_turned_round() {
 #[test]
 fn without_a_take_over_the_autopilot_drives_its_lap_model_s_lap() {
     // The recovery model drives only after a hand-back: a clean lap is the lap model's, step
-    // for step (so the Gymnasium protocol's 920.4 ± 6.8 holds).
+    // for step (so the Gymnasium protocol's 924.2 ± 6.4 holds).
     for seed in [3, 11] {
         let driven = |pilot: Pilot| {
             let frames = Arc::new(Mutex::new(Vec::new()));
