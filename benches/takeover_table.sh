@@ -7,7 +7,7 @@
 #       assets/models/mynet.safetensors+assets/models/mynet-recovery.safetensors
 #
 # MODEL alone drives on after the hand-back too (--recovery-model none); MODEL+RECOVERY is the
-# autopilot with RECOVERY after a hand-back (the bundled autopilot is mynet+mynet-recovery).
+# autopilot with RECOVERY after a hand-back (the bundled autopilot is mynet-fast+mynet-recovery).
 #
 # Every figure comes from `pitlane eval … --json` run here, in this order, with the commands
 # printed under the table.
@@ -15,7 +15,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 seeds="${1:-0..100}"
 shift || true
-[ "$#" -gt 0 ] || set -- assets/models/mynet.safetensors+assets/models/mynet-recovery.safetensors
+[ "$#" -gt 0 ] || set -- assets/models/mynet-fast.safetensors+assets/models/mynet-recovery.safetensors
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/pitlane/target}"
 cargo build -q --release
 pitlane="$CARGO_TARGET_DIR/release/pitlane"

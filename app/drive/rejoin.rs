@@ -83,8 +83,9 @@ const CLEAR: u32 = 3;
 const PATH_STEP: f64 = 2.0;
 const PATH_POINTS: usize = 8192;
 /// Back on the road within this many units of a remembered point, the road there runs the way
-/// the lap model drove it (a spin leaves the odometry 15–20 units out; 10 and 20 recovered
-/// fewer spins, 91% and 93% against 94% over seeds 0..100).
+/// the lap model drove it. (Chosen while the odometry followed the heading, which a spin left
+/// 15–20 units out: 10 and 20 recovered fewer spins then. Following the travel, it strays a few
+/// units, but 10 and 7 did no better: docs/autopilot.md.)
 const PATH_MATCH: f64 = 15.0;
 /// Back on the road after a hand-back, pointing further than this from the path's direction for
 /// this many steps in a row, the car drives road it drove before the other way: it turns round.
@@ -171,28 +172,32 @@ pub struct Odometry {
     pub travel: f64,
     /// World units.
     pub position: [f64; 2],
-    /// The speed at the last step (units/s).
-    speed: f64,
+    /// The speed at the last step (units/s), once there was one.
+    speed: Option<f64>,
 }
 
 impl Odometry {
     /// Takes in the sensors after a step of `dt` seconds, with the car's wheels on the road or
     /// on the grass (`on_road`: the grip there).
     pub fn advance(&mut self, sensors: &Sensors, dt: f64, on_road: bool) {
-        // (A reading that is not a number would poison every position after it.)
-        if !(sensors.gyro.is_finite() && sensors.speed.is_finite() && dt.is_finite() && dt > 0.0) {
+        // (A reading that is not a number, or one that makes none, would poison every position
+        // after it.)
+        let heading = self.heading + sensors.gyro * dt;
+        let step = sensors.speed * dt;
+        if !(heading.is_finite() && step.is_finite() && dt > 0.0) {
             return;
         }
-        self.heading += sensors.gyro * dt;
+        self.heading = heading;
         // The friction the tyres have is shared between speeding up or slowing down and turning
         // the car's travel; a car that slides on has its travel turned at what is left of it.
+        // (The first reading has no change of speed to go by: a driver switched on in the middle
+        // of an episode finds the car already moving.)
         let grip = if on_road { GRIP } else { GRIP * GRASS_FRICTION_FACTOR };
-        let along = (sensors.speed - self.speed) / dt;
+        let along = self.speed.map_or(0.0, |last| (sensors.speed - last) / dt);
         let across = (grip * grip - along * along).max(0.0).sqrt();
         let turn = across * dt / sensors.speed.max(ROLL_SPEED);
         self.travel += wrap(self.heading - self.travel).clamp(-turn, turn);
-        self.speed = sensors.speed;
-        let step = sensors.speed * dt;
+        self.speed = Some(sensors.speed);
         self.position[0] += step * self.travel.cos();
         self.position[1] += step * self.travel.sin();
     }
@@ -223,7 +228,7 @@ pub struct Rejoin {
     /// Steps in a row the lap model has driven off the road after a hand-back.
     off_road: u32,
     /// Where the lap model has driven along the road (odometry positions, [`PATH_STEP`] apart):
-    /// where road is, when none is in sight.
+    /// where road is, when too little is in sight.
     path: Vec<[f64; 2]>,
 }
 
@@ -348,7 +353,7 @@ impl Rejoin {
         // Turned left of the course (off > 0): steer right, towards it. The side is chosen once
         // the car has slowed (a car still spinning may yet turn past 180°), and kept until the
         // turn is done, also past 180°. On the grass the recovery model finds the road, or the
-        // memory where none is in sight.
+        // memory where too little is in sight.
         let wants_turn = match turning {
             Some(_) => off.abs() > TURNED,
             None => on_road && off.abs() > TURN_ROUND,

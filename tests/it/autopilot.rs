@@ -54,7 +54,7 @@ fn the_bundled_autopilot_finishes_a_lap_on_an_unseen_seed() {
 #[test]
 fn the_bundled_model_gets_further_round_in_the_papers_600_steps_than_the_one_before() {
     // mynet-fast, cloned from the class expert with its gas hold: on three of the paper's seeds
-    // it visits more tiles in 600 steps than mynet, bundled before it (10–24 more), and the
+    // it visits more tiles in 600 steps than mynet, bundled before it (9–24 more), and the
     // paper protocol's mean over them is over 750.
     let before = Arc::new(Policy::load(&previous_bundled_model()).expect("the model bundled before loads"));
     assert_eq!(before.meta.spec, policy().meta.spec, "the same net and inputs as the bundled model");

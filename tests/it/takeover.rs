@@ -296,7 +296,7 @@ fn recovered(pilot: Pilot, scenario: Scenario, seeds: &[u64]) -> usize {
 }
 
 #[test]
-fn the_autopilot_drives_on_after_a_stop_where_its_lap_model_stands_still() {
+fn the_autopilot_drives_on_after_a_stop_where_the_lap_model_bundled_before_stands_still() {
     // Handed back a car braked to a standstill, or braked hard in a corner, the lap model bundled
     // before (trained on clean laps only) mostly stays put; the autopilot's recovery model drives
     // on, and pulls away where it would not.
@@ -322,7 +322,7 @@ fn the_autopilot_recovers_on_fixed_seeds_of_every_scenario() {
 #[test]
 fn a_car_handed_back_facing_the_way_it_came_is_turned_round() {
     // After a spin or a swerve the recovery model alone drives these seeds' laps backwards; the
-    // autopilot's course, integrated from the gyro, says the car points back the way it came.
+    // autopilot's course, from the car's travel, says the car points back the way it came.
     let frames = Arc::new(Mutex::new(Vec::new()));
     for (scenario, seed) in TURNED_ROUND_SEEDS {
         let alone = eval::takeover_episode(Pilot::RecoveryModel.driver(), scenario, seed, eval::TAKEOVER_STEPS, ObsMode::Fast).unwrap();
@@ -496,9 +496,12 @@ fn the_course_turns_a_car_left_facing_back_the_way_it_came_towards_it() {
 /// person drove it.
 struct OdometryError {
     odometry: Odometry,
+    /// The same sensors integrated along the heading alone, as if the car went where it points.
+    along_heading: [f64; 2],
     /// The world's pose of the odometry's origin: position and the heading 0 points along.
     origin: Option<(f64, f64, f64)>,
-    errors: Arc<Mutex<Vec<(f64, bool)>>>,
+    /// Per frame: the odometry's error, the heading alone's, and whether a person drove.
+    errors: Arc<Mutex<Vec<(f64, f64, bool)>>>,
 }
 
 impl Sink for OdometryError {
@@ -508,17 +511,22 @@ impl Sink for OdometryError {
         // (−sin, cos) of the hull's angle.
         let (x0, y0, a0) = *self.origin.get_or_insert((pose.x, pose.y, pose.angle + std::f64::consts::FRAC_PI_2));
         self.odometry.advance(&f.sensors, DT, road_under_car(f.obs));
-        let [px, py] = self.odometry.position;
-        let (x, y) = (x0 + px * a0.cos() - py * a0.sin(), y0 + px * a0.sin() + py * a0.cos());
-        self.errors.lock().unwrap().push(((x - pose.x).hypot(y - pose.y), f.intervention));
+        let step = f.sensors.speed * DT;
+        self.along_heading[0] += step * self.odometry.heading.cos();
+        self.along_heading[1] += step * self.odometry.heading.sin();
+        let error = |[px, py]: [f64; 2]| {
+            let (x, y) = (x0 + px * a0.cos() - py * a0.sin(), y0 + px * a0.sin() + py * a0.cos());
+            (x - pose.x).hypot(y - pose.y)
+        };
+        self.errors.lock().unwrap().push((error(self.odometry.position), error(self.along_heading), f.intervention));
         Ok(())
     }
 }
 
 /// The odometry's error over each frame of `driver`'s episode, with the person of `scenario`.
-fn odometry_errors(driver: Box<dyn Driver>, scenario: Option<Scenario>, seed: u64, steps: u32) -> Vec<(f64, bool)> {
+fn odometry_errors(driver: Box<dyn Driver>, scenario: Option<Scenario>, seed: u64, steps: u32) -> Vec<(f64, f64, bool)> {
     let errors = Arc::new(Mutex::new(Vec::new()));
-    let sink = Box::new(OdometryError { odometry: Odometry::default(), origin: None, errors: errors.clone() });
+    let sink = Box::new(OdometryError { odometry: Odometry::default(), along_heading: [0.0; 2], origin: None, errors: errors.clone() });
     match scenario {
         Some(scenario) => drop(eval::takeover_episode_with(driver, scenario, seed, steps, ObsMode::Fast, vec![sink]).unwrap()),
         None => assert!(eval::episode_with(driver, seed, steps, ObsMode::Fast, vec![sink]).unwrap().tiles > 200, "seed {seed}"),
@@ -530,9 +538,10 @@ fn odometry_errors(driver: Box<dyn Driver>, scenario: Option<Scenario>, seed: u6
 fn the_odometry_follows_the_car_along_the_road_and_through_a_spin() {
     // The gyro, the speed and the road under the car in the observation, held to where the
     // world has the car. Along the road the car moves where it points, so the position stays
-    // within a few units over a lap. The class expert without its gas hold strays 3.7 units at
-    // worst; with it, 6.9 (seed 2): it slides a little in the faster bends the hold brings it to.
-    for (hold, bound) in [(0.0, 6.0), (ExpertConfig::default().class_gas_hold, 8.0)] {
+    // within a few units over a lap. The class expert strays 3.8 units at worst without its gas
+    // hold and 4.7 with it (seed 2; following the heading alone, 3.7 and 6.9: the hold brings it
+    // to faster bends, where it slides a little).
+    for (hold, bound) in [(0.0, 5.0), (ExpertConfig::default().class_gas_hold, 6.0)] {
         for seed in [0, 1, 2] {
             let driver = Box::new(ClassExpert(Expert::new(ExpertConfig { class_gas_hold: hold, ..ExpertConfig::default() })));
             let worst = odometry_errors(driver, None, seed, 1000).iter().map(|e| e.0).fold(0.0, f64::max);
@@ -541,18 +550,25 @@ fn the_odometry_follows_the_car_along_the_road_and_through_a_spin() {
     }
     // Spun or swerved by a person, the car slides: its heading turns faster than its travel can,
     // and the odometry follows the travel as far as the tyres' grip allows. From the take-over
-    // to a second after the hand-back it strays a few units further (following the heading
-    // alone, 25–55 units after a spin, 13–45 after a swerve).
+    // to a second after the hand-back it strays a few units further; integrated along the
+    // heading alone, the same sensors stray 20 units or more in half the spins.
+    let mut along_heading_spins = Vec::new();
     for scenario in [Scenario::Spin, Scenario::Swerve] {
         for seed in [0, 1, 2, 3] {
             let errors = odometry_errors(class_expert(), Some(scenario), seed, 1000);
-            let taken = errors.iter().position(|e| e.1).expect("the person took over");
-            let handed_back = errors.iter().rposition(|e| e.1).unwrap();
-            let after = errors[taken..(handed_back + 50).min(errors.len())].iter().map(|e| e.0).fold(0.0, f64::max);
-            let strayed = after - errors[taken].0;
+            let taken = errors.iter().position(|e| e.2).expect("the person took over");
+            let handed_back = errors.iter().rposition(|e| e.2).unwrap();
+            let over = &errors[taken..(handed_back + 50).min(errors.len())];
+            let strayed = over.iter().map(|e| e.0).fold(0.0, f64::max) - errors[taken].0;
+            let along_heading = over.iter().map(|e| e.1).fold(0.0, f64::max) - errors[taken].1;
             assert!(strayed < 6.0, "{scenario:?}, seed {seed}: the odometry strayed {strayed:.1} units further over the take-over");
+            if scenario == Scenario::Spin {
+                along_heading_spins.push(along_heading);
+            }
         }
     }
+    let far = along_heading_spins.iter().filter(|&&d| d > 20.0).count();
+    assert!(far >= 2, "along the heading alone the spins strayed only {along_heading_spins:.1?} units");
 }
 
 #[test]
