@@ -1,7 +1,7 @@
 //! The autopilot: the bundled model, take-over, DAgger's labels and `pitlane eval`.
 
 use crate::dataset::scratch;
-use crate::{fails, ok};
+use crate::{fails, ok, shipped};
 use pitlane::cli::eval::{PAPER_SEEDS, PAPER_STEPS, Protocol, eval_plan};
 use pitlane::data::codec::ActionClass;
 use pitlane::data::lerobot::Dataset;
@@ -16,11 +16,10 @@ use pitlane::learn::policy::Policy;
 use pitlane::learn::policy::{bundled_model, previous_bundled_model};
 use pitlane::render::{ObsMode, new_env};
 use pitlane::sim::EnvConfig;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 
 fn policy() -> Arc<Policy> {
-    static POLICY: OnceLock<Arc<Policy>> = OnceLock::new();
-    POLICY.get_or_init(|| Arc::new(Policy::load(&bundled_model()).expect("the bundled model loads"))).clone()
+    shipped(&bundled_model())
 }
 
 #[test]
@@ -56,7 +55,7 @@ fn the_bundled_model_gets_further_round_in_the_papers_600_steps_than_the_one_bef
     // mynet-fast, cloned from the class expert with its gas hold: on three of the paper's seeds
     // it visits more tiles in 600 steps than mynet, bundled before it (9–24 more), and the
     // paper protocol's mean over them is over 750.
-    let before = Arc::new(Policy::load(&previous_bundled_model()).expect("the model bundled before loads"));
+    let before = shipped(&previous_bundled_model());
     assert_eq!(before.meta.spec, policy().meta.spec, "the same net and inputs as the bundled model");
     let seeds = &PAPER_SEEDS[..3];
     let bundled = eval::evaluate(seeds, PAPER_STEPS, ObsMode::Fast, || Box::new(Autopilot::new(policy())), &|| {}).unwrap();

@@ -22,7 +22,21 @@ mod track;
 mod train;
 mod window;
 
-use std::path::PathBuf;
+use pitlane::learn::policy::Policy;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// The checkpoint at `path` (one shipped in `assets/models/`), loaded once for all the tests.
+pub fn shipped(path: &Path) -> Arc<Policy> {
+    static LOADED: Mutex<Vec<(PathBuf, Arc<Policy>)>> = Mutex::new(Vec::new());
+    let mut loaded = LOADED.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, policy)) = loaded.iter().find(|(p, _)| p == path) {
+        return policy.clone();
+    }
+    let policy = Arc::new(Policy::load(path).unwrap_or_else(|e| panic!("{} loads: {e:#}", path.display())));
+    loaded.push((path.to_path_buf(), policy.clone()));
+    policy
+}
 
 /// Runs the `pitlane` binary with `args`.
 pub fn pitlane(args: &[&str]) -> std::process::Output {

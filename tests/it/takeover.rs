@@ -2,7 +2,7 @@
 //! --takeover`, DAgger's labels under a take-over, and the recoveries of the class expert and
 //! the bundled autopilot.
 
-use crate::{fails, ok};
+use crate::{fails, ok, shipped};
 use pitlane::data::codec::ActionClass;
 use pitlane::drive::autopilot::Autopilot;
 use pitlane::drive::dagger::DaggerDriver;
@@ -18,11 +18,10 @@ use pitlane::sim::Sensors;
 use pitlane::sim::consts::DT;
 use pitlane::sim::consts::TRACK_WIDTH;
 use pitlane::sim::env::World;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 
 fn policy() -> Arc<Policy> {
-    static POLICY: OnceLock<Arc<Policy>> = OnceLock::new();
-    POLICY.get_or_init(|| Arc::new(Policy::load(&bundled_model()).expect("the bundled model loads"))).clone()
+    shipped(&bundled_model())
 }
 
 /// What a frame showed of the car and who drove it.
@@ -243,14 +242,12 @@ fn pitlane_eval_takeover_reports_every_scenario() {
 
 /// The lap model bundled before (`mynet`), kept for comparison.
 fn previous_policy() -> Arc<Policy> {
-    static POLICY: OnceLock<Arc<Policy>> = OnceLock::new();
-    POLICY.get_or_init(|| Arc::new(Policy::load(&previous_bundled_model()).expect("the model bundled before loads"))).clone()
+    shipped(&previous_bundled_model())
 }
 
 /// The recovery model shipped beside the bundled autopilot (`pitlane dagger --takeover`).
 fn recovery_model() -> Arc<Policy> {
-    static POLICY: OnceLock<Arc<Policy>> = OnceLock::new();
-    POLICY.get_or_init(|| Arc::new(Policy::load(&bundled_recovery_model()).expect("the recovery model loads"))).clone()
+    shipped(&bundled_recovery_model())
 }
 
 /// Seeds the bundled autopilot recovers from, four per scenario.
