@@ -92,24 +92,6 @@ impl<'a> CellRow<'a> {
         }
     }
 
-    /// Pixel `x` set to `f` of its value. A cell of one colour stays so where `f` leaves that
-    /// colour; otherwise the value comes from the cell, not from the pixels its materialising
-    /// just stored (a load right after those stores would wait for them).
-    #[inline(always)]
-    fn update(mut self, x: usize, f: impl FnOnce(u32) -> u32) {
-        let j = usize::from(self.of_column[x]);
-        let held = self.flat[j];
-        if held == MIXED {
-            self.pixels[x] = f(self.pixels[x]);
-            return;
-        }
-        let new = f(held);
-        if new != held {
-            self.materialise(j);
-            self.pixels[x] = new;
-        }
-    }
-
     /// Columns `lo..=hi` of cell `j` filled with `value` in its pixels (unless it is held as
     /// that colour already).
     #[inline(always)]
@@ -121,13 +103,9 @@ impl<'a> CellRow<'a> {
         if held == MIXED {
             return fill(&mut self.pixels[lo..=hi], value);
         }
-        // The cell's colour where the span leaves it, the span's where it covers it: each
-        // pixel stored once.
-        let cell = &mut self.pixels[self.first[j] as usize..=self.last[j] as usize];
-        let (lo, hi) = (lo - self.first[j] as usize, hi - self.first[j] as usize);
-        cell[..lo].fill(held);
-        cell[lo..=hi].fill(value);
-        cell[hi + 1..].fill(held);
+        // The cell's colour where the span leaves it, the span's where it covers it.
+        let first = self.first[j] as usize;
+        fill_split(&mut self.pixels[first..=self.last[j] as usize], lo - first, hi - first, value, held);
         self.flat[j] = MIXED;
     }
 
@@ -343,13 +321,40 @@ impl Pen<'_> {
         (row < self.rows).then_some(row)
     }
 
-    /// Held row `r`'s pixel `x` (in range) set to `f` of its value.
+    /// Held row `r`'s pixel `x` (in range) set to `f` of its value. A cell of one colour stays
+    /// so where `f` leaves that colour; otherwise the value comes from the cell, not from the
+    /// pixels its materialising just stored (a load right after those stores would wait for
+    /// them).
     #[inline(always)]
     fn update(&mut self, r: usize, x: usize, f: impl FnOnce(u32) -> u32) {
+        let at = r * self.width;
+        let Some(c) = &mut self.cells else {
+            let p = &mut self.pixels[at + x];
+            return *p = f(*p);
+        };
+        let j = usize::from(c.of_column[x]);
+        let k = r * c.n + j;
+        let held = c.flat[k];
+        if held == MIXED {
+            let p = &mut self.pixels[at + x];
+            return *p = f(*p);
+        }
+        let new = f(held);
+        if new != held {
+            fill(&mut self.pixels[at + c.first[j] as usize..=at + c.last[j] as usize], held);
+            c.flat[k] = MIXED;
+            self.pixels[at + x] = new;
+        }
+    }
+
+    /// `hline`'s fill of columns `lo..=hi` (in range, `lo ≤ hi`) of drawing row `y`.
+    #[inline(always)]
+    fn fill_columns(&mut self, y: i32, lo: usize, hi: usize, value: u32) {
+        let Some(r) = self.held_row(y) else { return };
         let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
         match &mut self.cells {
-            Some(c) => c.row(row, r).update(x, f),
-            None => row[x] = f(row[x]),
+            Some(c) => c.row(row, r).fill(lo, hi, value),
+            None => fill(&mut row[lo..=hi], value),
         }
     }
 
@@ -359,13 +364,7 @@ impl Pen<'_> {
         if lo > hi {
             return;
         }
-        let Some(r) = self.held_row(y) else { return };
-        let (lo, hi, value) = (lo as usize, hi as usize, pack(color));
-        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        match &mut self.cells {
-            Some(c) => c.row(row, r).fill(lo, hi, value),
-            None => fill(&mut row[lo..=hi], value),
-        }
+        self.fill_columns(y, lo as usize, hi as usize, pack(color));
     }
 
     #[inline(always)]
@@ -408,11 +407,44 @@ fn span_columns(x1: i32, x2: i32, width: usize) -> [i32; 2] {
     [x1.min(x2).max(0), x1.max(x2).min(width as i32 - 1)]
 }
 
+/// `cell` filled with `outside` but for its columns `lo..=hi` (in range; `lo > hi`: none),
+/// filled with `inside`: each pixel stored once, where AVX-512 has it in one masked store.
+#[inline(always)]
+fn fill_split(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32) {
+    #[cfg(target_arch = "x86_64")]
+    if cell.len() <= 16 && std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512 F, checked just above; the cell has at most 16 pixels.
+        return unsafe { fill_split_avx512(cell, lo, hi, inside, outside) };
+    }
+    let hi = hi.min(cell.len() - 1);
+    for (x, p) in cell.iter_mut().enumerate() {
+        *p = if lo <= x && x <= hi { inside } else { outside };
+    }
+}
+
+/// [`fill_split`] of a cell of up to 16 pixels.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn fill_split_avx512(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32) {
+    use std::arch::x86_64::{_mm512_mask_blend_epi32, _mm512_mask_storeu_epi32, _mm512_set1_epi32};
+    let mask = |n: usize| if n >= 16 { u16::MAX } else { (1u16 << n) - 1 };
+    let span = if lo <= hi { mask(hi + 1) & !mask(lo) } else { 0 };
+    let v = _mm512_mask_blend_epi32(span, _mm512_set1_epi32(outside as i32), _mm512_set1_epi32(inside as i32));
+    // SAFETY: the mask writes only the cell's pixels (at most 16, the caller's promise).
+    unsafe { _mm512_mask_storeu_epi32(cell.as_mut_ptr().cast(), mask(cell.len()), v) };
+}
+
 /// `span.fill(value)`: most of what drawing a frame stores, so with the widest stores the CPU
 /// has (a plain `fill` compiles to SSE2's 16 bytes). Spans of a cell or fewer (the parts of
-/// cells, the cells of a short span) are stored in place: a call costs more than they do.
+/// cells, the cells of a short span) are stored in one masked store where AVX-512 has it (a
+/// loop of their varying lengths costs a mispredicted branch as often as not), else in place.
 #[inline(always)]
 fn fill(span: &mut [u32], value: u32) {
+    #[cfg(target_arch = "x86_64")]
+    if span.len() <= 16 && std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512 F, checked just above; the span has at most 16 pixels.
+        return unsafe { fill_split_avx512(span, 1, 0, value, value) };
+    }
     if span.len() <= 12 {
         for p in span {
             *p = value;
@@ -481,23 +513,43 @@ pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8;
 /// outline — writes such a pixel from its own value or over it, never another pixel from it,
 /// and the next fill then overwrites it whatever it holds.
 pub fn aa_filled_polygon_spanned(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], spans: &Spans, next: &Spans) {
-    aapolygon_outside(surf, vx, vy, color, [spans, next]);
-    let mut pen = surf.pen();
+    aapolygon_outside(surf, vx, vy, color, Skip([spans, next]));
+    let (mut pen, value) = (surf.pen(), pack(color));
+    for (y, &[lo, hi]) in (spans.first..).zip(&spans.rows) {
+        if lo <= hi {
+            pen.fill_columns(y, lo as usize, hi as usize, value);
+        }
+    }
     for &(y, xa, xb) in &spans.all {
         pen.hline(xa, xb, y, color);
     }
 }
 
-/// A polygon's fill spans in the band and, where each row has at most one, the pixels they
-/// overwrite row by row.
+/// A polygon's fill spans in the band: where each row has at most one (every convex shape),
+/// row by row — what the fill draws and so what it overwrites; otherwise one after another.
 #[derive(Default)]
 pub struct Spans {
-    /// `(row, x1, x2)` as `filled_polygon` draws them, in order.
-    all: Vec<(i32, i32, i32)>,
-    /// The first row of `overwritten`, and each row's columns the fill overwrites (`lo > hi`: none).
+    /// The first row of `rows`, and each row's columns, clipped to the surface (`lo > hi`:
+    /// none). Empty where a row has two spans.
     first: i32,
-    overwritten: Vec<[i32; 2]>,
+    rows: Vec<[i32; 2]>,
+    /// Where a row has two spans, every span `(row, x1, x2)` as `filled_polygon` draws them,
+    /// in order (and nothing is skipped).
+    all: Vec<(i32, i32, i32)>,
     scanlines: Scanlines,
+}
+
+/// The pixels an outline leaves out: those its own fill overwrites and those of the next
+/// shape's.
+#[derive(Clone, Copy)]
+struct Skip<'a>([&'a Spans; 2]);
+
+impl Skip<'_> {
+    /// Whether pixel (`x`, `y`) is left out.
+    #[inline(always)]
+    fn covers(&self, x: i32, y: i32) -> bool {
+        self.0.iter().any(|s| s.rows.get(y.wrapping_sub(s.first) as u32 as usize).is_some_and(|&[lo, hi]| lo <= x && x <= hi))
+    }
 }
 
 /// The scanline walk's scratch, kept from shape to shape.
@@ -539,65 +591,146 @@ impl Edge {
         let t = if self.divide {
             (65536i32.wrapping_mul(y - self.y1)) / self.d
         } else {
+            // (Without a branch: whether the remainder wraps follows the slope, not a pattern
+            // the CPU predicts.)
             let t = self.q;
-            self.q += self.step_q;
             self.r += self.step_r;
-            if self.r >= self.d {
-                self.q += 1;
-                self.r -= self.d;
-            }
+            let wraps = i32::from(self.r >= self.d);
+            self.q += self.step_q + wraps;
+            self.r -= self.d & -wraps;
             t
         };
         t.wrapping_mul(self.x2 - self.x1).wrapping_add(65536i32.wrapping_mul(self.x1))
     }
+
+    /// [`Edge::cross`] of an edge that does not divide, its walk `q`, `r` held by the caller
+    /// (in registers, where the edge's fields would be read back from memory).
+    #[inline(always)]
+    fn walk(&self, q: &mut i32, r: &mut i32) -> i32 {
+        let t = *q;
+        *r += self.step_r;
+        let wraps = i32::from(*r >= self.d);
+        *q += self.step_q + wraps;
+        *r -= self.d & -wraps;
+        t.wrapping_mul(self.x2 - self.x1).wrapping_add(65536i32.wrapping_mul(self.x1))
+    }
+
+    /// SDL_gfx's rounding of a 16.16 crossing to a column.
+    #[inline(always)]
+    fn round(v: i32) -> i32 {
+        (((v >> 16) + ((v >> 15) & 1)) as i16) as i32
+    }
+
+    /// The span `(x1, x2)` of scanline `y` between `a` and `b`, the only edges crossing it.
+    #[inline(always)]
+    fn span(a: &mut Edge, b: &mut Edge, y: i32) -> (i32, i32) {
+        let (xa, xb) = (a.cross(y), b.cross(y));
+        let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
+        (Edge::round(xa.wrapping_add(1)), Edge::round(xb.wrapping_sub(1)))
+    }
 }
 
 impl Spans {
-    /// The spans `filled_polygon` of the polygon fills in `surf`'s band, and the pixels they
-    /// overwrite.
+    /// The spans `filled_polygon` of the polygon fills in `surf`'s band.
     pub fn compute(&mut self, surf: &Surface, vx: &[i16], vy: &[i16]) {
-        let (rows, height) = (surf.drawing_rows(), surf.height as i32);
-        let Spans { all, first, overwritten, scanlines } = self;
+        let (band, height, width) = (surf.drawing_rows(), surf.height as i32, surf.width);
+        let Spans { all, first, rows, scanlines, .. } = self;
         all.clear();
-        overwritten.clear();
-        // (The overwritten columns are kept as the spans come, not read back from `all` after:
-        // each load of a span just stored would wait for the store.)
-        let mut one_a_row = true;
-        for_each_fill_span(vx, vy, rows, height, scanlines, |y, xa, xb| {
-            all.push((y, xa, xb));
-            if !one_a_row {
-                return;
-            }
-            if all.len() == 1 {
-                *first = y;
-            }
-            let row = (y - *first) as usize;
-            if row < overwritten.len() {
-                // Two spans on a row: nothing is skipped (the outline is drawn in full).
-                one_a_row = false;
-                return;
-            }
-            if row > overwritten.len() {
-                overwritten.resize(row, [1, 0]);
-            }
-            overwritten.push(span_columns(xa, xb, surf.width));
-        });
-        if !one_a_row {
-            overwritten.clear();
-        }
+        rows.clear();
+        for_each_fill_span(vx, vy, band, height, scanlines, RowSink { rows, first, all, width });
     }
 
-    /// Whether the fill will overwrite pixel (`x`, `y`).
+    /// A span that is not on the row after the last one: after a row without any, or a second
+    /// on a row (every span from then on in `all`, those so far first).
+    #[cold]
+    #[inline(never)]
+    fn push_out_of_line(rows: &mut Vec<[i32; 2]>, first: i32, all: &mut Vec<(i32, i32, i32)>, (y, xa, xb): (i32, i32, i32), width: usize) {
+        let row = (y - first) as usize;
+        if row < rows.len() {
+            all.extend((first..).zip(rows.iter()).filter(|(_, c)| c[0] <= c[1]).map(|(y, c)| (y, c[0], c[1])));
+            all.push((y, xa, xb));
+            return rows.clear();
+        }
+        rows.resize(row, [1, 0]);
+        rows.push(span_columns(xa, xb, width));
+    }
+}
+
+/// [`Spans::compute`]'s sink: the spans into `rows` while each row has one, else into `all`.
+struct RowSink<'a> {
+    rows: &'a mut Vec<[i32; 2]>,
+    first: &'a mut i32,
+    all: &'a mut Vec<(i32, i32, i32)>,
+    width: usize,
+}
+
+impl SpanSink for RowSink<'_> {
     #[inline(always)]
-    fn overwrites(&self, x: i32, y: i32) -> bool {
-        let row = y.wrapping_sub(self.first) as u32 as usize;
-        self.overwritten.get(row).is_some_and(|&[lo, hi]| lo <= x && x <= hi)
+    fn span(&mut self, y: i32, x1: i32, x2: i32) {
+        if !self.all.is_empty() {
+            return self.all.push((y, x1, x2));
+        }
+        if self.rows.is_empty() {
+            *self.first = y;
+        }
+        if (y - *self.first) as usize != self.rows.len() {
+            return Spans::push_out_of_line(self.rows, *self.first, self.all, (y, x1, x2), self.width);
+        }
+        self.rows.push(span_columns(x1, x2, self.width));
+    }
+
+    /// The rows after the last one, row by row without a test: the edges' walk stays in
+    /// registers (through `&mut` fields every push might have changed it).
+    #[inline(always)]
+    fn run(&mut self, from: i32, to: i32, a: &mut Edge, b: &mut Edge) {
+        let next = if self.rows.is_empty() { from } else { *self.first + self.rows.len() as i32 };
+        if !self.all.is_empty() || from != next || a.divide || b.divide {
+            for y in from..=to {
+                let (x1, x2) = Edge::span(a, b, y);
+                self.span(y, x1, x2);
+            }
+            return;
+        }
+        if self.rows.is_empty() {
+            *self.first = from;
+        }
+        let ([mut qa, mut ra], [mut qb, mut rb]) = ([a.q, a.r], [b.q, b.r]);
+        let (width, rows) = (self.width, &mut *self.rows);
+        rows.reserve((to - from + 1) as usize);
+        for _ in from..=to {
+            let (xa, xb) = (a.walk(&mut qa, &mut ra), b.walk(&mut qb, &mut rb));
+            let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
+            rows.push(span_columns(Edge::round(xa.wrapping_add(1)), Edge::round(xb.wrapping_sub(1)), width));
+        }
+        ([a.q, a.r], [b.q, b.r]) = ([qa, ra], [qb, rb]);
+    }
+}
+
+/// Where [`for_each_fill_span`] puts the spans it finds.
+trait SpanSink {
+    /// A span of row `y`, `(x1, x2)` as `hline` takes it.
+    fn span(&mut self, y: i32, x1: i32, x2: i32);
+
+    /// The spans of rows `from..=to`, which the edges `a` and `b` alone cross.
+    #[inline(always)]
+    fn run(&mut self, from: i32, to: i32, a: &mut Edge, b: &mut Edge) {
+        for y in from..=to {
+            let (x1, x2) = Edge::span(a, b, y);
+            self.span(y, x1, x2);
+        }
+    }
+}
+
+impl<F: FnMut(i32, i32, i32)> SpanSink for F {
+    #[inline(always)]
+    fn span(&mut self, y: i32, x1: i32, x2: i32) {
+        self(y, x1, x2)
     }
 }
 
 /// The scanlines of `filled_polygon` for drawing rows `rows` (inclusive) of a surface `height`
 /// high: `f(y, x1, x2)` for each span, as `hline` takes it.
-fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), height: i32, scratch: &mut Scanlines, mut f: impl FnMut(i32, i32, i32)) {
+fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), height: i32, scratch: &mut Scanlines, mut f: impl SpanSink) {
     let n = vx.len();
     if n < 3 {
         return;
@@ -646,7 +779,6 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
     }
     cuts.sort_unstable();
     cuts.dedup();
-    let round = |v: i32| (((v >> 16) + ((v >> 15) & 1)) as i16) as i32;
     for run in cuts.windows(2) {
         let (from, to) = (run[0].max(lo), (run[1] - 1).min(hi));
         if from > to {
@@ -657,11 +789,7 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
         if let [a, b] = active[..]
             && let Ok([a, b]) = edges.get_disjoint_mut([a, b])
         {
-            for y in from..=to {
-                let (xa, xb) = (a.cross(y), b.cross(y));
-                let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
-                f(y, round(xa.wrapping_add(1)), round(xb.wrapping_sub(1)));
-            }
+            f.run(from, to, a, b);
             continue;
         }
         for y in from..=to {
@@ -669,7 +797,7 @@ fn for_each_fill_span(vx: &[i16], vy: &[i16], (band_lo, band_hi): (i32, i32), he
             ints.extend(active.iter().map(|&k| edges[k].cross(y)));
             ints.sort_unstable();
             for pair in ints.chunks_exact(2) {
-                f(y, round(pair[0].wrapping_add(1)), round(pair[1].wrapping_sub(1)));
+                f.span(y, Edge::round(pair[0].wrapping_add(1)), Edge::round(pair[1].wrapping_sub(1)));
             }
         }
     }
@@ -748,9 +876,9 @@ fn clip_line(surf: &Surface, p: &mut [i32; 4]) -> bool {
 }
 
 /// One anti-aliased line without its end point (SDL_gfx `_aalineColor`, draw_endpoint 0),
-/// leaving out the pixels either of `skip`'s fills overwrites.
-fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], [own, next]: [&Spans; 2]) {
-    let skip = |x: i32, y: i32| own.overwrites(x, y) || next.overwrites(x, y);
+/// leaving out the pixels `skip` covers.
+fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], skip: Skip) {
+    let skip = |x: i32, y: i32| skip.covers(x, y);
     let mut p = [i32::from(x1), i32::from(y1), i32::from(x2), i32::from(y2)];
     if !clip_line(surf, &mut p) {
         return;
@@ -850,11 +978,11 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
 /// `gfxdraw.aapolygon`: the outline as separate lines, each blended onto the last.
 pub fn aapolygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]) {
     let none = Spans::default();
-    aapolygon_outside(surf, vx, vy, color, [&none, &none]);
+    aapolygon_outside(surf, vx, vy, color, Skip([&none, &none]));
 }
 
-/// [`aapolygon`] but for the pixels either of `skip`'s fills overwrites.
-fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], skip: [&Spans; 2]) {
+/// [`aapolygon`] but for the pixels `skip` covers.
+fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], skip: Skip) {
     let n = vx.len();
     for i in 0..n {
         let j = (i + 1) % n;
