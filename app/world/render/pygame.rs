@@ -94,36 +94,113 @@ impl<'a> CellRow<'a> {
 
     /// Columns `lo..=hi` of cell `j` filled with `value` in its pixels (unless it is held as
     /// that colour already).
+    ///
+    /// # Safety
+    /// The CPU runs `S`'s stores.
     #[inline(always)]
-    fn fill_part(&mut self, j: usize, lo: usize, hi: usize, value: u32) {
+    unsafe fn fill_part<S: Stores>(&mut self, j: usize, lo: usize, hi: usize, value: u32) {
         let held = self.flat[j];
         if held == value {
             return;
         }
+        // SAFETY (both): the caller's promise.
         if held == MIXED {
-            return fill(&mut self.pixels[lo..=hi], value);
+            return unsafe { S::run(&mut self.pixels[lo..=hi], value) };
         }
         // The cell's colour where the span leaves it, the span's where it covers it.
         let first = self.first[j] as usize;
-        fill_split(&mut self.pixels[first..=self.last[j] as usize], lo - first, hi - first, value, held);
+        unsafe { S::split(&mut self.pixels[first..=self.last[j] as usize], lo - first, hi - first, value, held) };
         self.flat[j] = MIXED;
     }
 
     /// `hline`'s fill of columns `lo..=hi` (in range, `lo ≤ hi`): the cells it covers whole
     /// are held as its colour, the one or two at its ends it may cover in part.
     fn fill(&mut self, lo: usize, hi: usize, value: u32) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 F, checked just above.
+            return unsafe { self.fill_avx512(lo, hi, value) };
+        }
+        // SAFETY: plain stores run anywhere.
+        unsafe { self.fill_with::<Plain>(lo, hi, value) }
+    }
+
+    /// [`CellRow::fill`] compiled for AVX-512, its masked stores inlined (a call to one from
+    /// code without it costs more than the store).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn fill_avx512(&mut self, lo: usize, hi: usize, value: u32) {
+        // SAFETY: this function runs only where AVX-512 F is (its target feature).
+        unsafe { self.fill_with::<Masked>(lo, hi, value) }
+    }
+
+    /// # Safety
+    /// The CPU runs `S`'s stores.
+    #[inline(always)]
+    unsafe fn fill_with<S: Stores>(&mut self, lo: usize, hi: usize, value: u32) {
         let (ja, jb) = (usize::from(self.of_column[lo]), usize::from(self.of_column[hi]));
         let (lo_whole, hi_whole) = (lo == self.first[ja] as usize, hi == self.last[jb] as usize);
+        // SAFETY (all): the caller's promise.
         if ja == jb && !(lo_whole && hi_whole) {
-            return self.fill_part(ja, lo, hi, value);
+            return unsafe { self.fill_part::<S>(ja, lo, hi, value) };
         }
         if !lo_whole {
-            self.fill_part(ja, lo, self.last[ja] as usize, value);
+            unsafe { self.fill_part::<S>(ja, lo, self.last[ja] as usize, value) };
         }
         if !hi_whole {
-            self.fill_part(jb, self.first[jb] as usize, hi, value);
+            unsafe { self.fill_part::<S>(jb, self.first[jb] as usize, hi, value) };
         }
-        fill(&mut self.flat[ja + usize::from(!lo_whole)..jb + usize::from(hi_whole)], value);
+        unsafe { S::run(&mut self.flat[ja + usize::from(!lo_whole)..jb + usize::from(hi_whole)], value) };
+    }
+}
+
+/// How [`CellRow::fill`] stores pixels: plainly, or with AVX-512's masked stores.
+trait Stores {
+    /// [`fill_split`].
+    ///
+    /// # Safety
+    /// The CPU runs the type's stores.
+    unsafe fn split(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32);
+    /// [`fill`].
+    ///
+    /// # Safety
+    /// As above.
+    unsafe fn run(span: &mut [u32], value: u32);
+}
+
+struct Plain;
+
+impl Stores for Plain {
+    #[inline(always)]
+    unsafe fn split(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32) {
+        fill_split(cell, lo, hi, inside, outside);
+    }
+    #[inline(always)]
+    unsafe fn run(span: &mut [u32], value: u32) {
+        fill(span, value);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+struct Masked;
+
+#[cfg(target_arch = "x86_64")]
+impl Stores for Masked {
+    #[inline(always)]
+    unsafe fn split(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32) {
+        if cell.len() <= 16 {
+            // SAFETY: the caller's promise; the cell has at most 16 pixels.
+            return unsafe { fill_split_avx512(cell, lo, hi, inside, outside) };
+        }
+        fill_split(cell, lo, hi, inside, outside);
+    }
+    #[inline(always)]
+    unsafe fn run(span: &mut [u32], value: u32) {
+        // SAFETY (both): the caller's promise; the first span has at most 16 pixels.
+        if span.len() <= 16 {
+            return unsafe { fill_split_avx512(span, 1, 0, value, value) };
+        }
+        unsafe { fill_avx512(span, value) }
     }
 }
 
