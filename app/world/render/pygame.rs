@@ -591,13 +591,16 @@ pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8;
 /// and the next fill then overwrites it whatever it holds.
 pub fn aa_filled_polygon_spanned(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], spans: &Spans, next: &Spans) {
     aapolygon_outside(surf, vx, vy, color, Skip([spans, next]));
+    // (The spans may be of more rows than the band's: those of the band are drawn.)
+    let (band_lo, band_hi) = surf.drawing_rows();
     let (mut pen, value) = (surf.pen(), pack(color));
-    for (y, &[lo, hi]) in (spans.first..).zip(&spans.rows) {
+    let in_band = (band_lo - spans.first).max(0) as usize..((band_hi + 1 - spans.first).max(0) as usize).min(spans.rows.len());
+    for (y, &[lo, hi]) in (spans.first + in_band.start as i32..).zip(spans.rows.get(in_band).unwrap_or(&[])) {
         if lo <= hi {
             pen.fill_columns(y, lo as usize, hi as usize, value);
         }
     }
-    for &(y, xa, xb) in &spans.all {
+    for &(y, xa, xb) in spans.all.iter().filter(|&&(y, ..)| band_lo <= y && y <= band_hi) {
         pen.hline(xa, xb, y, color);
     }
 }
@@ -710,11 +713,16 @@ impl Edge {
 impl Spans {
     /// The spans `filled_polygon` of the polygon fills in `surf`'s band.
     pub fn compute(&mut self, surf: &Surface, vx: &[i16], vy: &[i16]) {
-        let (band, height, width) = (surf.drawing_rows(), surf.height as i32, surf.width);
-        let Spans { all, first, rows, scanlines, .. } = self;
+        self.compute_rows(surf.drawing_rows(), surf.width, surf.height, vx, vy);
+    }
+
+    /// The spans of the polygon on drawing rows `rows` (inclusive) of a surface `width` ×
+    /// `height`: those of every band at once, for a frame drawn band by band.
+    pub fn compute_rows(&mut self, rows: (i32, i32), width: usize, height: usize, vx: &[i16], vy: &[i16]) {
+        let Spans { all, first, rows: spans, scanlines, .. } = self;
         all.clear();
-        rows.clear();
-        for_each_fill_span(vx, vy, band, height, scanlines, RowSink { rows, first, all, width });
+        spans.clear();
+        for_each_fill_span(vx, vy, rows, height as i32, scanlines, RowSink { rows: spans, first, all, width });
     }
 
     /// A span that is not on the row after the last one: after a row without any, or a second

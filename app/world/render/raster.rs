@@ -20,8 +20,7 @@ pub struct ExactRenderer {
     shrink: Shrink,
     tmp: Vec<u8>,
     ints: Vec<i32>,
-    /// The spans of the shape drawn and of the next one.
-    spans: [pygame::Spans; 2],
+
     /// The frame's shapes, ready to draw band after band.
     prepared: Prepared,
 }
@@ -44,6 +43,9 @@ struct Prepared {
     panel: Option<(usize, std::ops::RangeInclusive<usize>)>,
     /// The reward text, and what it reads.
     text: (String, pygame::Text),
+    /// Each anti-aliased shape's fill spans over the whole surface, computed once a frame and
+    /// drawn band by band (the shapes' others are left as they were).
+    spans: Vec<pygame::Spans>,
 }
 
 struct PreparedShape {
@@ -69,7 +71,6 @@ impl Default for ExactRenderer {
             shrink,
             tmp: Vec::new(),
             ints: Vec::new(),
-            spans: Default::default(),
             prepared: Prepared::default(),
         }
     }
@@ -140,6 +141,14 @@ impl ExactRenderer {
             }
             p.shapes.push(PreparedShape { anti_aliased, mirrored, color: shape.color, vertices, rows });
         }
+        // Each ground shape's spans, once for every band.
+        if p.spans.len() < p.shapes.len() {
+            p.spans.resize_with(p.shapes.len(), Default::default);
+        }
+        for (shape, spans) in p.shapes.iter().zip(&mut p.spans).filter(|(s, _)| s.anti_aliased) {
+            let v = shape.vertices.clone();
+            spans.compute_rows((0, WINDOW_H as i32 - 1), WINDOW_W, WINDOW_H, &p.vx[v.clone()], &p.vy[v]);
+        }
         // Cells pay where shapes are large, as the reference's camera shows them once zoomed
         // in; zooming in, it shows the whole track in hundreds of shapes a few pixels across,
         // most of which would only split cells, and the surface is drawn pixel by pixel.
@@ -163,37 +172,24 @@ impl ExactRenderer {
         if !p.covered && first == 0 {
             surf.clear();
         }
-        // The spans of each anti-aliased shape are computed while the shape before it is drawn
-        // (its outline skips what they will overwrite), then drawn with it.
-        let [spans, next] = &mut self.spans;
+        // Each anti-aliased shape's outline leaves out what its own fill and the next shape's
+        // overwrite.
         let none = &pygame::Spans::default();
-        let mut next_ready = false;
         for (i, shape) in p.shapes.iter().enumerate().skip(first) {
             surf.mirrored = shape.mirrored;
             if !surf.touches(shape.rows.0, shape.rows.1) {
-                next_ready = false;
                 continue;
             }
             let v = shape.vertices.clone();
             if !shape.anti_aliased {
                 pygame::draw_polygon(surf, &p.ix[v.clone()], &p.iy[v], shape.color, &mut self.ints);
-                next_ready = false;
                 continue;
             }
-            if next_ready {
-                std::mem::swap(spans, next);
-            } else {
-                spans.compute(surf, &p.vx[v.clone()], &p.vy[v.clone()]);
-            }
-            next_ready = match p.shapes.get(i + 1) {
-                Some(n) if n.anti_aliased && n.mirrored == shape.mirrored && surf.touches(n.rows.0, n.rows.1) => {
-                    let w = n.vertices.clone();
-                    next.compute(surf, &p.vx[w.clone()], &p.vy[w]);
-                    true
-                }
-                _ => false,
+            let next = match p.shapes.get(i + 1) {
+                Some(n) if n.anti_aliased && n.mirrored == shape.mirrored => &p.spans[i + 1],
+                _ => none,
             };
-            pygame::aa_filled_polygon_spanned(surf, &p.vx[v.clone()], &p.vy[v], shape.color, spans, if next_ready { next } else { none });
+            pygame::aa_filled_polygon_spanned(surf, &p.vx[v.clone()], &p.vy[v], shape.color, &p.spans[i], next);
         }
         surf.mirrored = false;
         pygame::blit_text(surf, &p.text.1);
