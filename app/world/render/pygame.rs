@@ -424,6 +424,42 @@ impl Pen<'_> {
         }
     }
 
+    /// `hline`'s fill of each row's columns `[lo, hi]` (in range; none where `lo > hi`), the
+    /// first of them drawing row `y`.
+    fn fill_rows(&mut self, y: i32, rows: &[[i32; 2]], value: u32) {
+        #[cfg(target_arch = "x86_64")]
+        if self.cells.is_some() && std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512 F, checked just above.
+            return unsafe { self.fill_rows_avx512(y, rows, value) };
+        }
+        // SAFETY: plain stores run anywhere.
+        unsafe { self.fill_rows_with::<Plain>(y, rows, value) }
+    }
+
+    /// [`Pen::fill_rows`] compiled for AVX-512, the cells' masked stores inlined.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn fill_rows_avx512(&mut self, y: i32, rows: &[[i32; 2]], value: u32) {
+        // SAFETY: this function runs only where AVX-512 F is (its target feature).
+        unsafe { self.fill_rows_with::<Masked>(y, rows, value) }
+    }
+
+    /// # Safety
+    /// The CPU runs `S`'s stores.
+    #[inline(always)]
+    unsafe fn fill_rows_with<S: Stores>(&mut self, y: i32, rows: &[[i32; 2]], value: u32) {
+        for (y, &[lo, hi]) in (y..).zip(rows) {
+            let Some(r) = self.held_row(y).filter(|_| lo <= hi) else { continue };
+            let (lo, hi) = (lo as usize, hi as usize);
+            let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+            match &mut self.cells {
+                // SAFETY: the caller's promise.
+                Some(c) => unsafe { c.row(row, r).fill_with::<S>(lo, hi, value) },
+                None => fill(&mut row[lo..=hi], value),
+            }
+        }
+    }
+
     /// `hline`'s fill of columns `lo..=hi` (in range, `lo ≤ hi`) of drawing row `y`.
     #[inline(always)]
     fn fill_columns(&mut self, y: i32, lo: usize, hi: usize, value: u32) {
@@ -595,11 +631,7 @@ pub fn aa_filled_polygon_spanned(surf: &mut Surface, vx: &[i16], vy: &[i16], col
     let (band_lo, band_hi) = surf.drawing_rows();
     let (mut pen, value) = (surf.pen(), pack(color));
     let in_band = (band_lo - spans.first).max(0) as usize..((band_hi + 1 - spans.first).max(0) as usize).min(spans.rows.len());
-    for (y, &[lo, hi]) in (spans.first + in_band.start as i32..).zip(spans.rows.get(in_band).unwrap_or(&[])) {
-        if lo <= hi {
-            pen.fill_columns(y, lo as usize, hi as usize, value);
-        }
-    }
+    pen.fill_rows(spans.first + in_band.start as i32, spans.rows.get(in_band).unwrap_or(&[]), value);
     for &(y, xa, xb) in spans.all.iter().filter(|&&(y, ..)| band_lo <= y && y <= band_hi) {
         pen.hline(xa, xb, y, color);
     }
