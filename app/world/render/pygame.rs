@@ -994,8 +994,8 @@ fn clip_line(surf: &Surface, p: &mut [i32; 4]) -> bool {
 
 /// One anti-aliased line without its end point (SDL_gfx `_aalineColor`, draw_endpoint 0),
 /// leaving out the pixels `skip` covers.
-fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], skip: Skip) {
-    let skip = |x: i32, y: i32| skip.covers(x, y);
+fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3], left_out: Skip) {
+    let skip = |x: i32, y: i32| left_out.covers(x, y);
     let mut p = [i32::from(x1), i32::from(y1), i32::from(x2), i32::from(y2)];
     if !clip_line(surf, &mut p) {
         return;
@@ -1044,23 +1044,8 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
         if k0 > k1 {
             return;
         }
-        let (mut acc, wraps) = walked(e, k0 - 1);
-        let mut c = xa + xdir * wraps;
-        for k in k0..=k1 {
-            let new = acc.wrapping_add(e);
-            if new <= acc {
-                c += xdir;
-            }
-            acc = new;
-            let r = ya + k;
-            let w = acc >> 24;
-            if !skip(c, r) {
-                pen.blend(c, r, color, 255 - w);
-            }
-            if !skip(c + xdir, r) {
-                pen.blend(c + xdir, r, color, w);
-            }
-        }
+        let (acc, wraps) = walked(e, k0 - 1);
+        wu_steps(&mut pen, left_out, pack(color), (acc, e), k1 - k0 + 1, [xa + xdir * wraps, ya + k0 - 1], [[0, 1], [xdir, 0]]);
     } else {
         let e = (((dy as u32) << 16) / dx as u32) << 16;
         // Step k draws rows r and r + 1, r = ya + ⌊k·e / 2³²⌋: the first step with r + 1 in the
@@ -1072,22 +1057,34 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
         if k0 > k1 {
             return;
         }
-        let (mut acc, wraps) = walked(e, k0 as i32 - 1);
-        let mut r = ya + wraps;
-        for k in k0 as i32..=k1 as i32 {
-            let new = acc.wrapping_add(e);
-            if new <= acc {
-                r += 1;
-            }
-            acc = new;
-            let c = xa + xdir * k;
-            let w = acc >> 24;
-            if !skip(c, r) {
-                pen.blend(c, r, color, 255 - w);
-            }
-            if !skip(c, r + 1) {
-                pen.blend(c, r + 1, color, w);
-            }
+        let (acc, wraps) = walked(e, k0 as i32 - 1);
+        wu_steps(&mut pen, left_out, pack(color), (acc, e), (k1 - k0 + 1) as i32, [xa + xdir * (k0 as i32 - 1), ya + wraps], [[xdir, 0], [0, 1]]);
+    }
+}
+
+/// `n` steps of Wu's walk from the accumulator `acc` (adding `e` a step) and the pixel `at`
+/// before the first: each step moves `at` along the line's major axis (`major`), and across it
+/// (`minor`) where the accumulator wraps, then blends `at` by the accumulator's complement and
+/// the pixel beside it across the line by the accumulator, either left out where `left_out`
+/// covers it. (Out of line, one loop for both kinds of line: inlined into the outline, its
+/// state went to the stack.)
+#[inline(never)]
+fn wu_steps(pen: &mut Pen, left_out: Skip, src: u32, (mut acc, e): (u32, u32), n: i32, mut at: [i32; 2], [major, minor]: [[i32; 2]; 2]) {
+    let color = unpack(src);
+    for _ in 0..n {
+        let new = acc.wrapping_add(e);
+        if new <= acc {
+            at = [at[0] + minor[0], at[1] + minor[1]];
+        }
+        acc = new;
+        at = [at[0] + major[0], at[1] + major[1]];
+        let w = acc >> 24;
+        let beside = [at[0] + minor[0], at[1] + minor[1]];
+        if !left_out.covers(at[0], at[1]) {
+            pen.blend(at[0], at[1], color, 255 - w);
+        }
+        if !left_out.covers(beside[0], beside[1]) {
+            pen.blend(beside[0], beside[1], color, w);
         }
     }
 }
