@@ -325,7 +325,7 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
     let mut shrinks: Vec<Shrink> = sizes.map(|(isa, dw, dh)| Shrink::with_isa(1000, 800, dw, dh, isa).unwrap()).collect();
     let (w, h) = (1000, 800);
     let mut scratch = Scanlines::default();
-    let mut spans = Spans::default();
+    let (mut spans, mut whole_spans) = (Spans::default(), Spans::default());
     for k in 0..3000 {
         let n = 3 + (rng.next_u32() % 5) as usize;
         // On and around the surface mostly; now and then anywhere in 16 bits (the edges whose
@@ -348,12 +348,18 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
         whole.pixels.fill(0x0010_2030);
         pygame::aapolygon(&mut whole, &vx, &vy, [200, 100, 50]);
         pygame::filled_polygon(&mut whole, &vx, &vy, [200, 100, 50], &mut scratch);
+        // (And with the spans of the whole surface at once, as the renderer computes them: runs
+        // of hundreds of rows, walked 16 at a time where the CPU has AVX-512.)
         let mut banded = Surface::new(w, h);
+        whole_spans.compute_rows((0, h as i32 - 1), w, h, &vx, &vy);
         for start in (0..h).step_by(32) {
             banded.set_band(start..start + 32);
             banded.pixels.fill(0x0010_2030);
             pygame::aa_filled_polygon(&mut banded, &vx, &vy, [200, 100, 50], &mut spans);
             assert!(banded.pixels[..] == whole.pixels[start * w..(start + 32) * w], "polygon {k} rows {start}..: {vx:?} {vy:?}");
+            banded.pixels.fill(0x0010_2030);
+            pygame::aa_filled_polygon_spanned(&mut banded, &vx, &vy, [200, 100, 50], &whole_spans, &Spans::default());
+            assert!(banded.pixels[..] == whole.pixels[start * w..(start + 32) * w], "polygon {k} rows {start}.., the whole surface's spans: {vx:?} {vy:?}");
         }
         // And on a surface held in the x pass's cells, in bands of 20 rows (groups of 16 and 8
         // rows left over): the same pixels once materialised, and the same x pass as of those

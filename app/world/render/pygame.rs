@@ -727,6 +727,15 @@ impl Edge {
         t.wrapping_mul(self.x2 - self.x1).wrapping_add(65536i32.wrapping_mul(self.x1))
     }
 
+    /// The walk (of an edge that does not divide) `steps` scanlines on, as that many
+    /// [`Edge::cross`]es leave it.
+    fn advance(&mut self, steps: i64) {
+        let r = i64::from(self.r) + steps * i64::from(self.step_r);
+        let d = i64::from(self.d);
+        self.q = (i64::from(self.q) + steps * i64::from(self.step_q) + r / d) as i32;
+        self.r = (r % d) as i32;
+    }
+
     /// SDL_gfx's rounding of a 16.16 crossing to a column.
     #[inline(always)]
     fn round(v: i32) -> i32 {
@@ -811,15 +820,106 @@ impl SpanSink for RowSink<'_> {
         if self.rows.is_empty() {
             *self.first = from;
         }
-        let ([mut qa, mut ra], [mut qb, mut rb]) = ([a.q, a.r], [b.q, b.r]);
         let (width, rows) = (self.width, &mut *self.rows);
+        let mut from = from;
         rows.reserve((to - from + 1) as usize);
+        #[cfg(target_arch = "x86_64")]
+        if to - from + 1 >= 16 && std::arch::is_x86_feature_detected!("avx512f") {
+            let blocks = ((to - from + 1) / 16) as usize;
+            // SAFETY: the CPU has AVX-512 F, checked just above.
+            unsafe { walk16_avx512(rows, blocks, a, b, width) };
+            for e in [&mut *a, &mut *b] {
+                e.advance(16 * blocks as i64);
+            }
+            from += 16 * blocks as i32;
+        }
+        let ([mut qa, mut ra], [mut qb, mut rb]) = ([a.q, a.r], [b.q, b.r]);
         for _ in from..=to {
             let (xa, xb) = (a.walk(&mut qa, &mut ra), b.walk(&mut qb, &mut rb));
             let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
             rows.push(span_columns(Edge::round(xa.wrapping_add(1)), Edge::round(xb.wrapping_sub(1)), width));
         }
         ([a.q, a.r], [b.q, b.r]) = ([qa, ra], [qb, rb]);
+    }
+}
+
+/// [`RowSink::run`]'s spans of `blocks` · 16 rows between `a` and `b` (edges that do not
+/// divide), pushed onto `rows` (room reserved): 16 rows at once, lane l a row, each lane's
+/// quotient and remainder stepped 16 scanlines at a time (the remainder wraps at most 16 times
+/// in 16 steps, taken off in binary: 16, 8, 4, 2, 1 times the divisor), the crossings, their
+/// order, rounding and clipping as [`Edge::span`] and [`span_columns`] have them. The edges
+/// are left as they were (the caller advances them).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn walk16_avx512(rows: &mut Vec<[i32; 2]>, blocks: usize, a: &Edge, b: &Edge, width: usize) {
+    use std::arch::x86_64::*;
+    /// One edge's walk over 16 rows: the lanes' quotients and remainders, and what steps them.
+    struct Lanes {
+        q: __m512i,
+        r: __m512i,
+        step_q: __m512i,
+        step_r: __m512i,
+        d: [__m512i; 5],
+        dx: __m512i,
+        x1: __m512i,
+    }
+    let lanes = |e: &Edge| {
+        let (mut q, mut r) = ([0i32; 16], [0i32; 16]);
+        let mut walk = *e;
+        for l in 0..16 {
+            (q[l], r[l]) = (walk.q, walk.r);
+            walk.advance(1);
+        }
+        let load = |v: &[i32; 16]| {
+            // SAFETY: 16 lanes, in the array.
+            unsafe { _mm512_loadu_si512(v.as_ptr().cast()) }
+        };
+        Lanes {
+            q: load(&q),
+            r: load(&r),
+            step_q: _mm512_set1_epi32(e.step_q.wrapping_mul(16)),
+            step_r: _mm512_set1_epi32(e.step_r * 16),
+            d: [16, 8, 4, 2, 1].map(|k| _mm512_set1_epi32(e.d * k)),
+            dx: _mm512_set1_epi32(e.x2.wrapping_sub(e.x1)),
+            x1: _mm512_set1_epi32(65536i32.wrapping_mul(e.x1)),
+        }
+    };
+    let (mut ea, mut eb) = (lanes(a), lanes(b));
+    let cross = |e: &Lanes| _mm512_add_epi32(_mm512_mullo_epi32(e.q, e.dx), e.x1);
+    let step = |e: &mut Lanes| {
+        // r < d and 16·step_r < 16·d, so the new remainder is below 17·d: it wraps w ≤ 16 times.
+        let mut r = _mm512_add_epi32(e.r, e.step_r);
+        let mut q = _mm512_add_epi32(e.q, e.step_q);
+        for (k, d) in [16, 8, 4, 2, 1].into_iter().zip(e.d) {
+            let wraps = _mm512_cmpge_epi32_mask(r, d);
+            r = _mm512_mask_sub_epi32(r, wraps, r, d);
+            q = _mm512_mask_add_epi32(q, wraps, q, _mm512_set1_epi32(k));
+        }
+        (e.q, e.r) = (q, r);
+    };
+    let round = |v: __m512i| {
+        let rounded = _mm512_add_epi32(_mm512_srai_epi32::<16>(v), _mm512_and_si512(_mm512_srai_epi32::<15>(v), _mm512_set1_epi32(1)));
+        _mm512_srai_epi32::<16>(_mm512_slli_epi32::<16>(rounded))
+    };
+    let (one, zero, last) = (_mm512_set1_epi32(1), _mm512_setzero_si512(), _mm512_set1_epi32(width as i32 - 1));
+    // Lane l of `lo` then of `hi`, l = 0..8 and l = 8..16: the rows' [lo, hi] pairs in order.
+    let (pairs_lo, pairs_hi) = (
+        _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23),
+        _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31),
+    );
+    for _ in 0..blocks {
+        let (xa, xb) = (cross(&ea), cross(&eb));
+        let (x1, x2) = (round(_mm512_add_epi32(_mm512_min_epi32(xa, xb), one)), round(_mm512_sub_epi32(_mm512_max_epi32(xa, xb), one)));
+        let (lo, hi) = (_mm512_max_epi32(_mm512_min_epi32(x1, x2), zero), _mm512_min_epi32(_mm512_max_epi32(x1, x2), last));
+        let mut block = [[0i32; 2]; 16];
+        // SAFETY: 16 pairs, 32 lanes, in the array.
+        unsafe {
+            _mm512_storeu_si512(block.as_mut_ptr().cast(), _mm512_permutex2var_epi32(lo, pairs_lo, hi));
+            _mm512_storeu_si512(block.as_mut_ptr().add(8).cast(), _mm512_permutex2var_epi32(lo, pairs_hi, hi));
+        }
+        rows.extend_from_slice(&block);
+        step(&mut ea);
+        step(&mut eb);
     }
 }
 
