@@ -330,11 +330,78 @@ impl Shrink {
         self.y_pass_lanes(tmp, out);
     }
 
-    /// … and 32 at a time.
+    /// [`Shrink::y_pass`] 32 lanes at a time: each lane's sum over its segment's rows kept in
+    /// a register, closed with `pmulhuw`, saturated as [`saturate`] does, and 4 pixels' bytes at
+    /// a time shuffled into RGB. (Left to LLVM, as on the other paths, the sums went through
+    /// memory row by row and the multiplies were widened to 32 bits.)
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512bw")]
     fn y_pass_avx512(&self, tmp: &[u8], out: &mut [u8]) {
-        self.y_pass_lanes(tmp, out);
+        use std::arch::x86_64::*;
+        let (dw, ys) = (self.dst.0, &self.ys);
+        let lanes = dw * 4;
+        let vector_lanes = lanes / 32 * 32;
+        let (mut carry, mut line) = (vec![0u16; lanes], vec![0u8; lanes]);
+        // (Every load and store below is of 16 or 32 bytes or lanes inside the slice it is
+        // taken from, bounds-checked there.)
+        let load = |bytes: &[u8]| -> __m512i {
+            let bytes = &bytes[..32];
+            // SAFETY: 32 bytes, in the slice.
+            _mm512_cvtepu8_epi16(unsafe { _mm256_loadu_si256(bytes.as_ptr().cast()) })
+        };
+        // (ORed with an opaque zero: knowing a value's range, LLVM widens `pmulhuw`.)
+        let unknown = std::hint::black_box(_mm512_setzero_si512());
+        // Blue, green, red, 0 of 4 pixels → their red, green, blue (and 4 bytes of nothing).
+        let to_rgb = _mm_setr_epi8(2, 1, 0, 6, 5, 4, 10, 9, 8, 14, 13, 12, -1, -1, -1, -1);
+        for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(dw * 3)) {
+            let (counter, frac, recip) = (_mm512_set1_epi16(seg.counter as i16), _mm512_set1_epi16(seg.frac as i16), _mm512_set1_epi16(ys.recip as i16));
+            let rows = seg.first..seg.first + seg.whole;
+            for c0 in (0..vector_lanes).step_by(32) {
+                // (Wrapping as pygame's 16-bit lanes do past 257 rows a segment.)
+                let sum = rows.clone().fold(_mm512_setzero_si512(), |sum, r| _mm512_add_epi16(sum, load(&tmp[r * lanes + c0..])));
+                let v4 = _mm512_or_si512(_mm512_slli_epi16::<2>(load(&tmp[seg.boundary * lanes + c0..])), unknown);
+                let carried = &mut carry[c0..c0 + 32];
+                // SAFETY: 32 lanes, in the slice.
+                let total = _mm512_add_epi16(_mm512_add_epi16(_mm512_mulhi_epu16(v4, counter), sum), unsafe { _mm512_loadu_si512(carried.as_ptr().cast()) });
+                // SAFETY: as above.
+                unsafe { _mm512_storeu_si512(carried.as_mut_ptr().cast(), _mm512_mulhi_epu16(v4, frac)) };
+                // Negative (as i16) → 0, then above 255 → 255.
+                let bytes = _mm512_cvtusepi16_epi8(_mm512_max_epi16(_mm512_mulhi_epu16(total, recip), _mm512_setzero_si512()));
+                let out_lanes = &mut line[c0..c0 + 32];
+                // SAFETY: 32 bytes, in the slice.
+                unsafe { _mm256_storeu_si256(out_lanes.as_mut_ptr().cast(), bytes) };
+            }
+            // The lanes left over from whole vectors, as the portable path closes them.
+            for k in vector_lanes..lanes {
+                let whole = rows.clone().fold(0u16, |w, r| w.wrapping_add(u16::from(tmp[r * lanes + k])));
+                let v4 = u16::from(tmp[seg.boundary * lanes + k]) * 4;
+                let sum = mulhi(v4, seg.counter as u16).wrapping_add(whole).wrapping_add(carry[k]);
+                carry[k] = mulhi(v4, seg.frac as u16);
+                line[k] = saturate(mulhi(sum, ys.recip as u16));
+            }
+            // Four pixels at a time, 16 bytes stored where the row has room for them (the next
+            // four overwrite the 4 spare); the last four, and any left over, by way of a copy.
+            let mut px = 0;
+            while px + 4 <= dw {
+                let four = &line[px * 4..px * 4 + 16];
+                // SAFETY: 16 bytes, in the slice.
+                let rgb = _mm_shuffle_epi8(unsafe { _mm_loadu_si128(four.as_ptr().cast()) }, to_rgb);
+                if px * 3 + 16 <= out_row.len() {
+                    let dst = &mut out_row[px * 3..px * 3 + 16];
+                    // SAFETY: 16 bytes, in the slice.
+                    unsafe { _mm_storeu_si128(dst.as_mut_ptr().cast(), rgb) };
+                } else {
+                    let mut bytes = [0u8; 16];
+                    // SAFETY: 16 bytes, in the array.
+                    unsafe { _mm_storeu_si128(bytes.as_mut_ptr().cast(), rgb) };
+                    out_row[px * 3..px * 3 + 12].copy_from_slice(&bytes[..12]);
+                }
+                px += 4;
+            }
+            for (rgb, bgrx) in out_row[px * 3..].chunks_exact_mut(3).zip(line[px * 4..].chunks_exact(4)) {
+                rgb.copy_from_slice(&[bgrx[2], bgrx[1], bgrx[0]]);
+            }
+        }
     }
 
     #[inline(always)]
