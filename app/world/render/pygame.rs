@@ -865,10 +865,10 @@ fn walk16_avx512(rows: &mut Vec<[i32; 2]>, blocks: usize, a: &Edge, b: &Edge, wi
     }
     let lanes = |e: &Edge| {
         let (mut q, mut r) = ([0i32; 16], [0i32; 16]);
-        let mut walk = *e;
+        let (mut walk_q, mut walk_r) = (e.q, e.r);
         for l in 0..16 {
-            (q[l], r[l]) = (walk.q, walk.r);
-            walk.advance(1);
+            (q[l], r[l]) = (walk_q, walk_r);
+            e.walk(&mut walk_q, &mut walk_r);
         }
         let load = |v: &[i32; 16]| {
             // SAFETY: 16 lanes, in the array.
