@@ -79,11 +79,13 @@ impl Default for ExactRenderer {
 /// The most shapes a frame is drawn in cells with (a frame zoomed in has under a hundred).
 const CELLS_SHAPES: usize = 200;
 
-/// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 32 rows of
-/// 1000 pixels (128 kB) stay in the cache from the first shape drawn over them to the x pass of
-/// `smoothscale`, where the whole 3.2 MB surface would go out to memory and back several times;
-/// 32 is whole groups of the x pass's 16 or 8 rows.
-const BAND_ROWS: usize = 32;
+/// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 64 rows of
+/// 1000 pixels (256 kB, most of it never touched: cells of one colour are a word each) stay in
+/// the cache from the first shape drawn over them to the x pass of `smoothscale`, where the
+/// whole 3.2 MB surface would go out to memory and back several times; 64 is whole groups of
+/// the x pass's 16 or 8 rows. (32 rows were 8% slower once the shapes' spans were computed once
+/// a frame: each band still sets up every outline that crosses it; 96 to 160 rows, no faster.)
+const BAND_ROWS: usize = 64;
 
 impl ExactRenderer {
     /// A renderer whose `smoothscale` x pass runs on `isa`, if this CPU runs it (the default is
