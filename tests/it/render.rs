@@ -325,7 +325,7 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
     let mut shrinks: Vec<Shrink> = sizes.map(|(isa, dw, dh)| Shrink::with_isa(1000, 800, dw, dh, isa).unwrap()).collect();
     let (w, h) = (1000, 800);
     let mut scratch = Scanlines::default();
-    let (mut spans, mut whole_spans) = (Spans::default(), Spans::default());
+    let (mut spans, mut whole_spans, mut neighbour_spans) = (Spans::default(), Spans::default(), Spans::default());
     for k in 0..3000 {
         let n = 3 + (rng.next_u32() % 5) as usize;
         // On and around the surface mostly; now and then anywhere in 16 bits (the edges whose
@@ -360,6 +360,26 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
             banded.pixels.fill(0x0010_2030);
             pygame::aa_filled_polygon_spanned(&mut banded, &vx, &vy, [200, 100, 50], &whole_spans, &Spans::default());
             assert!(banded.pixels[..] == whole.pixels[start * w..(start + 32) * w], "polygon {k} rows {start}.., the whole surface's spans: {vx:?} {vy:?}");
+        }
+        // A neighbour drawn right after it, sharing an edge (as the road's tiles do): the first
+        // one's outline leaves out what the neighbour's fill overwrites, both from the whole
+        // surface's spans, and the two leave what drawing both in full does.
+        if k % 5 == 0 {
+            let (nx, ny): (Vec<i16>, Vec<i16>) = [(vx[1], vy[1]), (vx[0], vy[0]), (coord(&mut rng, w as f64), coord(&mut rng, h as f64))].into_iter().unzip();
+            let mut both = whole.clone();
+            pygame::aapolygon(&mut both, &nx, &ny, [90, 60, 30]);
+            pygame::filled_polygon(&mut both, &nx, &ny, [90, 60, 30], &mut scratch);
+            neighbour_spans.compute_rows((0, h as i32 - 1), w, h, &nx, &ny);
+            for start in (0..h).step_by(32) {
+                banded.set_band(start..start + 32);
+                banded.pixels.fill(0x0010_2030);
+                pygame::aa_filled_polygon_spanned(&mut banded, &vx, &vy, [200, 100, 50], &whole_spans, &neighbour_spans);
+                pygame::aa_filled_polygon_spanned(&mut banded, &nx, &ny, [90, 60, 30], &neighbour_spans, &Spans::default());
+                assert!(
+                    banded.pixels[..] == both.pixels[start * w..(start + 32) * w],
+                    "polygon {k} and its neighbour, rows {start}..: {vx:?} {vy:?} / {nx:?} {ny:?}"
+                );
+            }
         }
         // And on a surface held in the x pass's cells, in bands of 20 rows (groups of 16 and 8
         // rows left over): the same pixels once materialised, and the same x pass as of those

@@ -121,8 +121,8 @@ impl<'a> CellRow<'a> {
             // SAFETY: the CPU has AVX-512 F, checked just above.
             return unsafe { self.fill_avx512(lo, hi, value) };
         }
-        // SAFETY: plain stores run anywhere.
-        unsafe { self.fill_with::<Plain>(lo, hi, value) }
+        // SAFETY: detected stores run anywhere.
+        unsafe { self.fill_with::<Detected>(lo, hi, value) }
     }
 
     /// [`CellRow::fill`] compiled for AVX-512, its masked stores inlined (a call to one from
@@ -154,7 +154,9 @@ impl<'a> CellRow<'a> {
     }
 }
 
-/// How [`CellRow::fill`] stores pixels: plainly, or with AVX-512's masked stores.
+/// How [`CellRow::fill`] stores pixels: each store picking its instructions where it is made
+/// (`Detected`: what [`fill`] and [`fill_split`] find the CPU has), or with AVX-512's masked
+/// stores inlined, in code compiled for AVX-512 (`Masked`).
 trait Stores {
     /// [`fill_split`].
     ///
@@ -168,9 +170,9 @@ trait Stores {
     unsafe fn run(span: &mut [u32], value: u32);
 }
 
-struct Plain;
+struct Detected;
 
-impl Stores for Plain {
+impl Stores for Detected {
     #[inline(always)]
     unsafe fn split(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32) {
         fill_split(cell, lo, hi, inside, outside);
@@ -196,9 +198,9 @@ impl Stores for Masked {
     }
     #[inline(always)]
     unsafe fn run(span: &mut [u32], value: u32) {
-        // SAFETY (both): the caller's promise; the first span has at most 16 pixels.
+        // SAFETY (both): the caller's promise; a span of at most 16 pixels goes to the first.
         if span.len() <= 16 {
-            return unsafe { fill_split_avx512(span, 1, 0, value, value) };
+            return unsafe { fill_short_avx512(span, value) };
         }
         unsafe { fill_avx512(span, value) }
     }
@@ -418,6 +420,7 @@ impl Pen<'_> {
         }
         let new = f(held);
         if new != held {
+            // (`CellRow::materialise`, written out: a `CellRow` here costs two slices a pixel.)
             fill(&mut self.pixels[at + c.first[j] as usize..=at + c.last[j] as usize], held);
             c.flat[k] = MIXED;
             self.pixels[at + x] = new;
@@ -432,8 +435,8 @@ impl Pen<'_> {
             // SAFETY: the CPU has AVX-512 F, checked just above.
             return unsafe { self.fill_rows_avx512(y, rows, value) };
         }
-        // SAFETY: plain stores run anywhere.
-        unsafe { self.fill_rows_with::<Plain>(y, rows, value) }
+        // SAFETY: detected stores run anywhere.
+        unsafe { self.fill_rows_with::<Detected>(y, rows, value) }
     }
 
     /// [`Pen::fill_rows`] compiled for AVX-512, the cells' masked stores inlined.
@@ -460,24 +463,19 @@ impl Pen<'_> {
         }
     }
 
-    /// `hline`'s fill of columns `lo..=hi` (in range, `lo ≤ hi`) of drawing row `y`.
-    #[inline(always)]
-    fn fill_columns(&mut self, y: i32, lo: usize, hi: usize, value: u32) {
-        let Some(r) = self.held_row(y) else { return };
-        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        match &mut self.cells {
-            Some(c) => c.row(row, r).fill(lo, hi, value),
-            None => fill(&mut row[lo..=hi], value),
-        }
-    }
-
     #[inline(always)]
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
         let [lo, hi] = span_columns(x1, x2, self.width);
         if lo > hi {
             return;
         }
-        self.fill_columns(y, lo as usize, hi as usize, pack(color));
+        let Some(r) = self.held_row(y) else { return };
+        let (lo, hi, value) = (lo as usize, hi as usize, pack(color));
+        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
+        match &mut self.cells {
+            Some(c) => c.row(row, r).fill(lo, hi, value),
+            None => fill(&mut row[lo..=hi], value),
+        }
     }
 
     #[inline(always)]
@@ -529,16 +527,23 @@ fn fill_split(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32)
         // SAFETY: the CPU has AVX-512 F, checked just above; the cell has at most 16 pixels.
         return unsafe { fill_split_avx512(cell, lo, hi, inside, outside) };
     }
-    let hi = hi.min(cell.len() - 1);
     for (x, p) in cell.iter_mut().enumerate() {
         *p = if lo <= x && x <= hi { inside } else { outside };
     }
+}
+
+/// [`fill`] of a span of up to 16 pixels: a cell's split with nothing inside.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn fill_short_avx512(span: &mut [u32], value: u32) {
+    fill_split_avx512(span, 1, 0, value, value);
 }
 
 /// [`fill_split`] of a cell of up to 16 pixels.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn fill_split_avx512(cell: &mut [u32], lo: usize, hi: usize, inside: u32, outside: u32) {
+    debug_assert!(cell.len() <= 16);
     use std::arch::x86_64::{_mm512_mask_blend_epi32, _mm512_mask_storeu_epi32, _mm512_set1_epi32};
     let mask = |n: usize| if n >= 16 { u16::MAX } else { (1u16 << n) - 1 };
     let span = if lo <= hi { mask(hi + 1) & !mask(lo) } else { 0 };
@@ -556,7 +561,7 @@ fn fill(span: &mut [u32], value: u32) {
     #[cfg(target_arch = "x86_64")]
     if span.len() <= 16 && std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU has AVX-512 F, checked just above; the span has at most 16 pixels.
-        return unsafe { fill_split_avx512(span, 1, 0, value, value) };
+        return unsafe { fill_short_avx512(span, value) };
     }
     if span.len() <= 12 {
         for p in span {
@@ -627,7 +632,9 @@ pub fn aa_filled_polygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8;
 /// and the next fill then overwrites it whatever it holds.
 pub fn aa_filled_polygon_spanned(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], spans: &Spans, next: &Spans) {
     aapolygon_outside(surf, vx, vy, color, Skip([spans, next]));
-    // (The spans may be of more rows than the band's: those of the band are drawn.)
+    // (The spans may be of more rows than the band's: those of the band are drawn. Clipped to
+    // another width, they would be wrong.)
+    debug_assert!(spans.rows.is_empty() || spans.width == surf.width);
     let (band_lo, band_hi) = surf.drawing_rows();
     let (mut pen, value) = (surf.pen(), pack(color));
     let in_band = (band_lo - spans.first).max(0) as usize..((band_hi + 1 - spans.first).max(0) as usize).min(spans.rows.len());
@@ -637,8 +644,9 @@ pub fn aa_filled_polygon_spanned(surf: &mut Surface, vx: &[i16], vy: &[i16], col
     }
 }
 
-/// A polygon's fill spans in the band: where each row has at most one (every convex shape),
-/// row by row — what the fill draws and so what it overwrites; otherwise one after another.
+/// A polygon's fill spans on the rows they were computed for (a band's, or the whole
+/// surface's): where each row has at most one (every convex shape), row by row — what the fill
+/// draws and so what it overwrites; otherwise one after another.
 #[derive(Default)]
 pub struct Spans {
     /// The first row of `rows`, and each row's columns, clipped to the surface (`lo > hi`:
@@ -648,6 +656,8 @@ pub struct Spans {
     /// Where a row has two spans, every span `(row, x1, x2)` as `filled_polygon` draws them,
     /// in order (and nothing is skipped).
     all: Vec<(i32, i32, i32)>,
+    /// The width of the surface they were clipped to.
+    width: usize,
     scanlines: Scanlines,
 }
 
@@ -730,6 +740,7 @@ impl Edge {
     /// The walk (of an edge that does not divide) `steps` scanlines on, as that many
     /// [`Edge::cross`]es leave it.
     fn advance(&mut self, steps: i64) {
+        debug_assert!(!self.divide);
         let r = i64::from(self.r) + steps * i64::from(self.step_r);
         let d = i64::from(self.d);
         self.q = (i64::from(self.q) + steps * i64::from(self.step_q) + r / d) as i32;
@@ -745,7 +756,12 @@ impl Edge {
     /// The span `(x1, x2)` of scanline `y` between `a` and `b`, the only edges crossing it.
     #[inline(always)]
     fn span(a: &mut Edge, b: &mut Edge, y: i32) -> (i32, i32) {
-        let (xa, xb) = (a.cross(y), b.cross(y));
+        Edge::between(a.cross(y), b.cross(y))
+    }
+
+    /// The span `(x1, x2)` between a scanline's two crossings `xa` and `xb`, either way round.
+    #[inline(always)]
+    fn between(xa: i32, xb: i32) -> (i32, i32) {
         let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
         (Edge::round(xa.wrapping_add(1)), Edge::round(xb.wrapping_sub(1)))
     }
@@ -760,6 +776,7 @@ impl Spans {
     /// The spans of the polygon on drawing rows `rows` (inclusive) of a surface `width` ×
     /// `height`: those of every band at once, for a frame drawn band by band.
     pub fn compute_rows(&mut self, rows: (i32, i32), width: usize, height: usize, vx: &[i16], vy: &[i16]) {
+        self.width = width;
         let Spans { all, first, rows: spans, scanlines, .. } = self;
         all.clear();
         spans.clear();
@@ -782,7 +799,8 @@ impl Spans {
     }
 }
 
-/// [`Spans::compute`]'s sink: the spans into `rows` while each row has one, else into `all`.
+/// [`Spans::compute_rows`]'s sink: the spans into `rows` while each row has one, else into
+/// `all`.
 struct RowSink<'a> {
     rows: &'a mut Vec<[i32; 2]>,
     first: &'a mut i32,
@@ -811,11 +829,7 @@ impl SpanSink for RowSink<'_> {
     fn run(&mut self, from: i32, to: i32, a: &mut Edge, b: &mut Edge) {
         let next = if self.rows.is_empty() { from } else { *self.first + self.rows.len() as i32 };
         if !self.all.is_empty() || from != next || a.divide || b.divide {
-            for y in from..=to {
-                let (x1, x2) = Edge::span(a, b, y);
-                self.span(y, x1, x2);
-            }
-            return;
+            return self.spans_of_run(from, to, a, b);
         }
         if self.rows.is_empty() {
             *self.first = from;
@@ -835,9 +849,8 @@ impl SpanSink for RowSink<'_> {
         }
         let ([mut qa, mut ra], [mut qb, mut rb]) = ([a.q, a.r], [b.q, b.r]);
         for _ in from..=to {
-            let (xa, xb) = (a.walk(&mut qa, &mut ra), b.walk(&mut qb, &mut rb));
-            let (xa, xb) = if xa > xb { (xb, xa) } else { (xa, xb) };
-            rows.push(span_columns(Edge::round(xa.wrapping_add(1)), Edge::round(xb.wrapping_sub(1)), width));
+            let (x1, x2) = Edge::between(a.walk(&mut qa, &mut ra), b.walk(&mut qb, &mut rb));
+            rows.push(span_columns(x1, x2, width));
         }
         ([a.q, a.r], [b.q, b.r]) = ([qa, ra], [qb, rb]);
     }
@@ -931,6 +944,12 @@ trait SpanSink {
     /// The spans of rows `from..=to`, which the edges `a` and `b` alone cross.
     #[inline(always)]
     fn run(&mut self, from: i32, to: i32, a: &mut Edge, b: &mut Edge) {
+        self.spans_of_run(from, to, a, b);
+    }
+
+    /// [`SpanSink::run`] a span at a time.
+    #[inline(always)]
+    fn spans_of_run(&mut self, from: i32, to: i32, a: &mut Edge, b: &mut Edge) {
         for y in from..=to {
             let (x1, x2) = Edge::span(a, b, y);
             self.span(y, x1, x2);

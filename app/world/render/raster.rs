@@ -20,7 +20,6 @@ pub struct ExactRenderer {
     shrink: Shrink,
     tmp: Vec<u8>,
     ints: Vec<i32>,
-
     /// The frame's shapes, ready to draw band after band.
     prepared: Prepared,
 }
@@ -44,7 +43,7 @@ struct Prepared {
     /// The reward text, and what it reads.
     text: (String, pygame::Text),
     /// Each anti-aliased shape's fill spans over the whole surface, computed once a frame and
-    /// drawn band by band (the shapes' others are left as they were).
+    /// drawn band by band (the entries of the other shapes are stale and never read).
     spans: Vec<pygame::Spans>,
 }
 
@@ -147,9 +146,10 @@ impl ExactRenderer {
         if p.spans.len() < p.shapes.len() {
             p.spans.resize_with(p.shapes.len(), Default::default);
         }
+        let (width, height) = (self.surface.width, self.surface.height);
         for (shape, spans) in p.shapes.iter().zip(&mut p.spans).filter(|(s, _)| s.anti_aliased) {
             let v = shape.vertices.clone();
-            spans.compute_rows((0, WINDOW_H as i32 - 1), WINDOW_W, WINDOW_H, &p.vx[v.clone()], &p.vy[v]);
+            spans.compute_rows((0, height as i32 - 1), width, height, &p.vx[v.clone()], &p.vy[v]);
         }
         // Cells pay where shapes are large, as the reference's camera shows them once zoomed
         // in; zooming in, it shows the whole track in hundreds of shapes a few pixels across,

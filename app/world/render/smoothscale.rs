@@ -379,8 +379,9 @@ impl Shrink {
                 carry[k] = mulhi(v4, seg.frac as u16);
                 line[k] = saturate(mulhi(sum, ys.recip as u16));
             }
-            // Four pixels at a time, 16 bytes stored where the row has room for them (the next
-            // four overwrite the 4 spare); the last four, and any left over, by way of a copy.
+            // Four pixels at a time, 16 bytes stored where the row has room for them (the 4 spare
+            // overwritten by the next pixels' stores); the last four, and any left over, by way
+            // of a copy.
             let mut px = 0;
             while px + 4 <= dw {
                 let four = &line[px * 4..px * 4 + 16];
