@@ -295,7 +295,7 @@ impl Shrink {
                     // (Opaque to LLVM: knowing the splat, it widens the multiplies into 32-bit
                     // lanes and packs them back.)
                     let recip = std::hint::black_box(recip);
-                    let pixel = rb.mulhi16(recip).clamp_u8().or(g.mulhi16(recip).clamp_u8().shl8());
+                    let pixel = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
                     pixel.store(outputs.add(j * lanes));
                 }
                 // Outputs j0.. back into the group's lines.
@@ -599,7 +599,6 @@ mod wide {
         unsafe fn or(self, o: Self) -> Self;
         unsafe fn shr8(self) -> Self;
         unsafe fn shl2(self) -> Self;
-        unsafe fn shl8(self) -> Self;
         /// Wrapping adds of 16-bit halves.
         unsafe fn add16(self, o: Self) -> Self;
         /// `pmulhuw` of 16-bit halves.
@@ -615,9 +614,10 @@ mod wide {
         }
         /// `!self & o`.
         unsafe fn andnot(self, o: Self) -> Self;
-        /// `packus_epi16`'s saturation of 16-bit halves (negative → 0, above 255 → 255), kept
-        /// in 16 bits.
-        unsafe fn clamp_u8(self) -> Self;
+        /// Pixels `0x00RRGGBB` from red-and-blue (the two 16-bit halves of a lane) and green
+        /// (the low half; the high one 0), each saturated as `packus_epi16` does (negative → 0,
+        /// above 255 → 255): packed so, then each 128-bit lane's bytes shuffled into place.
+        unsafe fn pixels(rb: Self, g: Self) -> Self;
         /// Transposes the `LANES × LANES` block `b` describes.
         unsafe fn transpose(b: Block);
     }
@@ -656,7 +656,7 @@ mod wide {
     /// The one-instruction methods of [`Wide`], the same for every width but for the
     /// intrinsics' names.
     macro_rules! lane_ops {
-        ($t:ident: $load:ident, $store:ident, $set1_32:ident, $set1_16:ident, $and:ident, $or:ident, $andnot:ident, $srli:ident, $slli:ident, $add16:ident, $mulhi16:ident, $mullo16:ident, $max16:ident, $min16:ident, $zero:ident) => {
+        ($t:ident: $load:ident, $store:ident, $set1_32:ident, $set1_16:ident, $and:ident, $or:ident, $andnot:ident, $srli:ident, $slli:ident, $add16:ident, $mulhi16:ident, $mullo16:ident, $packus:ident, $shuffle8:ident, $broadcast128:ident) => {
             #[inline(always)]
             unsafe fn load(p: *const u32) -> Self {
                 unsafe { $t($load(p.cast())) }
@@ -674,10 +674,14 @@ mod wide {
                 unsafe { $t($set1_16(v as i16)) }
             }
             lane_ops!(@binary $t: and $and, or $or, andnot $andnot, add16 $add16, mulhi16 $mulhi16, mullo16 $mullo16);
-            lane_ops!(@shift $t: shr8 $srli 8, shl2 $slli 2, shl8 $slli 8);
+            lane_ops!(@shift $t: shr8 $srli 8, shl2 $slli 2);
             #[inline(always)]
-            unsafe fn clamp_u8(self) -> Self {
-                unsafe { $t($min16($max16(self.0, $zero()), $set1_16(255))) }
+            unsafe fn pixels(rb: Self, g: Self) -> Self {
+                // Packed, a 128-bit lane holds blue, red of 4 pixels then green, 0 of the same 4.
+                unsafe {
+                    let order = _mm_setr_epi8(0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15);
+                    $t($shuffle8($packus(rb.0, g.0), $broadcast128(order)))
+                }
             }
         };
         (@binary $t:ident: $($name:ident $op:ident),*) => {
@@ -704,7 +708,7 @@ mod wide {
     impl Wide for Avx512 {
         const LANES: usize = 16;
         lane_ops!(Avx512: _mm512_loadu_epi32, _mm512_storeu_epi32, _mm512_set1_epi32, _mm512_set1_epi16, _mm512_and_si512, _mm512_or_si512, _mm512_andnot_si512,
-            _mm512_srli_epi32, _mm512_slli_epi32, _mm512_add_epi16, _mm512_mulhi_epu16, _mm512_mullo_epi16, _mm512_max_epi16, _mm512_min_epi16, _mm512_setzero_si512);
+            _mm512_srli_epi32, _mm512_slli_epi32, _mm512_add_epi16, _mm512_mulhi_epu16, _mm512_mullo_epi16, _mm512_packus_epi16, _mm512_shuffle_epi8, _mm512_broadcast_i32x4);
         #[inline(always)]
         unsafe fn sign_lanes(self) -> (Self, u32) {
             unsafe { (Avx512(_mm512_srai_epi32::<31>(self.0)), u32::from(_mm512_cmplt_epi32_mask(self.0, _mm512_setzero_si512()))) }
@@ -760,7 +764,7 @@ mod wide {
     impl Wide for Avx2 {
         const LANES: usize = 8;
         lane_ops!(Avx2: _mm256_loadu_si256, _mm256_storeu_si256, _mm256_set1_epi32, _mm256_set1_epi16, _mm256_and_si256, _mm256_or_si256, _mm256_andnot_si256,
-            _mm256_srli_epi32, _mm256_slli_epi32, _mm256_add_epi16, _mm256_mulhi_epu16, _mm256_mullo_epi16, _mm256_max_epi16, _mm256_min_epi16, _mm256_setzero_si256);
+            _mm256_srli_epi32, _mm256_slli_epi32, _mm256_add_epi16, _mm256_mulhi_epu16, _mm256_mullo_epi16, _mm256_packus_epi16, _mm256_shuffle_epi8, _mm256_broadcastsi128_si256);
         #[inline(always)]
         unsafe fn sign_lanes(self) -> (Self, u32) {
             unsafe { (Avx2(_mm256_srai_epi32::<31>(self.0)), _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) as u32) }
