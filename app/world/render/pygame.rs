@@ -1217,8 +1217,16 @@ pub fn aapolygon(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3]) {
 /// [`aapolygon`] but for the pixels `skip` covers.
 fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3], skip: Skip) {
     let n = vx.len();
+    let (band_lo, band_hi) = surf.drawing_rows();
     for i in 0..n {
         let j = (i + 1) % n;
+        // A line's pixels fall on its rows and the one below (clipping to the surface moves its
+        // ends along it, a row at most past them by the float32 slope): one that misses the
+        // band by more is not set up at all.
+        let (lo, hi) = (i32::from(vy[i].min(vy[j])), i32::from(vy[i].max(vy[j])));
+        if hi + 2 < band_lo || lo - 2 > band_hi {
+            continue;
+        }
         aaline(surf, vx[i], vy[i], vx[j], vy[j], color, skip);
     }
 }
