@@ -115,25 +115,7 @@ impl<'a> CellRow<'a> {
 
     /// `hline`'s fill of columns `lo..=hi` (in range, `lo ≤ hi`): the cells it covers whole
     /// are held as its colour, the one or two at its ends it may cover in part.
-    fn fill(&mut self, lo: usize, hi: usize, value: u32) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512 F, checked just above.
-            return unsafe { self.fill_avx512(lo, hi, value) };
-        }
-        // SAFETY: detected stores run anywhere.
-        unsafe { self.fill_with::<Detected>(lo, hi, value) }
-    }
-
-    /// [`CellRow::fill`] compiled for AVX-512, its masked stores inlined (a call to one from
-    /// code without it costs more than the store).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fn fill_avx512(&mut self, lo: usize, hi: usize, value: u32) {
-        // SAFETY: this function runs only where AVX-512 F is (its target feature).
-        unsafe { self.fill_with::<Masked>(lo, hi, value) }
-    }
-
+    ///
     /// # Safety
     /// The CPU runs `S`'s stores.
     #[inline(always)]
@@ -154,7 +136,7 @@ impl<'a> CellRow<'a> {
     }
 }
 
-/// How [`CellRow::fill`] stores pixels: each store picking its instructions where it is made
+/// How [`CellRow::fill_with`] stores pixels: each store picking its instructions where it is made
 /// (`Detected`: what [`fill`] and [`fill_split`] find the CPU has), or with AVX-512's masked
 /// stores inlined, in code compiled for AVX-512 (`Masked`).
 trait Stores {
@@ -428,7 +410,8 @@ impl Pen<'_> {
     }
 
     /// `hline`'s fill of each row's columns `[lo, hi]` (in range; none where `lo > hi`), the
-    /// first of them drawing row `y`.
+    /// first of them drawing row `y`: on a surface in cells, by code compiled for AVX-512 where
+    /// the CPU has it (a call to a masked store from code without it costs more than the store).
     fn fill_rows(&mut self, y: i32, rows: &[[i32; 2]], value: u32) {
         #[cfg(target_arch = "x86_64")]
         if self.cells.is_some() && std::arch::is_x86_feature_detected!("avx512f") {
@@ -469,13 +452,7 @@ impl Pen<'_> {
         if lo > hi {
             return;
         }
-        let Some(r) = self.held_row(y) else { return };
-        let (lo, hi, value) = (lo as usize, hi as usize, pack(color));
-        let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        match &mut self.cells {
-            Some(c) => c.row(row, r).fill(lo, hi, value),
-            None => fill(&mut row[lo..=hi], value),
-        }
+        self.fill_rows(y, &[[lo, hi]], pack(color));
     }
 
     #[inline(always)]
@@ -710,30 +687,32 @@ impl Edge {
     /// The crossing at scanline `y` (the next one), and on to the one after.
     #[inline(always)]
     fn cross(&mut self, y: i32) -> i32 {
-        let t = if self.divide {
-            (65536i32.wrapping_mul(y - self.y1)) / self.d
-        } else {
-            // (Without a branch: whether the remainder wraps follows the slope, not a pattern
-            // the CPU predicts.)
-            let t = self.q;
-            self.r += self.step_r;
-            let wraps = i32::from(self.r >= self.d);
-            self.q += self.step_q + wraps;
-            self.r -= self.d & -wraps;
-            t
-        };
-        t.wrapping_mul(self.x2 - self.x1).wrapping_add(65536i32.wrapping_mul(self.x1))
+        if self.divide {
+            return self.at((65536i32.wrapping_mul(y - self.y1)) / self.d);
+        }
+        let (mut q, mut r) = (self.q, self.r);
+        let x = self.walk(&mut q, &mut r);
+        (self.q, self.r) = (q, r);
+        x
     }
 
     /// [`Edge::cross`] of an edge that does not divide, its walk `q`, `r` held by the caller
     /// (in registers, where the edge's fields would be read back from memory).
     #[inline(always)]
     fn walk(&self, q: &mut i32, r: &mut i32) -> i32 {
+        // (Without a branch: whether the remainder wraps follows the slope, not a pattern the
+        // CPU predicts.)
         let t = *q;
         *r += self.step_r;
         let wraps = i32::from(*r >= self.d);
         *q += self.step_q + wraps;
         *r -= self.d & -wraps;
+        self.at(t)
+    }
+
+    /// The 16.16 crossing at `t` = 65536 · (the scanline's share of the way from `y1` to `y2`).
+    #[inline(always)]
+    fn at(&self, t: i32) -> i32 {
         t.wrapping_mul(self.x2 - self.x1).wrapping_add(65536i32.wrapping_mul(self.x1))
     }
 

@@ -374,10 +374,7 @@ impl Shrink {
             // The lanes left over from whole vectors, as the portable path closes them.
             for k in vector_lanes..lanes {
                 let whole = rows.clone().fold(0u16, |w, r| w.wrapping_add(u16::from(tmp[r * lanes + k])));
-                let v4 = u16::from(tmp[seg.boundary * lanes + k]) * 4;
-                let sum = mulhi(v4, seg.counter as u16).wrapping_add(whole).wrapping_add(carry[k]);
-                carry[k] = mulhi(v4, seg.frac as u16);
-                line[k] = saturate(mulhi(sum, ys.recip as u16));
+                line[k] = close_lane(whole, tmp[seg.boundary * lanes + k], &mut carry[k], seg, ys.recip);
             }
             // Four pixels at a time, 16 bytes stored where the row has room for them (the 4 spare
             // overwritten by the next pixels' stores); the last four, and any left over, by way
@@ -418,12 +415,8 @@ impl Shrink {
                 }
             }
             let boundary = &tmp[seg.boundary * lanes..(seg.boundary + 1) * lanes];
-            let (counter, frac, recip) = (seg.counter as u16, seg.frac as u16, ys.recip as u16);
             for (((o, &w), &v), c) in line.iter_mut().zip(whole.iter()).zip(boundary).zip(carry.iter_mut()) {
-                let v4 = u16::from(v) * 4;
-                let sum = mulhi(v4, counter).wrapping_add(w).wrapping_add(*c);
-                *c = mulhi(v4, frac);
-                *o = saturate(mulhi(sum, recip));
+                *o = close_lane(w, v, c, seg, ys.recip);
             }
             for (rgb, bgrx) in out_row.chunks_exact_mut(3).zip(line.chunks_exact(4)) {
                 rgb.copy_from_slice(&[bgrx[2], bgrx[1], bgrx[0]]);
@@ -490,6 +483,17 @@ fn sum_and_boundary(pixels: &[u32]) -> (u64, u64) {
 /// `(a · b) >> 16`, SSE2's `pmulhuw` (LLVM emits it for this pattern on u16 lanes).
 fn mulhi(a: u16, b: u16) -> u16 {
     ((u32::from(a) * u32::from(b)) >> 16) as u16
+}
+
+/// One y-pass lane of output `seg` closed: its share of the boundary row's value `v`, the
+/// previous output's leftover share (`carry`, then this one's for the next), the sum of the
+/// whole rows, then the scale `recip` (u16 lanes, as pygame's 16-bit ones).
+#[inline(always)]
+fn close_lane(whole: u16, v: u8, carry: &mut u16, seg: &Segment, recip: u32) -> u8 {
+    let v4 = u16::from(v) * 4;
+    let sum = mulhi(v4, seg.counter as u16).wrapping_add(whole).wrapping_add(*carry);
+    *carry = mulhi(v4, seg.frac as u16);
+    saturate(mulhi(sum, recip as u16))
 }
 
 /// `packus_epi16` of one lane: negative (as i16) → 0, above 255 → 255.
