@@ -78,13 +78,15 @@ impl Default for ExactRenderer {
 /// The most shapes a frame is drawn in cells with (a frame zoomed in has under a hundred).
 const CELLS_SHAPES: usize = 200;
 
-/// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 64 rows of
-/// 1000 pixels (256 kB, most of it never touched: cells of one colour are a word each) stay in
+/// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 80 rows of
+/// 1000 pixels (320 kB, most of it never touched: cells of one colour are a word each) stay in
 /// the cache from the first shape drawn over them to the x pass of `smoothscale`, where the
-/// whole 3.2 MB surface would go out to memory and back several times; 64 is whole groups of
-/// the x pass's 16 or 8 rows. (32 rows were 8% slower once the shapes' spans were computed once
-/// a frame: each band still sets up every outline that crosses it; 96 to 160 rows, no faster.)
-const BAND_ROWS: usize = 64;
+/// whole 3.2 MB surface would go out to memory and back several times. 80 is whole groups of
+/// the x pass's 16 or 8 rows and divides the 800 rows: every band is as long, so the surface's
+/// rows are never grown back (and zeroed) after a shorter last band, as 64 rows' were. (32 rows
+/// were 8% slower once the shapes' spans were computed once a frame: each band still sets up
+/// every outline that crosses it; 96 to 160 rows, no faster.)
+const BAND_ROWS: usize = 80;
 
 impl ExactRenderer {
     /// A renderer whose `smoothscale` x pass runs on `isa`, if this CPU runs it (the default is

@@ -720,11 +720,14 @@ mod wide {
         #[inline(always)]
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
             unsafe {
+                // Every vector loaded under a mask, none for those past `loads` (a loop of
+                // `loads` loads makes LLVM build the block in memory, by `memcpy`).
                 let load_mask = mask16(load_len);
-                let mut r = [_mm512_setzero_si512(); 16];
-                for (i, v) in r.iter_mut().enumerate().take(loads) {
-                    *v = _mm512_maskz_loadu_epi32(load_mask, src.add(i * src_stride).cast());
-                }
+                let r: [__m512i; 16] = std::array::from_fn(|i| {
+                    let mask = if i < loads { load_mask } else { 0 };
+                    _mm512_maskz_loadu_epi32(mask, src.wrapping_add(i * src_stride).cast())
+                });
+                let mut r = r;
                 // Within each 128-bit lane, 4 × 4 blocks: vector 4g + e then holds, in lane L,
                 // column 4L + e of rows 4g..4g + 4.
                 let mut t = [_mm512_setzero_si512(); 16];
