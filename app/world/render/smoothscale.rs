@@ -253,19 +253,16 @@ impl Shrink {
                 let mut ready = 0;
                 let column = |x: usize| columns.add((x & ring) * lanes);
                 for (j, seg) in segments.iter().enumerate() {
-                    // (Each path splats the segment's shares for itself: shared from a block
-                    // before both, LLVM's instruction selection no longer sees `pmulhuw` in a
-                    // path's multiplies and widens them into 32-bit ones.)
-                    let shares = (seg.counter as u16, seg.frac as u16);
+                    let shares = [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
                     // The rows whose segment is held in its pixels.
                     let cells = if flats.is_some() { V::load(flat_columns.add(j * lanes)) } else { V::splat(MIXED) };
                     let (mixed, mixed_lanes) = cells.sign_lanes();
                     // Where the rows' segments are of one colour: the sum of its whole pixels is
                     // the colour times their count.
                     let [rb, g, next_rb, next_g] = if mixed_lanes == 0 {
-                        one_colour_sums(cells, [carry_rb, carry_g], seg, shares, [rb_mask, g_mask])
+                        one_colour_sums(cells, [carry_rb, carry_g], shares, [rb_mask, g_mask])
                     } else {
-                        let (counter, frac) = (V::splat16(shares.0), V::splat16(shares.1));
+                        let [counter, frac, _] = shares;
                         ready = ready.max(seg.first - seg.first % lanes);
                         while ready <= seg.boundary {
                             let n = lanes.min(sw - ready);
@@ -286,15 +283,12 @@ impl Shrink {
                         if mixed_lanes == every_lane {
                             summed
                         } else {
-                            let flat = one_colour_sums(cells, [carry_rb, carry_g], seg, shares, [rb_mask, g_mask]);
+                            let flat = one_colour_sums(cells, [carry_rb, carry_g], shares, [rb_mask, g_mask]);
                             let ([rb, g, next_rb, next_g], [f_rb, f_g, f_next_rb, f_next_g]) = (summed, flat);
                             [V::select(mixed, rb, f_rb), V::select(mixed, g, f_g), V::select(mixed, next_rb, f_next_rb), V::select(mixed, next_g, f_next_g)]
                         }
                     };
                     (carry_rb, carry_g) = (next_rb, next_g);
-                    // (Opaque to LLVM: knowing the splat, it widens the multiplies into 32-bit
-                    // lanes and packs them back.)
-                    let recip = std::hint::black_box(recip);
                     let pixel = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
                     pixel.store(outputs.add(j * lanes));
                 }
@@ -330,47 +324,33 @@ impl Shrink {
         self.y_pass_lanes(tmp, out);
     }
 
-    /// [`Shrink::y_pass`] 32 lanes at a time: each lane's sum over its segment's rows kept in
-    /// a register, closed with `pmulhuw`, saturated as [`saturate`] does, and 4 pixels' bytes at
-    /// a time shuffled into RGB. (Left to LLVM, as on the other paths, the sums went through
-    /// memory row by row and the multiplies were widened to 32 bits.)
+    /// [`Shrink::y_pass`] four vectors of 32 lanes at a time ([`y_pass_chunk`]): each lane's sum
+    /// over its segment's rows kept in a register, closed with `pmulhuw`, saturated as
+    /// [`saturate`] does, and 4 pixels' bytes at a time shuffled into RGB. (Left to LLVM, as on
+    /// the other paths, the sums went through memory row by row and the multiplies were widened
+    /// to 32 bits; a vector at a time, each of its loads was bounds-checked.)
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512bw")]
     fn y_pass_avx512(&self, tmp: &[u8], out: &mut [u8]) {
         use std::arch::x86_64::*;
         let (dw, ys) = (self.dst.0, &self.ys);
         let lanes = dw * 4;
-        let vector_lanes = lanes / 32 * 32;
         let (mut carry, mut line) = (vec![0u16; lanes], vec![0u8; lanes]);
-        // (Every load and store below is of 16 or 32 bytes or lanes inside the slice it is
-        // taken from, bounds-checked there.)
-        let load = |bytes: &[u8]| -> __m512i {
-            let bytes = &bytes[..32];
-            // SAFETY: 32 bytes, in the slice.
-            _mm512_cvtepu8_epi16(unsafe { _mm256_loadu_si256(bytes.as_ptr().cast()) })
-        };
-        // (ORed with an opaque zero: knowing a value's range, LLVM widens `pmulhuw`.)
-        let unknown = std::hint::black_box(_mm512_setzero_si512());
         // Blue, green, red, 0 of 4 pixels → their red, green, blue (and 4 bytes of nothing).
         let to_rgb = _mm_setr_epi8(2, 1, 0, 6, 5, 4, 10, 9, 8, 14, 13, 12, -1, -1, -1, -1);
+        // (Chunks of four vectors, so that a row's loads are bounds-checked once; then single
+        // vectors.)
+        let (wide, vector_lanes) = (lanes / 128 * 128, lanes / 32 * 32);
         for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(dw * 3)) {
-            let (counter, frac, recip) = (_mm512_set1_epi16(seg.counter as i16), _mm512_set1_epi16(seg.frac as i16), _mm512_set1_epi16(ys.recip as i16));
-            let rows = seg.first..seg.first + seg.whole;
-            for c0 in (0..vector_lanes).step_by(32) {
-                // (Wrapping as pygame's 16-bit lanes do past 257 rows a segment.)
-                let sum = rows.clone().fold(_mm512_setzero_si512(), |sum, r| _mm512_add_epi16(sum, load(&tmp[r * lanes + c0..])));
-                let v4 = _mm512_or_si512(_mm512_slli_epi16::<2>(load(&tmp[seg.boundary * lanes + c0..])), unknown);
-                let carried = &mut carry[c0..c0 + 32];
-                // SAFETY: 32 lanes, in the slice.
-                let total = _mm512_add_epi16(_mm512_add_epi16(_mm512_mulhi_epu16(v4, counter), sum), unsafe { _mm512_loadu_si512(carried.as_ptr().cast()) });
-                // SAFETY: as above.
-                unsafe { _mm512_storeu_si512(carried.as_mut_ptr().cast(), _mm512_mulhi_epu16(v4, frac)) };
-                // Negative (as i16) → 0, then above 255 → 255.
-                let bytes = _mm512_cvtusepi16_epi8(_mm512_max_epi16(_mm512_mulhi_epu16(total, recip), _mm512_setzero_si512()));
-                let out_lanes = &mut line[c0..c0 + 32];
-                // SAFETY: 32 bytes, in the slice.
-                unsafe { _mm256_storeu_si256(out_lanes.as_mut_ptr().cast(), bytes) };
+            for c0 in (0..wide).step_by(128) {
+                // SAFETY: the CPU has AVX-512 F and BW (this function's features).
+                unsafe { y_pass_chunk::<4>(tmp, lanes, c0, seg, ys.recip, &mut carry, &mut line) };
             }
+            for c0 in (wide..vector_lanes).step_by(32) {
+                // SAFETY: as above.
+                unsafe { y_pass_chunk::<1>(tmp, lanes, c0, seg, ys.recip, &mut carry, &mut line) };
+            }
+            let rows = seg.first..seg.first + seg.whole;
             // The lanes left over from whole vectors, as the portable path closes them.
             for k in vector_lanes..lanes {
                 let whole = rows.clone().fold(0u16, |w, r| w.wrapping_add(u16::from(tmp[r * lanes + k])));
@@ -425,26 +405,57 @@ impl Shrink {
     }
 }
 
+/// The y pass of lanes `c0..c0 + 32·N` of output `seg` (lines of `lanes` bytes in `tmp`) into
+/// `line`, its leftover shares into and out of `carry`: the sums in N registers.
+///
+/// # Safety
+/// The CPU has AVX-512 F and BW.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn y_pass_chunk<const N: usize>(tmp: &[u8], lanes: usize, c0: usize, seg: &Segment, recip: u32, carry: &mut [u16], line: &mut [u8]) {
+    use std::arch::x86_64::*;
+    // (Every load and store below is of 32 bytes or lanes inside the slice it is taken from,
+    // bounds-checked there.)
+    // SAFETY (all): the caller's promise, and 32 bytes or lanes in each slice.
+    unsafe {
+        let load = |bytes: &[u8]| -> __m512i { _mm512_cvtepu8_epi16(_mm256_loadu_si256(bytes[..32].as_ptr().cast())) };
+        let chunk = |r: usize| &tmp[r * lanes + c0..][..32 * N];
+        // (Wrapping as pygame's 16-bit lanes do past 257 rows a segment.)
+        let mut sums = [_mm512_setzero_si512(); N];
+        for r in seg.first..seg.first + seg.whole {
+            let row = chunk(r);
+            for (k, sum) in sums.iter_mut().enumerate() {
+                *sum = _mm512_add_epi16(*sum, load(&row[32 * k..]));
+            }
+        }
+        let (counter, frac, recip) = (_mm512_set1_epi16(seg.counter as i16), _mm512_set1_epi16(seg.frac as i16), _mm512_set1_epi16(recip as i16));
+        let (boundary, carried, out) = (chunk(seg.boundary), &mut carry[c0..][..32 * N], &mut line[c0..][..32 * N]);
+        for (k, sum) in sums.into_iter().enumerate() {
+            let v4 = _mm512_slli_epi16::<2>(load(&boundary[32 * k..]));
+            let carried = &mut carried[32 * k..][..32];
+            let total = _mm512_add_epi16(_mm512_add_epi16(wide::mulhi_epu16_512(v4, counter), sum), _mm512_loadu_si512(carried.as_ptr().cast()));
+            _mm512_storeu_si512(carried.as_mut_ptr().cast(), wide::mulhi_epu16_512(v4, frac));
+            // Negative (as i16) → 0, then above 255 → 255.
+            let bytes = _mm512_cvtusepi16_epi8(_mm512_max_epi16(wide::mulhi_epu16_512(total, recip), _mm512_setzero_si512()));
+            _mm256_storeu_si256(out[32 * k..][..32].as_mut_ptr().cast(), bytes);
+        }
+    }
+}
+
 /// A segment's red-and-blue and green sums, and the shares of its boundary pixel carried to
 /// the next, in rows where every pixel of it is `cells`' colour: the colour times the whole
-/// pixels, exactly what summing them gives (pygame's 16-bit lanes wrap alike).
+/// pixels, exactly what summing them gives (pygame's 16-bit lanes wrap alike). `shares`: the
+/// segment's shares of its boundary pixel (this output's, the next one's) and its count of whole
+/// pixels, in both 16-bit halves of every lane.
 ///
 /// # Safety
 /// The CPU runs `V`'s instructions.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn one_colour_sums<V: wide::Wide>(
-    cells: V,
-    [carry_rb, carry_g]: [V; 2],
-    seg: &Segment,
-    (counter, frac): (u16, u16),
-    [rb_mask, g_mask]: [V; 2],
-) -> [V; 4] {
+unsafe fn one_colour_sums<V: wide::Wide>(cells: V, [carry_rb, carry_g]: [V; 2], [counter, frac, whole]: [V; 3], [rb_mask, g_mask]: [V; 2]) -> [V; 4] {
     // SAFETY: the caller's promise.
     unsafe {
-        let (counter, frac) = (V::splat16(counter), V::splat16(frac));
         let (c_rb, c_g) = (cells.and(rb_mask), cells.shr8().and(g_mask));
-        let whole = V::splat16(seg.whole as u16);
         let (b_rb, b_g) = (c_rb.shl2(), c_g.shl2());
         let rb = carry_rb.add16(c_rb.mullo16(whole)).add16(b_rb.mulhi16(counter));
         let g = carry_g.add16(c_g.mullo16(whole)).add16(b_g.mulhi16(counter));
@@ -712,7 +723,7 @@ mod wide {
     impl Wide for Avx512 {
         const LANES: usize = 16;
         lane_ops!(Avx512: _mm512_loadu_epi32, _mm512_storeu_epi32, _mm512_set1_epi32, _mm512_set1_epi16, _mm512_and_si512, _mm512_or_si512, _mm512_andnot_si512,
-            _mm512_srli_epi32, _mm512_slli_epi32, _mm512_add_epi16, _mm512_mulhi_epu16, _mm512_mullo_epi16, _mm512_packus_epi16, _mm512_shuffle_epi8, _mm512_broadcast_i32x4);
+            _mm512_srli_epi32, _mm512_slli_epi32, _mm512_add_epi16, mulhi_epu16_512, _mm512_mullo_epi16, _mm512_packus_epi16, _mm512_shuffle_epi8, _mm512_broadcast_i32x4);
         #[inline(always)]
         unsafe fn sign_lanes(self) -> (Self, u32) {
             unsafe { (Avx512(_mm512_srai_epi32::<31>(self.0)), u32::from(_mm512_cmplt_epi32_mask(self.0, _mm512_setzero_si512()))) }
@@ -760,6 +771,32 @@ mod wide {
         }
     }
 
+    /// `pmulhuw`, out of LLVM's sight: where it can bound an operand (a splat of a plan's share,
+    /// a zero-extended byte), its instruction selection "widens" the multiply into 32-bit
+    /// lanes and packs them back — nine instructions, most of them shuffles, for one.
+    #[target_feature(enable = "avx512f,avx512bw")]
+    #[inline]
+    pub fn mulhi_epu16_512(a: __m512i, b: __m512i) -> __m512i {
+        let product;
+        // SAFETY: one register-to-register instruction of the enabled features.
+        unsafe {
+            std::arch::asm!("vpmulhuw {p}, {a}, {b}", p = lateout(zmm_reg) product, a = in(zmm_reg) a, b = in(zmm_reg) b, options(pure, nomem, nostack, preserves_flags))
+        };
+        product
+    }
+
+    /// [`mulhi_epu16_512`] of 16 lanes.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn mulhi_epu16_256(a: __m256i, b: __m256i) -> __m256i {
+        let product;
+        // SAFETY: as above.
+        unsafe {
+            std::arch::asm!("vpmulhuw {p}, {a}, {b}", p = lateout(ymm_reg) product, a = in(ymm_reg) a, b = in(ymm_reg) b, options(pure, nomem, nostack, preserves_flags))
+        };
+        product
+    }
+
     #[inline(always)]
     fn mask16(len: usize) -> __mmask16 {
         if len >= 16 { 0xFFFF } else { (1u16 << len) - 1 }
@@ -771,7 +808,7 @@ mod wide {
     impl Wide for Avx2 {
         const LANES: usize = 8;
         lane_ops!(Avx2: _mm256_loadu_si256, _mm256_storeu_si256, _mm256_set1_epi32, _mm256_set1_epi16, _mm256_and_si256, _mm256_or_si256, _mm256_andnot_si256,
-            _mm256_srli_epi32, _mm256_slli_epi32, _mm256_add_epi16, _mm256_mulhi_epu16, _mm256_mullo_epi16, _mm256_packus_epi16, _mm256_shuffle_epi8, _mm256_broadcastsi128_si256);
+            _mm256_srli_epi32, _mm256_slli_epi32, _mm256_add_epi16, mulhi_epu16_256, _mm256_mullo_epi16, _mm256_packus_epi16, _mm256_shuffle_epi8, _mm256_broadcastsi128_si256);
         #[inline(always)]
         unsafe fn sign_lanes(self) -> (Self, u32) {
             unsafe { (Avx2(_mm256_srai_epi32::<31>(self.0)), _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) as u32) }
