@@ -356,10 +356,23 @@ impl Shrink {
                 let whole = rows.clone().fold(0u16, |w, r| w.wrapping_add(u16::from(tmp[r * lanes + k])));
                 line[k] = close_lane(whole, tmp[seg.boundary * lanes + k], &mut carry[k], seg, ys.recip);
             }
-            // Four pixels at a time, 16 bytes stored where the row has room for them (the 4 spare
+            // Sixteen pixels at a time: each 128-bit lane's four shuffled into its first 12
+            // bytes, the lanes' 12 put side by side, 48 bytes stored under a mask.
+            let mut px = 0;
+            while px + 16 <= dw {
+                let sixteen = &line[px * 4..px * 4 + 64];
+                let dst = &mut out_row[px * 3..px * 3 + 48];
+                // SAFETY: 64 bytes loaded and 48 stored, in the slices.
+                unsafe {
+                    let rgb = _mm512_shuffle_epi8(_mm512_loadu_si512(sixteen.as_ptr().cast()), _mm512_broadcast_i32x4(to_rgb));
+                    let side_by_side = _mm512_permutexvar_epi32(_mm512_setr_epi32(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, 0, 0, 0, 0), rgb);
+                    _mm512_mask_storeu_epi8(dst.as_mut_ptr().cast(), (1 << 48) - 1, side_by_side);
+                }
+                px += 16;
+            }
+            // Then four at a time, 16 bytes stored where the row has room for them (the 4 spare
             // overwritten by the next pixels' stores); the last four, and any left over, by way
             // of a copy.
-            let mut px = 0;
             while px + 4 <= dw {
                 let four = &line[px * 4..px * 4 + 16];
                 // SAFETY: 16 bytes, in the slice.
