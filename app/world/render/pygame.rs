@@ -1143,7 +1143,7 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             return;
         }
         let (acc, wraps) = walked(e, k0 - 1);
-        wu_steps(&mut pen, left_out, pack(color), (acc, e), k1 - k0 + 1, [xa + xdir * wraps, ya + k0 - 1], [[0, 1], [xdir, 0]]);
+        wu_steps::<true>(&mut pen, left_out, pack(color), (acc, e), k1 - k0 + 1, [xa + xdir * wraps, ya + k0 - 1], xdir);
     } else {
         let e = (((dy as u32) << 16) / dx as u32) << 16;
         // Step k draws rows r and r + 1, r = ya + ⌊k·e / 2³²⌋: the first step with r + 1 in the
@@ -1156,18 +1156,20 @@ fn aaline(surf: &mut Surface, x1: i16, y1: i16, x2: i16, y2: i16, color: [u8; 3]
             return;
         }
         let (acc, wraps) = walked(e, k0 as i32 - 1);
-        wu_steps(&mut pen, left_out, pack(color), (acc, e), (k1 - k0 + 1) as i32, [xa + xdir * (k0 as i32 - 1), ya + wraps], [[xdir, 0], [0, 1]]);
+        wu_steps::<false>(&mut pen, left_out, pack(color), (acc, e), (k1 - k0 + 1) as i32, [xa + xdir * (k0 as i32 - 1), ya + wraps], xdir);
     }
 }
 
 /// `n` steps of Wu's walk from the accumulator `acc` (adding `e` a step) and the pixel `at`
-/// before the first: each step moves `at` along the line's major axis (`major`), and across it
-/// (`minor`) where the accumulator wraps, then blends `at` by the accumulator's complement and
-/// the pixel beside it across the line by the accumulator, either left out where `left_out`
-/// covers it. (Out of line, one loop for both kinds of line: inlined into the outline, its
-/// state went to the stack.)
+/// before the first: each step moves `at` along the line's major axis (y where `STEEP`, else
+/// x), and across it (the other axis; x by `xdir`, y by 1) where the accumulator wraps, then
+/// blends `at` by the accumulator's complement and the pixel beside it across the line by the
+/// accumulator, either left out where `left_out` covers it. (Out of line: inlined into the
+/// outline, its state went to the stack. One copy for each kind of line, whose axes are then
+/// constants: on a steep one LLVM sees that both pixels are on one row.)
 #[inline(never)]
-fn wu_steps(pen: &mut Pen, left_out: Skip, src: u32, (mut acc, e): (u32, u32), n: i32, mut at: [i32; 2], [major, minor]: [[i32; 2]; 2]) {
+fn wu_steps<const STEEP: bool>(pen: &mut Pen, left_out: Skip, src: u32, (mut acc, e): (u32, u32), n: i32, mut at: [i32; 2], xdir: i32) {
+    let [major, minor] = if STEEP { [[0, 1], [xdir, 0]] } else { [[xdir, 0], [0, 1]] };
     let color = unpack(src);
     for _ in 0..n {
         let new = acc.wrapping_add(e);
