@@ -146,15 +146,20 @@ fn smoothscale_gives_the_same_bytes_on_every_vector_path() {
                 let (mut tmp, mut out) = (Vec::new(), vec![0; dw * dh * 3]);
                 shrink.x_pass(&surf, &mut tmp);
                 shrink.y_pass(&tmp, &mut out);
-                // Band by band too (7 rows: groups of 16 and 8 never fit whole).
-                let (mut banded, mut band_tmp) = (Surface::new(sw, sh), Vec::new());
+                // Band by band too (7 rows: groups of 16 and 8 never fit whole), each shrunk
+                // down as soon as it is across (outputs then wait for rows of the next band),
+                // after a pass left halfway: the next starts afresh at its first output.
+                let (mut banded, mut band_tmp, mut band_out) = (Surface::new(sw, sh), Vec::new(), vec![0; dw * dh * 3]);
+                shrink.y_pass_rows(&tmp, &mut band_out, 0..sh / 2);
                 for start in (0..sh).step_by(7) {
                     banded.set_band(start..start + 7);
                     let rows = banded.band();
                     banded.pixels.copy_from_slice(&surf.pixels[rows.start * sw..rows.end * sw]);
                     shrink.x_pass(&banded, &mut band_tmp);
+                    shrink.y_pass_rows(&band_tmp, &mut band_out, rows);
                 }
                 assert!(band_tmp == tmp, "{isa:?} {sw}x{sh} -> {dw}x{dh} {pattern}: the banded x pass differs");
+                assert!(band_out == out, "{isa:?} {sw}x{sh} -> {dw}x{dh} {pattern}: the banded y pass differs");
                 match &first {
                     None => first = Some((tmp, out)),
                     Some((t, o)) => {

@@ -220,15 +220,16 @@ impl Observer for ExactRenderer {
         scene::build(world, &self.shapes, &mut scene);
         self.prepare(&scene);
         self.scene = scene;
-        // Band by band: drawn, then shrunk across while still in the cache.
-        for start in (0..WINDOW_H).step_by(BAND_ROWS) {
-            self.surface.set_band(start..start + BAND_ROWS);
-            self.draw_band();
-            self.shrink.x_pass(&self.surface, &mut self.tmp);
-        }
         obs.clear();
         obs.resize(STATE_W * STATE_H * 3, 0);
-        self.shrink.y_pass(&self.tmp, obs);
+        // Band by band: drawn, then shrunk across and down while still in the cache.
+        for start in (0..WINDOW_H).step_by(BAND_ROWS) {
+            let rows = start..(start + BAND_ROWS).min(WINDOW_H);
+            self.surface.set_band(rows.clone());
+            self.draw_band();
+            self.shrink.x_pass(&self.surface, &mut self.tmp);
+            self.shrink.y_pass_rows(&self.tmp, obs, rows);
+        }
     }
 }
 

@@ -86,6 +86,8 @@ pub struct Shrink {
     columns: Vec<u32>,
     outputs: Vec<u32>,
     flats: Vec<u32>,
+    /// The y pass's leftover share of each lane's boundary row, from one output to the next.
+    y_carry: Vec<u16>,
 }
 
 impl Shrink {
@@ -104,7 +106,7 @@ impl Shrink {
         // Room for 16 rows of the ring of columns and of every output, in whole vectors.
         let (columns, outputs) = (vec![0; xs.ring(16) * 16], vec![0; dst_w.next_multiple_of(16) * 16]);
         let flats = outputs.clone();
-        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs, flats }
+        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs, flats, y_carry: Vec::new() }
     }
 
     /// The first column of each output's segment: the cells to draw a surface in
@@ -305,50 +307,66 @@ impl Shrink {
     }
 
     /// The y pass over all of `tmp` into `out` (`dst_h` rows of `dst_w` RGB pixels).
-    pub fn y_pass(&self, tmp: &[u8], out: &mut [u8]) {
+    pub fn y_pass(&mut self, tmp: &[u8], out: &mut [u8]) {
+        self.y_pass_rows(tmp, out, 0..self.src.1);
+    }
+
+    /// The y pass of the outputs whose last source row is one of `rows`, into their rows of
+    /// `out`: run after the x pass of each band in turn from row 0, it shrinks each band's rows
+    /// down while they are still in the cache. (Each output carries its share of the row it
+    /// ends on to the next; the first starts from none.)
+    pub fn y_pass_rows(&mut self, tmp: &[u8], out: &mut [u8], rows: std::ops::Range<usize>) {
+        let segments = &self.ys.segments;
+        let outputs = segments.partition_point(|s| s.boundary < rows.start)..segments.partition_point(|s| s.boundary < rows.end);
+        let mut carry = std::mem::take(&mut self.y_carry);
+        carry.resize(self.dst.0 * 4, 0);
+        if outputs.start == 0 {
+            carry.fill(0);
+        }
         match self.isa {
             // SAFETY: `isa` is a path this CPU runs.
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { self.y_pass_avx512(tmp, out) },
+            Isa::Avx512 => unsafe { self.y_pass_avx512(tmp, out, outputs, &mut carry) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { self.y_pass_avx2(tmp, out) },
-            _ => self.y_pass_lanes(tmp, out),
+            Isa::Avx2 => unsafe { self.y_pass_avx2(tmp, out, outputs, &mut carry) },
+            _ => self.y_pass_lanes(tmp, out, outputs, &mut carry),
         }
+        self.y_carry = carry;
     }
 
-    /// [`Shrink::y_pass`]'s lanes vectorised by LLVM 16 at a time rather than SSE2's 8.
+    /// [`Shrink::y_pass_rows`]'s lanes vectorised by LLVM 16 at a time rather than SSE2's 8.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn y_pass_avx2(&self, tmp: &[u8], out: &mut [u8]) {
-        self.y_pass_lanes(tmp, out);
+    fn y_pass_avx2(&self, tmp: &[u8], out: &mut [u8], outputs: std::ops::Range<usize>, carry: &mut [u16]) {
+        self.y_pass_lanes(tmp, out, outputs, carry);
     }
 
-    /// [`Shrink::y_pass`] four vectors of 32 lanes at a time ([`y_pass_chunk`]): each lane's sum
+    /// [`Shrink::y_pass_rows`] of `outputs` four vectors of 32 lanes at a time ([`y_pass_chunk`]): each lane's sum
     /// over its segment's rows kept in a register, closed with `pmulhuw`, saturated as
     /// [`saturate`] does, and 4 pixels' bytes at a time shuffled into RGB. (Left to LLVM, as on
     /// the other paths, the sums went through memory row by row and the multiplies were widened
     /// to 32 bits; a vector at a time, each of its loads was bounds-checked.)
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512bw")]
-    fn y_pass_avx512(&self, tmp: &[u8], out: &mut [u8]) {
+    fn y_pass_avx512(&self, tmp: &[u8], out: &mut [u8], outputs: std::ops::Range<usize>, carry: &mut [u16]) {
         use std::arch::x86_64::*;
         let (dw, ys) = (self.dst.0, &self.ys);
         let lanes = dw * 4;
-        let (mut carry, mut line) = (vec![0u16; lanes], vec![0u8; lanes]);
+        let mut line = vec![0u8; lanes];
         // Blue, green, red, 0 of 4 pixels → their red, green, blue (and 4 bytes of nothing).
         let to_rgb = _mm_setr_epi8(2, 1, 0, 6, 5, 4, 10, 9, 8, 14, 13, 12, -1, -1, -1, -1);
         // (Chunks of four vectors, so that a row's loads are bounds-checked once; then single
         // vectors.)
         let (wide, vector_lanes) = (lanes / 128 * 128, lanes / 32 * 32);
-        for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(dw * 3)) {
+        for (seg, out_row) in ys.segments[outputs.clone()].iter().zip(out.chunks_exact_mut(dw * 3).skip(outputs.start)) {
             for c0 in (0..wide).step_by(128) {
                 // SAFETY: the CPU has AVX-512 F and BW (this function's features).
-                unsafe { y_pass_chunk::<4>(tmp, lanes, c0, seg, ys.recip, &mut carry, &mut line) };
+                unsafe { y_pass_chunk::<4>(tmp, lanes, c0, seg, ys.recip, carry, &mut line) };
             }
             for c0 in (wide..vector_lanes).step_by(32) {
                 // SAFETY: as above.
-                unsafe { y_pass_chunk::<1>(tmp, lanes, c0, seg, ys.recip, &mut carry, &mut line) };
+                unsafe { y_pass_chunk::<1>(tmp, lanes, c0, seg, ys.recip, carry, &mut line) };
             }
             let rows = seg.first..seg.first + seg.whole;
             // The lanes left over from whole vectors, as the portable path closes them.
@@ -396,10 +414,10 @@ impl Shrink {
     }
 
     #[inline(always)]
-    fn y_pass_lanes(&self, tmp: &[u8], out: &mut [u8]) {
+    fn y_pass_lanes(&self, tmp: &[u8], out: &mut [u8], outputs: std::ops::Range<usize>, carry: &mut [u16]) {
         let (lanes, ys) = (self.dst.0 * 4, &self.ys);
-        let (mut whole, mut carry, mut line) = (vec![0u16; lanes], vec![0u16; lanes], vec![0u8; lanes]);
-        for (seg, out_row) in ys.segments.iter().zip(out.chunks_exact_mut(self.dst.0 * 3)) {
+        let (mut whole, mut line) = (vec![0u16; lanes], vec![0u8; lanes]);
+        for (seg, out_row) in ys.segments[outputs.clone()].iter().zip(out.chunks_exact_mut(self.dst.0 * 3).skip(outputs.start)) {
             whole.fill(0);
             for src in tmp[seg.first * lanes..(seg.first + seg.whole) * lanes].chunks_exact(lanes) {
                 for (w, &v) in whole.iter_mut().zip(src) {
