@@ -335,38 +335,50 @@ impl Shrink {
         self.y_carry = carry;
     }
 
-    /// [`Shrink::y_pass_rows`]'s lanes vectorised by LLVM 16 at a time rather than SSE2's 8.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn y_pass_avx2(&self, tmp: &[u8], out: &mut [u8], outputs: std::ops::Range<usize>, carry: &mut [u16]) {
-        self.y_pass_lanes(tmp, out, outputs, carry);
+        // SAFETY: the CPU has AVX2 (this function's feature).
+        unsafe { self.y_pass_words::<wide::Avx2>(tmp, out, outputs, carry) }
     }
 
-    /// [`Shrink::y_pass_rows`] of `outputs` four vectors of 32 lanes at a time ([`y_pass_chunk`]): each lane's sum
-    /// over its segment's rows kept in a register, closed with `pmulhuw`, saturated as
-    /// [`saturate`] does, and 4 pixels' bytes at a time shuffled into RGB. (Left to LLVM, as on
-    /// the other paths, the sums went through memory row by row and the multiplies were widened
-    /// to 32 bits; a vector at a time, each of its loads was bounds-checked.)
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512bw")]
     fn y_pass_avx512(&self, tmp: &[u8], out: &mut [u8], outputs: std::ops::Range<usize>, carry: &mut [u16]) {
+        // SAFETY: the CPU has AVX-512 F and BW (this function's features).
+        unsafe { self.y_pass_words::<wide::Avx512>(tmp, out, outputs, carry) }
+    }
+
+    /// [`Shrink::y_pass_rows`] of `outputs` four vectors of `W::WORDS` lanes at a time
+    /// ([`y_pass_chunk`]): each lane's sum over its segment's rows kept in a register, closed
+    /// with `pmulhuw`, saturated as [`saturate`] does, and the pixels' bytes shuffled into RGB
+    /// 16 or 4 at a time. (Left to LLVM, as on the portable path, the sums went through memory
+    /// row by row and the multiplies were widened to 32 bits; a vector at a time, each of its
+    /// loads was bounds-checked.)
+    ///
+    /// # Safety
+    /// The CPU runs `W`'s instructions and SSSE3.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn y_pass_words<W: wide::Words>(&self, tmp: &[u8], out: &mut [u8], outputs: std::ops::Range<usize>, carry: &mut [u16]) {
         use std::arch::x86_64::*;
         let (dw, ys) = (self.dst.0, &self.ys);
         let lanes = dw * 4;
         let mut line = vec![0u8; lanes];
         // Blue, green, red, 0 of 4 pixels → their red, green, blue (and 4 bytes of nothing).
-        let to_rgb = _mm_setr_epi8(2, 1, 0, 6, 5, 4, 10, 9, 8, 14, 13, 12, -1, -1, -1, -1);
+        // SAFETY: SSE2 is part of x86_64.
+        let to_rgb = unsafe { _mm_setr_epi8(2, 1, 0, 6, 5, 4, 10, 9, 8, 14, 13, 12, -1, -1, -1, -1) };
         // (Chunks of four vectors, so that a row's loads are bounds-checked once; then single
         // vectors.)
-        let (wide, vector_lanes) = (lanes / 128 * 128, lanes / 32 * 32);
+        let (wide, vector_lanes) = (lanes / (4 * W::WORDS) * (4 * W::WORDS), lanes / W::WORDS * W::WORDS);
         for (seg, out_row) in ys.segments[outputs.clone()].iter().zip(out.chunks_exact_mut(dw * 3).skip(outputs.start)) {
-            for c0 in (0..wide).step_by(128) {
-                // SAFETY: the CPU has AVX-512 F and BW (this function's features).
-                unsafe { y_pass_chunk::<4>(tmp, lanes, c0, seg, ys.recip, carry, &mut line) };
+            for c0 in (0..wide).step_by(4 * W::WORDS) {
+                // SAFETY: the caller's promise.
+                unsafe { y_pass_chunk::<W, 4>(tmp, lanes, c0, seg, ys.recip, carry, &mut line) };
             }
-            for c0 in (wide..vector_lanes).step_by(32) {
+            for c0 in (wide..vector_lanes).step_by(W::WORDS) {
                 // SAFETY: as above.
-                unsafe { y_pass_chunk::<1>(tmp, lanes, c0, seg, ys.recip, carry, &mut line) };
+                unsafe { y_pass_chunk::<W, 1>(tmp, lanes, c0, seg, ys.recip, carry, &mut line) };
             }
             let rows = seg.first..seg.first + seg.whole;
             // The lanes left over from whole vectors, as the portable path closes them.
@@ -374,27 +386,15 @@ impl Shrink {
                 let whole = rows.clone().fold(0u16, |w, r| w.wrapping_add(u16::from(tmp[r * lanes + k])));
                 line[k] = close_lane(whole, tmp[seg.boundary * lanes + k], &mut carry[k], seg, ys.recip);
             }
-            // Sixteen pixels at a time: each 128-bit lane's four shuffled into its first 12
-            // bytes, the lanes' 12 put side by side, 48 bytes stored under a mask.
-            let mut px = 0;
-            while px + 16 <= dw {
-                let sixteen = &line[px * 4..px * 4 + 64];
-                let dst = &mut out_row[px * 3..px * 3 + 48];
-                // SAFETY: 64 bytes loaded and 48 stored, in the slices.
-                unsafe {
-                    let rgb = _mm512_shuffle_epi8(_mm512_loadu_si512(sixteen.as_ptr().cast()), _mm512_broadcast_i32x4(to_rgb));
-                    let side_by_side = _mm512_permutexvar_epi32(_mm512_setr_epi32(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, 0, 0, 0, 0), rgb);
-                    _mm512_mask_storeu_epi8(dst.as_mut_ptr().cast(), (1 << 48) - 1, side_by_side);
-                }
-                px += 16;
-            }
+            // SAFETY: the caller's promise.
+            let mut px = unsafe { W::to_rgb(&line, out_row, to_rgb) };
             // Then four at a time, 16 bytes stored where the row has room for them (the 4 spare
             // overwritten by the next pixels' stores); the last four, and any left over, by way
             // of a copy.
             while px + 4 <= dw {
                 let four = &line[px * 4..px * 4 + 16];
-                // SAFETY: 16 bytes, in the slice.
-                let rgb = _mm_shuffle_epi8(unsafe { _mm_loadu_si128(four.as_ptr().cast()) }, to_rgb);
+                // SAFETY: 16 bytes, in the slice; the caller's promise (SSSE3).
+                let rgb = unsafe { _mm_shuffle_epi8(_mm_loadu_si128(four.as_ptr().cast()), to_rgb) };
                 if px * 3 + 16 <= out_row.len() {
                     let dst = &mut out_row[px * 3..px * 3 + 16];
                     // SAFETY: 16 bytes, in the slice.
@@ -436,39 +436,37 @@ impl Shrink {
     }
 }
 
-/// The y pass of lanes `c0..c0 + 32·N` of output `seg` (lines of `lanes` bytes in `tmp`) into
-/// `line`, its leftover shares into and out of `carry`: the sums in N registers.
+/// The y pass of lanes `c0..c0 + W::WORDS·N` of output `seg` (lines of `lanes` bytes in
+/// `tmp`) into `line`, its leftover shares into and out of `carry`: the sums in N registers.
 ///
 /// # Safety
-/// The CPU has AVX-512 F and BW.
+/// The CPU runs `W`'s instructions.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn y_pass_chunk<const N: usize>(tmp: &[u8], lanes: usize, c0: usize, seg: &Segment, recip: u32, carry: &mut [u16], line: &mut [u8]) {
-    use std::arch::x86_64::*;
-    // (Every load and store below is of 32 bytes or lanes inside the slice it is taken from,
+unsafe fn y_pass_chunk<W: wide::Words, const N: usize>(tmp: &[u8], lanes: usize, c0: usize, seg: &Segment, recip: u32, carry: &mut [u16], line: &mut [u8]) {
+    let n = W::WORDS;
+    // (Every load and store below is of `n` bytes or lanes inside the slice it is taken from,
     // bounds-checked there.)
-    // SAFETY (all): the caller's promise, and 32 bytes or lanes in each slice.
+    // SAFETY (all): the caller's promise, and `n` bytes or lanes in each slice.
     unsafe {
-        let load = |bytes: &[u8]| -> __m512i { _mm512_cvtepu8_epi16(_mm256_loadu_si256(bytes[..32].as_ptr().cast())) };
-        let chunk = |r: usize| &tmp[r * lanes + c0..][..32 * N];
+        let load = |bytes: &[u8]| W::load_bytes(bytes[..n].as_ptr());
+        let chunk = |r: usize| &tmp[r * lanes + c0..][..n * N];
         // (Wrapping as pygame's 16-bit lanes do past 257 rows a segment.)
-        let mut sums = [_mm512_setzero_si512(); N];
+        let mut sums = [W::splat(0); N];
         for r in seg.first..seg.first + seg.whole {
             let row = chunk(r);
             for (k, sum) in sums.iter_mut().enumerate() {
-                *sum = _mm512_add_epi16(*sum, load(&row[32 * k..]));
+                *sum = sum.add(load(&row[n * k..]));
             }
         }
-        let (counter, frac, recip) = (_mm512_set1_epi16(seg.counter as i16), _mm512_set1_epi16(seg.frac as i16), _mm512_set1_epi16(recip as i16));
-        let (boundary, carried, out) = (chunk(seg.boundary), &mut carry[c0..][..32 * N], &mut line[c0..][..32 * N]);
+        let (counter, frac, recip) = (W::splat(seg.counter as u16), W::splat(seg.frac as u16), W::splat(recip as u16));
+        let (boundary, carried, out) = (chunk(seg.boundary), &mut carry[c0..][..n * N], &mut line[c0..][..n * N]);
         for (k, sum) in sums.into_iter().enumerate() {
-            let v4 = _mm512_slli_epi16::<2>(load(&boundary[32 * k..]));
-            let carried = &mut carried[32 * k..][..32];
-            let total = _mm512_add_epi16(_mm512_add_epi16(wide::mulhi_epu16_512(v4, counter), sum), _mm512_loadu_si512(carried.as_ptr().cast()));
-            _mm512_storeu_si512(carried.as_mut_ptr().cast(), wide::mulhi_epu16_512(v4, frac));
-            // Negative (as i16) → 0, then above 255 → 255.
-            let bytes = _mm512_cvtusepi16_epi8(_mm512_max_epi16(wide::mulhi_epu16_512(total, recip), _mm512_setzero_si512()));
-            _mm256_storeu_si256(out[32 * k..][..32].as_mut_ptr().cast(), bytes);
+            let v4 = load(&boundary[n * k..]).shl2();
+            let carried = &mut carried[n * k..][..n];
+            let total = v4.mulhi(counter).add(sum).add(W::load(carried.as_ptr()));
+            v4.mulhi(frac).store(carried.as_mut_ptr());
+            total.mulhi(recip).store_saturated(out[n * k..][..n].as_mut_ptr());
         }
     }
 }
@@ -763,13 +761,12 @@ mod wide {
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
             unsafe {
                 // Every vector loaded under a mask, none for those past `loads` (a loop of
-                // `loads` loads makes LLVM build the block in memory, by `memcpy`).
+                // `loads` loads makes LLVM build the block on the stack, by `memcpy`).
                 let load_mask = mask16(load_len);
-                let r: [__m512i; 16] = std::array::from_fn(|i| {
+                let mut r: [__m512i; 16] = std::array::from_fn(|i| {
                     let mask = if i < loads { load_mask } else { 0 };
                     _mm512_maskz_loadu_epi32(mask, src.wrapping_add(i * src_stride).cast())
                 });
-                let mut r = r;
                 // Within each 128-bit lane, 4 × 4 blocks: vector 4g + e then holds, in lane L,
                 // column 4L + e of rows 4g..4g + 4.
                 let mut t = [_mm512_setzero_si512(); 16];
@@ -798,6 +795,127 @@ mod wide {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// The y pass's lanes: `WORDS` u16 lanes, one byte of `WORDS` of a line's.
+    ///
+    /// # Safety
+    /// Every method runs the type's instructions: call them only where the CPU has them.
+    pub trait Words: Copy {
+        const WORDS: usize;
+        unsafe fn splat(v: u16) -> Self;
+        /// `WORDS` bytes from `p`, each in a lane.
+        unsafe fn load_bytes(p: *const u8) -> Self;
+        unsafe fn load(p: *const u16) -> Self;
+        unsafe fn store(self, p: *mut u16);
+        /// Wrapping adds.
+        unsafe fn add(self, o: Self) -> Self;
+        /// `pmulhuw`.
+        unsafe fn mulhi(self, o: Self) -> Self;
+        unsafe fn shl2(self) -> Self;
+        /// Each lane as a byte at `p`, saturated as `packus_epi16` does (negative as i16 → 0,
+        /// above 255 → 255).
+        unsafe fn store_saturated(self, p: *mut u8);
+        /// The first pixels of `line` (4 bytes each, blue first) as RGB into `rgb`, as many at
+        /// a time as the type shuffles well (`to_rgb`: 4 pixels' shuffle); returns how many.
+        #[inline(always)]
+        unsafe fn to_rgb(_line: &[u8], _rgb: &mut [u8], _to_rgb: __m128i) -> usize {
+            0
+        }
+    }
+
+    impl Words for Avx512 {
+        const WORDS: usize = 32;
+        #[inline(always)]
+        unsafe fn splat(v: u16) -> Self {
+            unsafe { Avx512(_mm512_set1_epi16(v as i16)) }
+        }
+        #[inline(always)]
+        unsafe fn load_bytes(p: *const u8) -> Self {
+            unsafe { Avx512(_mm512_cvtepu8_epi16(_mm256_loadu_si256(p.cast()))) }
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const u16) -> Self {
+            unsafe { Avx512(_mm512_loadu_si512(p.cast())) }
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut u16) {
+            unsafe { _mm512_storeu_si512(p.cast(), self.0) }
+        }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self {
+            unsafe { Avx512(_mm512_add_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn mulhi(self, o: Self) -> Self {
+            unsafe { Avx512(mulhi_epu16_512(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shl2(self) -> Self {
+            unsafe { Avx512(_mm512_slli_epi16::<2>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn store_saturated(self, p: *mut u8) {
+            // Negative (as i16) → 0, then above 255 → 255.
+            unsafe { _mm256_storeu_si256(p.cast(), _mm512_cvtusepi16_epi8(_mm512_max_epi16(self.0, _mm512_setzero_si512()))) }
+        }
+        #[inline(always)]
+        unsafe fn to_rgb(line: &[u8], rgb: &mut [u8], to_rgb: __m128i) -> usize {
+            // Sixteen pixels at a time: each 128-bit lane's four shuffled into its first 12
+            // bytes, the lanes' 12 put side by side, 48 bytes stored under a mask.
+            let mut px = 0;
+            while (px + 16) * 4 <= line.len() && (px + 16) * 3 <= rgb.len() {
+                let (sixteen, dst) = (&line[px * 4..px * 4 + 64], &mut rgb[px * 3..px * 3 + 48]);
+                // SAFETY: 64 bytes loaded and 48 stored, in the slices.
+                unsafe {
+                    let shuffled = _mm512_shuffle_epi8(_mm512_loadu_si512(sixteen.as_ptr().cast()), _mm512_broadcast_i32x4(to_rgb));
+                    let side_by_side = _mm512_permutexvar_epi32(_mm512_setr_epi32(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, 0, 0, 0, 0), shuffled);
+                    _mm512_mask_storeu_epi8(dst.as_mut_ptr().cast(), (1 << 48) - 1, side_by_side);
+                }
+                px += 16;
+            }
+            px
+        }
+    }
+
+    impl Words for Avx2 {
+        const WORDS: usize = 16;
+        #[inline(always)]
+        unsafe fn splat(v: u16) -> Self {
+            unsafe { Avx2(_mm256_set1_epi16(v as i16)) }
+        }
+        #[inline(always)]
+        unsafe fn load_bytes(p: *const u8) -> Self {
+            unsafe { Avx2(_mm256_cvtepu8_epi16(_mm_loadu_si128(p.cast()))) }
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const u16) -> Self {
+            unsafe { Avx2(_mm256_loadu_si256(p.cast())) }
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut u16) {
+            unsafe { _mm256_storeu_si256(p.cast(), self.0) }
+        }
+        #[inline(always)]
+        unsafe fn add(self, o: Self) -> Self {
+            unsafe { Avx2(_mm256_add_epi16(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn mulhi(self, o: Self) -> Self {
+            unsafe { Avx2(mulhi_epu16_256(self.0, o.0)) }
+        }
+        #[inline(always)]
+        unsafe fn shl2(self) -> Self {
+            unsafe { Avx2(_mm256_slli_epi16::<2>(self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn store_saturated(self, p: *mut u8) {
+            // `packus` saturates so; it packs each 128-bit lane, the two then side by side.
+            unsafe {
+                let packed = _mm256_permute4x64_epi64::<0b1000>(_mm256_packus_epi16(self.0, self.0));
+                _mm_storeu_si128(p.cast(), _mm256_castsi256_si128(packed))
             }
         }
     }
@@ -849,10 +967,12 @@ mod wide {
             unsafe {
                 let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
                 let load_mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(load_len as i32), lanes);
-                let mut r = [_mm256_setzero_si256(); 8];
-                for (i, v) in r.iter_mut().enumerate().take(loads) {
-                    *v = _mm256_maskload_epi32(src.add(i * src_stride).cast(), load_mask);
-                }
+                // Every vector loaded under a mask, none for those past `loads` (see
+                // `Avx512::transpose`).
+                let mut r: [__m256i; 8] = std::array::from_fn(|i| {
+                    let mask = if i < loads { load_mask } else { _mm256_setzero_si256() };
+                    _mm256_maskload_epi32(src.wrapping_add(i * src_stride).cast(), mask)
+                });
                 // 4 × 4 blocks within each 128-bit lane, then the lanes swapped across halves.
                 let mut t = [_mm256_setzero_si256(); 8];
                 for b in [0, 4] {
