@@ -298,7 +298,9 @@ impl Surface {
             let n = c.count();
             PenCells { of_column: &c.of_column, first: &c.first, last: &c.last, flat: &mut c.flat, n }
         });
-        Pen { width: self.width, height: self.height, mirrored: self.mirrored, band_start: self.band_start, rows, pixels: &mut self.pixels, cells }
+        let (h, start) = (self.height as i64, self.band_start as i64);
+        let (base, flip) = if self.mirrored { (h - 1 - start, -1) } else { (-start, 0) };
+        Pen { width: self.width, base, flip, rows, pixels: &mut self.pixels, cells }
     }
 
     fn hline(&mut self, x1: i32, x2: i32, y: i32, color: [u8; 3]) {
@@ -345,9 +347,11 @@ impl Surface {
 /// write might have changed it.
 struct Pen<'a> {
     width: usize,
-    height: usize,
-    mirrored: bool,
-    band_start: usize,
+    /// Drawing row `y` is held row `base + (y ^ flip) - flip` (`flip` −1 where mirrored, else 0:
+    /// then `(y ^ flip) - flip` is −y), if that is one of the `rows` held (the band lies on the
+    /// surface, so a held row's `y` does too).
+    base: i64,
+    flip: i64,
     rows: usize,
     pixels: &'a mut [u32],
     cells: Option<PenCells<'a>>,
@@ -374,11 +378,7 @@ impl Pen<'_> {
     /// The held row that drawing row `y` is stored in, if it is on the surface and in the band.
     #[inline(always)]
     fn held_row(&self, y: i32) -> Option<usize> {
-        if y < 0 || y as usize >= self.height {
-            return None;
-        }
-        let row = if self.mirrored { self.height - 1 - y as usize } else { y as usize };
-        let row = row.checked_sub(self.band_start)?;
+        let row = (self.base + ((i64::from(y) ^ self.flip) - self.flip)) as usize;
         (row < self.rows).then_some(row)
     }
 
