@@ -265,21 +265,40 @@ impl Shrink {
                         one_colour_sums(cells, [carry_rb, carry_g], shares, [rb_mask, g_mask])
                     } else {
                         let [counter, frac, _] = shares;
-                        ready = ready.max(seg.first - seg.first % lanes);
-                        while ready <= seg.boundary {
-                            let n = lanes.min(sw - ready);
-                            let (dst, dst_stride, stores, store_len) = (column(ready), lanes, n, lanes);
-                            V::transpose(wide::Block { src: src.add(ready), src_stride: sw, loads: lanes, load_len: n, dst, dst_stride, stores, store_len });
-                            ready += lanes;
+                        // Where one or two rows hold the segment in pixels (more than half the
+                        // time), their pixels are read as they are, each column of them spread
+                        // over every lane (the others' sums are not used); otherwise the
+                        // columns of every row, transposed.
+                        let (first_row, last_row) = (mixed_lanes.trailing_zeros() as usize, 31 - mixed_lanes.leading_zeros() as usize);
+                        let few = mixed_lanes.count_ones() <= 2;
+                        let (a, b) = (src.add(first_row * sw), src.add(last_row * sw));
+                        if !few {
+                            ready = ready.max(seg.first - seg.first % lanes);
+                            while ready <= seg.boundary {
+                                let n = lanes.min(sw - ready);
+                                let (dst, dst_stride, stores, store_len) = (column(ready), lanes, n, lanes);
+                                V::transpose(wide::Block {
+                                    src: src.add(ready),
+                                    src_stride: sw,
+                                    loads: lanes,
+                                    load_len: n,
+                                    dst,
+                                    dst_stride,
+                                    stores,
+                                    store_len,
+                                });
+                                ready += lanes;
+                            }
                         }
+                        let column = |x: usize| if few { V::two(*a.add(x), *b.add(x), last_row) } else { V::load(column(x)) };
                         // Red and blue in the two 16-bit halves of each lane, green in the low one.
                         let (mut rb, mut g) = (carry_rb, carry_g);
                         for x in seg.first..seg.boundary {
-                            let p = V::load(column(x));
+                            let p = column(x);
                             rb = rb.add16(p.and(rb_mask));
                             g = g.add16(p.shr8().and(g_mask));
                         }
-                        let p = V::load(column(seg.boundary));
+                        let p = column(seg.boundary);
                         let (b_rb, b_g) = (p.and(rb_mask).shl2(), p.shr8().and(g_mask).shl2());
                         let summed = [rb.add16(b_rb.mulhi16(counter)), g.add16(b_g.mulhi16(counter)), b_rb.mulhi16(frac), b_g.mulhi16(frac)];
                         if mixed_lanes == every_lane {
@@ -662,6 +681,8 @@ mod wide {
         /// (the low half; the high one 0), each saturated as `packus_epi16` does (negative → 0,
         /// above 255 → 255): packed so, then each 128-bit lane's bytes shuffled into place.
         unsafe fn pixels(rb: Self, g: Self) -> Self;
+        /// Every lane `v` but lane `lane`, `w`.
+        unsafe fn two(v: u32, w: u32, lane: usize) -> Self;
         /// Transposes the `LANES × LANES` block `b` describes.
         unsafe fn transpose(b: Block);
     }
@@ -756,6 +777,10 @@ mod wide {
         #[inline(always)]
         unsafe fn sign_lanes(self) -> (Self, u32) {
             unsafe { (Avx512(_mm512_srai_epi32::<31>(self.0)), u32::from(_mm512_cmplt_epi32_mask(self.0, _mm512_setzero_si512()))) }
+        }
+        #[inline(always)]
+        unsafe fn two(v: u32, w: u32, lane: usize) -> Self {
+            unsafe { Avx512(_mm512_mask_set1_epi32(_mm512_set1_epi32(v as i32), 1 << lane, w as i32)) }
         }
         #[inline(always)]
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
@@ -961,6 +986,13 @@ mod wide {
         #[inline(always)]
         unsafe fn sign_lanes(self) -> (Self, u32) {
             unsafe { (Avx2(_mm256_srai_epi32::<31>(self.0)), _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) as u32) }
+        }
+        #[inline(always)]
+        unsafe fn two(v: u32, w: u32, lane: usize) -> Self {
+            unsafe {
+                let at = _mm256_cmpeq_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(lane as i32));
+                Avx2(_mm256_blendv_epi8(_mm256_set1_epi32(v as i32), _mm256_set1_epi32(w as i32), at))
+            }
         }
         #[inline(always)]
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
