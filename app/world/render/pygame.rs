@@ -19,9 +19,8 @@ pub struct Surface {
     /// the flag leaves exactly what drawing plainly and then flipping
     /// (`pygame.transform.flip(surf, False, True)`) would, without moving any pixel.
     pub mirrored: bool,
-    /// Rows held cell by cell, where [`Surface::with_cells`] asked for it, while `in_cells`.
+    /// Rows held cell by cell, where [`Surface::with_cells`] asked for it.
     cells: Option<Cells>,
-    in_cells: bool,
 }
 
 /// A row's columns in runs (cells), each of which may be held as one colour rather than in its
@@ -198,7 +197,7 @@ pub fn unpack(p: u32) -> [u8; 3] {
 
 impl Surface {
     pub fn new(width: usize, height: usize) -> Surface {
-        Surface { width, height, pixels: vec![0; width * height], band_start: 0, mirrored: false, cells: None, in_cells: true }
+        Surface { width, height, pixels: vec![0; width * height], band_start: 0, mirrored: false, cells: None }
     }
 
     /// A surface whose rows are held in cells starting at columns `firsts` (0 first, rising,
@@ -214,23 +213,10 @@ impl Surface {
         surface
     }
 
-    /// Whether a surface made [`Surface::with_cells`] holds its rows in them from now on (or
-    /// pixel by pixel, as a plain one). Switched on, it must be cleared or covered before it is
-    /// read: its cells are as they were when it was switched off.
-    pub fn hold_in_cells(&mut self, on: bool) {
-        self.in_cells = on;
-    }
-
-    /// The cells, while the rows are held in them (the field alone borrowed, beside the pixels).
-    #[inline(always)]
-    fn live_cells(cells: &mut Option<Cells>, in_cells: bool) -> Option<&mut Cells> {
-        cells.as_mut().filter(|_| in_cells)
-    }
-
     /// Writes every cell held as one colour into its pixels: after this `pixels` is the
     /// picture.
     pub fn materialise(&mut self) {
-        let Some(cells) = Surface::live_cells(&mut self.cells, self.in_cells) else { return };
+        let Some(cells) = self.cells.as_mut() else { return };
         for (r, row) in self.pixels.chunks_exact_mut(self.width).enumerate() {
             let mut row = cells.row(row, r);
             for j in 0..row.flat.len() {
@@ -242,7 +228,7 @@ impl Surface {
     /// The first column of each cell and every held row's cells (row after row; [`MIXED`]
     /// where the pixels hold it), if the rows are held in cells.
     pub fn cells(&self) -> Option<(&[u32], &[u32])> {
-        self.cells.as_ref().filter(|_| self.in_cells).map(|c| (&c.first[..], &c.flat[..]))
+        self.cells.as_ref().map(|c| (&c.first[..], &c.flat[..]))
     }
 
     /// Holds only the stored rows `rows` (rows after the flip) from now on; their pixels are
@@ -277,7 +263,7 @@ impl Surface {
     }
 
     pub fn clear(&mut self) {
-        match Surface::live_cells(&mut self.cells, self.in_cells) {
+        match self.cells.as_mut() {
             Some(cells) => cells.flat.fill(0),
             None => self.pixels.fill(0),
         }
@@ -294,7 +280,7 @@ impl Surface {
     #[inline(always)]
     fn pen(&mut self) -> Pen<'_> {
         let rows = self.pixels.len() / self.width.max(1);
-        let cells = Surface::live_cells(&mut self.cells, self.in_cells).map(|c| {
+        let cells = self.cells.as_mut().map(|c| {
             let n = c.count();
             PenCells { of_column: &c.of_column, first: &c.first, last: &c.last, flat: &mut c.flat, n }
         });
@@ -319,7 +305,7 @@ impl Surface {
         let (lo, hi) = (lo as usize, hi as usize);
         let from = |x: usize| (x as i64 - i64::from(x0)) as usize;
         let row = &mut self.pixels[r * self.width..(r + 1) * self.width];
-        let Some(cells) = Surface::live_cells(&mut self.cells, self.in_cells) else {
+        let Some(cells) = self.cells.as_mut() else {
             row[lo..hi].copy_from_slice(&pixels[from(lo)..from(hi)]);
             return;
         };

@@ -65,7 +65,9 @@ impl Default for ExactRenderer {
             scene: Scene::default(),
             shapes: CarShapes::default(),
             font: Font::reference(),
-            // Held in the x pass's segments: most of a frame is whole segments of one colour.
+            // Held in the x pass's segments: most of a frame is whole segments of one colour
+            // (even zoomed out at an episode's start, where hundreds of shapes a few pixels
+            // across split cells: the background's fills and shrink then cost words, not pixels).
             surface: Surface::with_cells(WINDOW_W, WINDOW_H, &shrink.segment_firsts()),
             shrink,
             tmp: Vec::new(),
@@ -74,9 +76,6 @@ impl Default for ExactRenderer {
         }
     }
 }
-
-/// The most shapes a frame is drawn in cells with (a frame zoomed in has under a hundred).
-const CELLS_SHAPES: usize = 200;
 
 /// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 80 rows of
 /// 1000 pixels (320 kB, most of it never touched: cells of one colour are a word each) stay in
@@ -153,10 +152,6 @@ impl ExactRenderer {
             let v = shape.vertices.clone();
             spans.compute_rows((0, height as i32 - 1), width, height, &p.vx[v.clone()], &p.vy[v]);
         }
-        // Cells pay where shapes are large, as the reference's camera shows them once zoomed
-        // in; zooming in, it shows the whole track in hundreds of shapes a few pixels across,
-        // most of which would only split cells, and the surface is drawn pixel by pixel.
-        self.surface.hold_in_cells(p.shapes.len() <= CELLS_SHAPES);
         // (The text changes only when the rounded reward does.)
         if p.text.0 != scene.reward_text {
             p.text = (scene.reward_text.clone(), pygame::Text::new(&self.font.render(&scene.reward_text)));
