@@ -88,6 +88,9 @@ pub struct Shrink {
     flats: Vec<u32>,
     /// The y pass's leftover share of each lane's boundary row, from one output to the next.
     y_carry: Vec<u16>,
+    /// Each x-pass segment's share of its boundary pixel, the next output's, and its count of
+    /// whole pixels, in both 16-bit halves of a word (room for whole vectors past the last).
+    lane_shares: [Vec<u32>; 3],
 }
 
 impl Shrink {
@@ -106,7 +109,26 @@ impl Shrink {
         // Room for 16 rows of the ring of columns and of every output, in whole vectors.
         let (columns, outputs) = (vec![0; xs.ring(16) * 16], vec![0; dst_w.next_multiple_of(16) * 16]);
         let flats = outputs.clone();
-        Shrink { src: (src_w, src_h), dst: (dst_w, dst_h), isa, xs, ys: Plan::new(src_h, dst_h), lanes, columns, outputs, flats, y_carry: Vec::new() }
+        let share = |f: fn(&Segment) -> usize| {
+            let both = |s: &Segment| u32::from(f(s) as u16) * 0x1_0001;
+            let mut lanes: Vec<u32> = xs.segments.iter().map(both).collect();
+            lanes.resize(xs.segments.len().next_multiple_of(16), 0);
+            lanes
+        };
+        let lane_shares = [share(|s| s.counter as usize), share(|s| s.frac as usize), share(|s| s.whole)];
+        Shrink {
+            src: (src_w, src_h),
+            dst: (dst_w, dst_h),
+            isa,
+            xs,
+            ys: Plan::new(src_h, dst_h),
+            lanes,
+            columns,
+            outputs,
+            flats,
+            y_carry: Vec::new(),
+            lane_shares,
+        }
     }
 
     /// The first column of each output's segment: the cells to draw a surface in
@@ -230,23 +252,7 @@ impl Shrink {
             let recip = V::splat16(self.xs.recip as u16);
             for g in 0..groups {
                 let src = pixels.as_ptr().add(g * lanes * sw);
-                // The group's cells, transposed: vector j holds segment j's cell of every row.
-                if let Some((flat, cells)) = flats {
-                    for j0 in (0..segments.len()).step_by(lanes) {
-                        let m = lanes.min(segments.len() - j0);
-                        let (src, src_stride, loads, load_len) = (flat.as_ptr().add(g * lanes * cells + j0), cells, lanes, m);
-                        V::transpose(wide::Block {
-                            src,
-                            src_stride,
-                            loads,
-                            load_len,
-                            dst: flat_columns.add(j0 * lanes),
-                            dst_stride: lanes,
-                            stores: m,
-                            store_len: lanes,
-                        });
-                    }
-                }
+                let dst = out.as_mut_ptr().cast::<u32>().add(g * lanes * dw);
                 let (mut carry_rb, mut carry_g) = (V::splat(0), V::splat(0));
                 // The group's columns are transposed a block of `lanes` at a time, just before
                 // a segment needs them, into a ring that stays in L1: vector x holds column x
@@ -254,69 +260,100 @@ impl Shrink {
                 // colour) are skipped.
                 let mut ready = 0;
                 let column = |x: usize| columns.add((x & ring) * lanes);
-                for (j, seg) in segments.iter().enumerate() {
-                    let shares = [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
-                    // The rows whose segment is held in its pixels.
-                    let cells = if flats.is_some() { V::load(flat_columns.add(j * lanes)) } else { V::splat(MIXED) };
-                    let (mixed, mixed_lanes) = cells.sign_lanes();
-                    // Where the rows' segments are of one colour: the sum of its whole pixels is
-                    // the colour times their count.
-                    let [rb, g, next_rb, next_g] = if mixed_lanes == 0 {
-                        one_colour_sums(cells, [carry_rb, carry_g], shares, [rb_mask, g_mask])
-                    } else {
-                        let [counter, frac, _] = shares;
-                        // Where one or two rows hold the segment in pixels (more than half the
-                        // time), their pixels are read as they are, each column of them spread
-                        // over every lane (the others' sums are not used); otherwise the
-                        // columns of every row, transposed.
-                        let (first_row, last_row) = (mixed_lanes.trailing_zeros() as usize, 31 - mixed_lanes.leading_zeros() as usize);
-                        let few = mixed_lanes.count_ones() <= 2;
-                        let (a, b) = (src.add(first_row * sw), src.add(last_row * sw));
-                        if !few {
-                            ready = ready.max(seg.first - seg.first % lanes);
-                            while ready <= seg.boundary {
-                                let n = lanes.min(sw - ready);
-                                let (dst, dst_stride, stores, store_len) = (column(ready), lanes, n, lanes);
-                                V::transpose(wide::Block {
-                                    src: src.add(ready),
-                                    src_stride: sw,
-                                    loads: lanes,
-                                    load_len: n,
-                                    dst,
-                                    dst_stride,
-                                    stores,
-                                    store_len,
-                                });
-                                ready += lanes;
-                            }
-                        }
-                        let column = |x: usize| if few { V::two(*a.add(x), *b.add(x), last_row) } else { V::load(column(x)) };
-                        // Red and blue in the two 16-bit halves of each lane, green in the low one.
-                        let (mut rb, mut g) = (carry_rb, carry_g);
-                        for x in seg.first..seg.boundary {
-                            let p = column(x);
-                            rb = rb.add16(p.and(rb_mask));
-                            g = g.add16(p.shr8().and(g_mask));
-                        }
-                        let p = column(seg.boundary);
-                        let (b_rb, b_g) = (p.and(rb_mask).shl2(), p.shr8().and(g_mask).shl2());
-                        let summed = [rb.add16(b_rb.mulhi16(counter)), g.add16(b_g.mulhi16(counter)), b_rb.mulhi16(frac), b_g.mulhi16(frac)];
-                        if mixed_lanes == every_lane {
-                            summed
-                        } else {
-                            let flat = one_colour_sums(cells, [carry_rb, carry_g], shares, [rb_mask, g_mask]);
-                            let ([rb, g, next_rb, next_g], [f_rb, f_g, f_next_rb, f_next_g]) = (summed, flat);
-                            [V::select(mixed, rb, f_rb), V::select(mixed, g, f_g), V::select(mixed, next_rb, f_next_rb), V::select(mixed, next_g, f_next_g)]
-                        }
-                    };
-                    (carry_rb, carry_g) = (next_rb, next_g);
-                    let pixel = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
-                    pixel.store(outputs.add(j * lanes));
-                }
-                // Outputs j0.. back into the group's lines.
-                let dst = out.as_mut_ptr().cast::<u32>().add(g * lanes * dw);
                 for j0 in (0..segments.len()).step_by(lanes) {
                     let m = lanes.min(segments.len() - j0);
+                    let cells_at = flats.map(|(flat, cells)| (flat.as_ptr().add(g * lanes * cells + j0), cells));
+                    // A block of cells each of one colour, every row's alike (most of them: a
+                    // shape's edge crosses a row's cells in one place): each output is the same
+                    // in every row but for the first, which takes each row's carry. So the
+                    // block is closed once, with a lane a segment, and stored into every row.
+                    if m == lanes
+                        && let Some((at, cells)) = cells_at
+                        && let Some(row) = V::same_rows(at, cells)
+                    {
+                        let seg = &segments[j0];
+                        let shares = [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
+                        let [rb, g, _, _] = one_colour_sums(V::splat(*at), [carry_rb, carry_g], shares, [rb_mask, g_mask]);
+                        let first = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
+                        let [counter, frac, whole] = self.lane_shares.each_ref().map(|s| V::load(s.as_ptr().add(j0)));
+                        let (c_rb, c_g) = (row.and(rb_mask), row.shr8().and(g_mask));
+                        let (b_rb, b_g) = (c_rb.shl2(), c_g.shl2());
+                        let (next_rb, next_g) = (b_rb.mulhi16(frac), b_g.mulhi16(frac));
+                        let rb = c_rb.mullo16(whole).add16(b_rb.mulhi16(counter)).add16(next_rb.shift_up());
+                        let g = c_g.mullo16(whole).add16(b_g.mulhi16(counter)).add16(next_g.shift_up());
+                        let rest = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
+                        for r in 0..lanes {
+                            rest.with_first_from(first, r).store(dst.add(r * dw + j0));
+                        }
+                        (carry_rb, carry_g) = (next_rb.splat_last(), next_g.splat_last());
+                        continue;
+                    }
+                    // The block's cells, transposed: vector j holds segment j's cell of every row.
+                    if let Some((src, src_stride)) = cells_at {
+                        let (loads, load_len, dst, dst_stride, stores, store_len) = (lanes, m, flat_columns.add(j0 * lanes), lanes, m, lanes);
+                        V::transpose(wide::Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len });
+                    }
+                    for (j, seg) in segments.iter().enumerate().skip(j0).take(m) {
+                        let shares = [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
+                        // The rows whose segment is held in its pixels.
+                        let cells = if flats.is_some() { V::load(flat_columns.add(j * lanes)) } else { V::splat(MIXED) };
+                        let (mixed, mixed_lanes) = cells.sign_lanes();
+                        // Where the rows' segments are of one colour: the sum of its whole pixels
+                        // is the colour times their count.
+                        let [rb, g, next_rb, next_g] = if mixed_lanes == 0 {
+                            one_colour_sums(cells, [carry_rb, carry_g], shares, [rb_mask, g_mask])
+                        } else {
+                            let [counter, frac, _] = shares;
+                            // Where one or two rows hold the segment in pixels (more than half
+                            // the time), their pixels are read as they are, each column of them
+                            // spread over every lane (the others' sums are not used); otherwise
+                            // the columns of every row, transposed.
+                            let (first_row, last_row) = (mixed_lanes.trailing_zeros() as usize, 31 - mixed_lanes.leading_zeros() as usize);
+                            let few = mixed_lanes.count_ones() <= 2;
+                            let (a, b) = (src.add(first_row * sw), src.add(last_row * sw));
+                            if !few {
+                                ready = ready.max(seg.first - seg.first % lanes);
+                                while ready <= seg.boundary {
+                                    let n = lanes.min(sw - ready);
+                                    let (dst, dst_stride, stores, store_len) = (column(ready), lanes, n, lanes);
+                                    V::transpose(wide::Block {
+                                        src: src.add(ready),
+                                        src_stride: sw,
+                                        loads: lanes,
+                                        load_len: n,
+                                        dst,
+                                        dst_stride,
+                                        stores,
+                                        store_len,
+                                    });
+                                    ready += lanes;
+                                }
+                            }
+                            let column = |x: usize| if few { V::two(*a.add(x), *b.add(x), last_row) } else { V::load(column(x)) };
+                            // Red and blue in the two 16-bit halves of each lane, green in the low
+                            // one.
+                            let (mut rb, mut g) = (carry_rb, carry_g);
+                            for x in seg.first..seg.boundary {
+                                let p = column(x);
+                                rb = rb.add16(p.and(rb_mask));
+                                g = g.add16(p.shr8().and(g_mask));
+                            }
+                            let p = column(seg.boundary);
+                            let (b_rb, b_g) = (p.and(rb_mask).shl2(), p.shr8().and(g_mask).shl2());
+                            let summed = [rb.add16(b_rb.mulhi16(counter)), g.add16(b_g.mulhi16(counter)), b_rb.mulhi16(frac), b_g.mulhi16(frac)];
+                            if mixed_lanes == every_lane {
+                                summed
+                            } else {
+                                let flat = one_colour_sums(cells, [carry_rb, carry_g], shares, [rb_mask, g_mask]);
+                                let ([rb, g, next_rb, next_g], [f_rb, f_g, f_next_rb, f_next_g]) = (summed, flat);
+                                [V::select(mixed, rb, f_rb), V::select(mixed, g, f_g), V::select(mixed, next_rb, f_next_rb), V::select(mixed, next_g, f_next_g)]
+                            }
+                        };
+                        (carry_rb, carry_g) = (next_rb, next_g);
+                        let pixel = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
+                        pixel.store(outputs.add(j * lanes));
+                    }
+                    // The block's outputs back into the group's lines.
                     let (src, src_stride, loads, load_len) = (outputs.add(j0 * lanes), lanes, m, lanes);
                     V::transpose(wide::Block { src, src_stride, loads, load_len, dst: dst.add(j0), dst_stride: dw, stores: lanes, store_len: m });
                 }
@@ -683,6 +720,15 @@ mod wide {
         unsafe fn pixels(rb: Self, g: Self) -> Self;
         /// Every lane `v` but lane `lane`, `w`.
         unsafe fn two(v: u32, w: u32, lane: usize) -> Self;
+        /// The first of `LANES` rows of `LANES` words from `p`, `stride` apart, if every row is
+        /// the first and none of its lanes has the sign bit.
+        unsafe fn same_rows(p: *const u32, stride: usize) -> Option<Self>;
+        /// Lane k from lane k − 1 (lane 0 from none: 0).
+        unsafe fn shift_up(self) -> Self;
+        /// Every lane the last one.
+        unsafe fn splat_last(self) -> Self;
+        /// Lane 0 from `o`'s lane `lane`, the rest as they are.
+        unsafe fn with_first_from(self, o: Self, lane: usize) -> Self;
         /// Transposes the `LANES × LANES` block `b` describes.
         unsafe fn transpose(b: Block);
     }
@@ -781,6 +827,31 @@ mod wide {
         #[inline(always)]
         unsafe fn two(v: u32, w: u32, lane: usize) -> Self {
             unsafe { Avx512(_mm512_mask_set1_epi32(_mm512_set1_epi32(v as i32), 1 << lane, w as i32)) }
+        }
+        #[inline(always)]
+        unsafe fn same_rows(p: *const u32, stride: usize) -> Option<Self> {
+            unsafe {
+                let first = _mm512_loadu_epi32(p.cast());
+                let mut differ = _mm512_setzero_si512();
+                for i in 1..16 {
+                    // differ | (row ^ first)
+                    differ = _mm512_ternarylogic_epi32::<0xF6>(differ, _mm512_loadu_epi32(p.add(i * stride).cast()), first);
+                }
+                let signs = _mm512_cmplt_epi32_mask(first, _mm512_setzero_si512());
+                (_mm512_test_epi32_mask(differ, differ) == 0 && signs == 0).then_some(Avx512(first))
+            }
+        }
+        #[inline(always)]
+        unsafe fn shift_up(self) -> Self {
+            unsafe { Avx512(_mm512_alignr_epi32::<15>(self.0, _mm512_setzero_si512())) }
+        }
+        #[inline(always)]
+        unsafe fn splat_last(self) -> Self {
+            unsafe { Avx512(_mm512_permutexvar_epi32(_mm512_set1_epi32(15), self.0)) }
+        }
+        #[inline(always)]
+        unsafe fn with_first_from(self, o: Self, lane: usize) -> Self {
+            unsafe { Avx512(_mm512_mask_permutexvar_epi32(self.0, 1, _mm512_set1_epi32(lane as i32), o.0)) }
         }
         #[inline(always)]
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
@@ -993,6 +1064,30 @@ mod wide {
                 let at = _mm256_cmpeq_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(lane as i32));
                 Avx2(_mm256_blendv_epi8(_mm256_set1_epi32(v as i32), _mm256_set1_epi32(w as i32), at))
             }
+        }
+        #[inline(always)]
+        unsafe fn same_rows(p: *const u32, stride: usize) -> Option<Self> {
+            unsafe {
+                let first = _mm256_loadu_si256(p.cast());
+                let mut differ = _mm256_setzero_si256();
+                for i in 1..8 {
+                    differ = _mm256_or_si256(differ, _mm256_xor_si256(_mm256_loadu_si256(p.add(i * stride).cast()), first));
+                }
+                let signs = _mm256_movemask_ps(_mm256_castsi256_ps(first));
+                (_mm256_testz_si256(differ, differ) == 1 && signs == 0).then_some(Avx2(first))
+            }
+        }
+        #[inline(always)]
+        unsafe fn shift_up(self) -> Self {
+            unsafe { Avx2(_mm256_blend_epi32::<1>(_mm256_permutevar8x32_epi32(self.0, _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6)), _mm256_setzero_si256())) }
+        }
+        #[inline(always)]
+        unsafe fn splat_last(self) -> Self {
+            unsafe { Avx2(_mm256_permutevar8x32_epi32(self.0, _mm256_set1_epi32(7))) }
+        }
+        #[inline(always)]
+        unsafe fn with_first_from(self, o: Self, lane: usize) -> Self {
+            unsafe { Avx2(_mm256_blend_epi32::<1>(self.0, _mm256_permutevar8x32_epi32(o.0, _mm256_set1_epi32(lane as i32)))) }
         }
         #[inline(always)]
         unsafe fn transpose(Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len }: Block) {
