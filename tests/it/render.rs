@@ -234,7 +234,7 @@ fn the_exact_observation_is_the_primitives_drawn_one_after_another() {
     use pitlane::render::smoothscale::smoothscale;
     let mut env = new_env(EnvConfig::default(), ObsMode::Off);
     let mut renderer = ExactRenderer::default();
-    let (font, mut scene, mut scratch, mut ints) = (Font::reference(), Scene::default(), Scanlines::default(), Vec::new());
+    let (font, mut scene, mut scratch, mut ints) = (Font::reference(), Scene::default(), Scanlines::default(), pygame::PolygonScratch::default());
     let (mut obs, mut expected, mut tmp) = (Vec::new(), vec![0u8; 96 * 96 * 3], Vec::new());
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(11);
     let mut frames = 0;
@@ -324,7 +324,7 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
     use pitlane::render::pygame::{self, Scanlines, Spans, Surface};
     use pitlane::render::smoothscale::{Isa, Shrink};
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(17);
-    let (mut ints, mut held, mut plain_tmp) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut ints, mut held, mut plain_tmp) = (pygame::PolygonScratch::default(), Vec::new(), Vec::new());
     let mut plain = Surface::new(1000, 800);
     let sizes = Isa::available().into_iter().flat_map(|isa| [(96, 96), (600, 400)].map(|(dw, dh)| (isa, dw, dh)));
     let mut shrinks: Vec<Shrink> = sizes.map(|(isa, dw, dh)| Shrink::with_isa(1000, 800, dw, dh, isa).unwrap()).collect();

@@ -1198,8 +1198,18 @@ fn aapolygon_outside(surf: &mut Surface, vx: &[i16], vy: &[i16], color: [u8; 3],
     }
 }
 
-/// `pygame.draw.polygon` with width 0 (pygame's `draw_fillpoly`).
-pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], ints: &mut Vec<i32>) {
+/// `pygame.draw.polygon`'s scratch, kept from shape to shape.
+#[derive(Default)]
+pub struct PolygonScratch {
+    ints: Vec<i32>,
+    /// Each row's span, where it has one.
+    rows: Vec<[i32; 2]>,
+}
+
+/// `pygame.draw.polygon` with width 0 (pygame's `draw_fillpoly`). Its spans are all of one
+/// colour and each overwrites what is there, so the order they are drawn in leaves the same
+/// pixels: the rows of one span each are filled in one call.
+pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], scratch: &mut PolygonScratch) {
     let n = xs.len();
     if n == 0 {
         return;
@@ -1213,7 +1223,10 @@ pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], 
         return;
     }
     let (band_lo, band_hi) = surf.drawing_rows();
-    for y in miny.max(0).max(band_lo)..=maxy.min(surf.height as i32 - 1).min(band_hi) {
+    let PolygonScratch { ints, rows } = scratch;
+    rows.clear();
+    let first = miny.max(0).max(band_lo);
+    for y in first..=maxy.min(surf.height as i32 - 1).min(band_hi) {
         ints.clear();
         for i in 0..n {
             let ip = if i == 0 { n - 1 } else { i - 1 };
@@ -1237,10 +1250,16 @@ pub fn draw_polygon(surf: &mut Surface, xs: &[i32], ys: &[i32], color: [u8; 3], 
             }
         }
         sort_crossings(ints);
+        if let [a, b] = ints[..] {
+            rows.push(span_columns(a, b, surf.width));
+            continue;
+        }
+        rows.push([1, 0]);
         for pair in ints.chunks_exact(2) {
             surf.hline(pair[0], pair[1], y, color);
         }
     }
+    surf.pen().fill_rows(first, rows, pack(color));
     for i in 0..n {
         let ip = if i == 0 { n - 1 } else { i - 1 };
         let y = ys[i];

@@ -19,7 +19,7 @@ pub struct ExactRenderer {
     surface: Surface,
     shrink: Shrink,
     tmp: Vec<u8>,
-    ints: Vec<i32>,
+    polygon: pygame::PolygonScratch,
     /// The frame's shapes, ready to draw band after band.
     prepared: Prepared,
 }
@@ -71,7 +71,7 @@ impl Default for ExactRenderer {
             surface: Surface::with_cells(WINDOW_W, WINDOW_H, &shrink.segment_firsts()),
             shrink,
             tmp: Vec::new(),
-            ints: Vec::new(),
+            polygon: pygame::PolygonScratch::default(),
             prepared: Prepared::default(),
         }
     }
@@ -181,7 +181,7 @@ impl ExactRenderer {
             }
             let v = shape.vertices.clone();
             if !shape.anti_aliased {
-                pygame::draw_polygon(surf, &p.ix[v.clone()], &p.iy[v], shape.color, &mut self.ints);
+                pygame::draw_polygon(surf, &p.ix[v.clone()], &p.iy[v], shape.color, &mut self.polygon);
                 continue;
             }
             let next = match p.shapes.get(i + 1) {
