@@ -180,6 +180,56 @@ fn smoothscale_gives_the_same_bytes_on_every_vector_path() {
 }
 
 #[test]
+fn smoothscale_of_a_surface_in_cells_is_that_of_its_pixels_on_every_path() {
+    use pitlane::render::pygame::{self, PolygonScratch, Surface};
+    use pitlane::render::smoothscale::{Isa, Shrink};
+    let mut rng = pitlane::sim::rng::Pcg64::from_seed(23);
+    let mut polygon = PolygonScratch::default();
+    let mut below = |n: usize| (rng.next_u32() as usize) % n.max(1);
+    // The sizes leave partial blocks of cells, partial groups of rows and one-row outputs.
+    for (sw, sh, dw, dh) in [(1000, 800, 96, 96), (1000, 800, 600, 400), (997, 45, 13, 7), (1000, 23, 96, 5), (517, 64, 40, 9)] {
+        let firsts = Shrink::new(sw, sh, dw, dh).segment_firsts();
+        let mut celled = Surface::with_cells(sw, sh, &firsts);
+        // Rectangles over runs of rows: most over runs of whole cells (so that rows are alike,
+        // each cell of one colour, in blocks of many colours), a quarter over any columns (cells
+        // then held in their pixels, in one row of a group or many), and single pixels.
+        for k in 0..400 {
+            let colour = [below(256) as u8, below(256) as u8, below(256) as u8];
+            let (y0, rows) = (below(sh) as i32, 1 + below(if k % 8 == 0 { 2 } else { 40 }) as i32);
+            let (x0, x1) = if k % 4 == 0 {
+                let x0 = below(sw);
+                (x0, (x0 + below(60)).min(sw - 1))
+            } else {
+                let a = below(firsts.len());
+                let b = (a + below(24)).min(firsts.len() - 1);
+                (firsts[a], firsts.get(b + 1).map_or(sw - 1, |&f| f - 1))
+            };
+            let (x0, x1, y1) = (x0 as i32, x1 as i32, y0 + rows - 1);
+            pygame::draw_polygon(&mut celled, &[x0, x1, x1, x0], &[y0, y0, y1, y1], colour, &mut polygon);
+        }
+        // The same picture held pixel by pixel, shrunk on the portable path: what every path
+        // must give from the cells.
+        let mut plain = Surface::new(sw, sh);
+        for (p, rgb) in plain.pixels.iter_mut().zip(celled.rgb().chunks_exact(3)) {
+            *p = pygame::pack([rgb[0], rgb[1], rgb[2]]);
+        }
+        let shrink = |isa, surf: &Surface| {
+            let mut shrink = Shrink::with_isa(sw, sh, dw, dh, isa).unwrap();
+            let (mut tmp, mut out) = (Vec::new(), vec![0; dw * dh * 3]);
+            shrink.x_pass(surf, &mut tmp);
+            shrink.y_pass(&tmp, &mut out);
+            out
+        };
+        let reference = shrink(Isa::Portable, &plain);
+        for isa in Isa::available() {
+            let out = shrink(isa, &celled);
+            let at = reference.iter().zip(&out).position(|(a, b)| a != b);
+            assert!(at.is_none(), "{isa:?} {sw}x{sh} -> {dw}x{dh}: the surface in cells shrinks differently at byte {at:?}");
+        }
+    }
+}
+
+#[test]
 fn the_exact_observation_drawn_band_by_band_is_the_whole_surface_shrunk() {
     use pitlane::render::pygame;
     use pitlane::render::scene::{self, CarShapes, Scene};
@@ -234,7 +284,7 @@ fn the_exact_observation_is_the_primitives_drawn_one_after_another() {
     use pitlane::render::smoothscale::smoothscale;
     let mut env = new_env(EnvConfig::default(), ObsMode::Off);
     let mut renderer = ExactRenderer::default();
-    let (font, mut scene, mut scratch, mut ints) = (Font::reference(), Scene::default(), Scanlines::default(), pygame::PolygonScratch::default());
+    let (font, mut scene, mut scratch, mut polygon) = (Font::reference(), Scene::default(), Scanlines::default(), pygame::PolygonScratch::default());
     let (mut obs, mut expected, mut tmp) = (Vec::new(), vec![0u8; 96 * 96 * 3], Vec::new());
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(11);
     let mut frames = 0;
@@ -263,7 +313,7 @@ fn the_exact_observation_is_the_primitives_drawn_one_after_another() {
                 } else {
                     let xs: Vec<i32> = pts.iter().map(|q| q[0] as i32).collect();
                     let ys: Vec<i32> = pts.iter().map(|q| q[1] as i32).collect();
-                    pygame::draw_polygon(&mut plain, &xs, &ys, shape.color, &mut ints);
+                    pygame::draw_polygon(&mut plain, &xs, &ys, shape.color, &mut polygon);
                 }
             }
             plain.mirrored = false;
@@ -324,7 +374,7 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
     use pitlane::render::pygame::{self, Scanlines, Spans, Surface};
     use pitlane::render::smoothscale::{Isa, Shrink};
     let mut rng = pitlane::sim::rng::Pcg64::from_seed(17);
-    let (mut ints, mut held, mut plain_tmp) = (pygame::PolygonScratch::default(), Vec::new(), Vec::new());
+    let (mut polygon, mut held, mut plain_tmp) = (pygame::PolygonScratch::default(), Vec::new(), Vec::new());
     let mut plain = Surface::new(1000, 800);
     let sizes = Isa::available().into_iter().flat_map(|isa| [(96, 96), (600, 400)].map(|(dw, dh)| (isa, dw, dh)));
     let mut shrinks: Vec<Shrink> = sizes.map(|(isa, dw, dh)| Shrink::with_isa(1000, 800, dw, dh, isa).unwrap()).collect();
@@ -397,7 +447,7 @@ fn the_filled_polygons_scanlines_are_sdl_gfx_s_for_any_vertices() {
         for start in (0..h).step_by(20) {
             let rows = start..(start + 20).min(h);
             celled.set_band(rows.clone());
-            pygame::draw_polygon(&mut celled, &xs, &ys, [16, 32, 48], &mut ints);
+            pygame::draw_polygon(&mut celled, &xs, &ys, [16, 32, 48], &mut polygon);
             pygame::aa_filled_polygon(&mut celled, &vx, &vy, [200, 100, 50], &mut spans);
             plain.set_band(rows.clone());
             plain.pixels.copy_from_slice(&whole.pixels[rows.start * w..rows.end * w]);

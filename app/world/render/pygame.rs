@@ -284,6 +284,7 @@ impl Surface {
             let n = c.count();
             PenCells { of_column: &c.of_column, first: &c.first, last: &c.last, flat: &mut c.flat, n }
         });
+        debug_assert!(self.band_start + rows <= self.height);
         let (h, start) = (self.height as i64, self.band_start as i64);
         let (base, flip) = if self.mirrored { (h - 1 - start, -1) } else { (-start, 0) };
         Pen { width: self.width, base, flip, rows, pixels: &mut self.pixels, cells }

@@ -79,7 +79,7 @@ impl Default for ExactRenderer {
 
 /// Rows of the surface drawn and shrunk at a time by [`ExactRenderer::observe`]: 80 rows of
 /// 1000 pixels (320 kB, most of it never touched: cells of one colour are a word each) stay in
-/// the cache from the first shape drawn over them to the x pass of `smoothscale`, where the
+/// the cache from the first shape drawn over them to both passes of `smoothscale`, where the
 /// whole 3.2 MB surface would go out to memory and back several times. 80 is whole groups of
 /// the x pass's 16 or 8 rows and divides the 800 rows: every band is as long, so the surface's
 /// rows are never grown back (and zeroed) after a shorter last band, as 64 rows' were. (32 rows

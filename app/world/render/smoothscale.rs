@@ -27,7 +27,8 @@ pub enum Isa {
     Portable,
     /// x86_64 with AVX2: 8 rows at a time.
     Avx2,
-    /// x86_64 with AVX-512 F and BW (and AVX2, for the y pass): 16 rows at a time.
+    /// x86_64 with AVX-512 F and BW (and AVX2, whose 128- and 256-bit shuffles its code uses
+    /// too): 16 rows at a time.
     Avx512,
 }
 
@@ -45,7 +46,7 @@ impl Isa {
             if std::arch::is_x86_feature_detected!("avx2") {
                 paths.push(Isa::Avx2);
             }
-            // (With AVX2 too: the y pass of both vector paths runs on it.)
+            // (With AVX2 too: the AVX-512 path's code uses its 128- and 256-bit instructions.)
             if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw")
             {
                 paths.push(Isa::Avx512);
@@ -71,8 +72,8 @@ pub fn smoothscale(src: &Surface, dst_w: usize, dst_h: usize, out: &mut [u8], tm
     shrink.y_pass(tmp, out);
 }
 
-/// [`smoothscale`] in its two passes, planned once for a size, so that the x pass can run band
-/// by band as the surface is drawn (`render::raster`), while each band is still in the cache.
+/// [`smoothscale`] in its two passes, planned once for a size, so that both can run band by
+/// band as the surface is drawn (`render::raster`), while each band is still in the cache.
 pub struct Shrink {
     src: (usize, usize),
     dst: (usize, usize),
@@ -86,11 +87,13 @@ pub struct Shrink {
     columns: Vec<u32>,
     outputs: Vec<u32>,
     flats: Vec<u32>,
-    /// The y pass's leftover share of each lane's boundary row, from one output to the next.
+    /// The y pass's leftover share of each lane's boundary row, from one output to the next,
+    /// and the output it is for.
     y_carry: Vec<u16>,
+    y_next: usize,
     /// Each x-pass segment's share of its boundary pixel, the next output's, and its count of
     /// whole pixels, in both 16-bit halves of a word (room for whole vectors past the last).
-    lane_shares: [Vec<u32>; 3],
+    segment_shares: [Vec<u32>; 3],
 }
 
 impl Shrink {
@@ -115,7 +118,7 @@ impl Shrink {
             lanes.resize(xs.segments.len().next_multiple_of(16), 0);
             lanes
         };
-        let lane_shares = [share(|s| s.counter as usize), share(|s| s.frac as usize), share(|s| s.whole)];
+        let segment_shares = [share(|s| s.counter as usize), share(|s| s.frac as usize), share(|s| s.whole)];
         Shrink {
             src: (src_w, src_h),
             dst: (dst_w, dst_h),
@@ -127,7 +130,8 @@ impl Shrink {
             outputs,
             flats,
             y_carry: Vec::new(),
-            lane_shares,
+            y_next: 0,
+            segment_shares,
         }
     }
 
@@ -245,8 +249,12 @@ impl Shrink {
         // rows of `cells ≥ segments` cells, and `out` as many lines of `dw` 4-byte pixels;
         // `columns` holds the ring's columns (indices masked by `ring`), `outputs` and
         // `flat_columns` every output rounded up to 16, all at 16 lanes; each transpose reads
-        // and writes only the lanes and vectors its counts name; every segment's pixels lie in
-        // `0..sw`.
+        // and writes only the lanes and vectors its counts name (a vector loaded under an
+        // empty mask reads nothing); every segment's pixels lie in `0..sw`, and the rows a
+        // segment reads as they are (`first_row`, `last_row`) are of the group. A block closed
+        // once reads `lanes` rows of `lanes` cells (`j0 + lanes ≤ segments ≤ cells`), the
+        // segments' shares `j0..j0 + lanes` (`segment_shares` is whole vectors long), and
+        // stores `lanes` outputs at `j0` of each of the group's lines (`j0 + lanes ≤ dw`).
         unsafe {
             let (rb_mask, g_mask) = (V::splat(0x00FF_00FF), V::splat(0xFF));
             let recip = V::splat16(self.xs.recip as u16);
@@ -271,11 +279,12 @@ impl Shrink {
                         && let Some((at, cells)) = cells_at
                         && let Some(row) = V::same_rows(at, cells)
                     {
+                        debug_assert!(j0 + lanes <= cells && j0 + lanes <= dw);
                         let seg = &segments[j0];
                         let shares = [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
                         let [rb, g, _, _] = one_colour_sums(V::splat(*at), [carry_rb, carry_g], shares, [rb_mask, g_mask]);
                         let first = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
-                        let [counter, frac, whole] = self.lane_shares.each_ref().map(|s| V::load(s.as_ptr().add(j0)));
+                        let [counter, frac, whole] = self.segment_shares.each_ref().map(|s| V::load(s.as_ptr().add(j0)));
                         let (c_rb, c_g) = (row.and(rb_mask), row.shr8().and(g_mask));
                         let (b_rb, b_g) = (c_rb.shl2(), c_g.shl2());
                         let (next_rb, next_g) = (b_rb.mulhi16(frac), b_g.mulhi16(frac));
@@ -329,7 +338,7 @@ impl Shrink {
                                     ready += lanes;
                                 }
                             }
-                            let column = |x: usize| if few { V::two(*a.add(x), *b.add(x), last_row) } else { V::load(column(x)) };
+                            let column = |x: usize| if few { V::splat_with_lane(*a.add(x), *b.add(x), last_row) } else { V::load(column(x)) };
                             // Red and blue in the two 16-bit halves of each lane, green in the low
                             // one.
                             let (mut rb, mut g) = (carry_rb, carry_g);
@@ -379,6 +388,8 @@ impl Shrink {
         if outputs.start == 0 {
             carry.fill(0);
         }
+        debug_assert!(outputs.start == 0 || outputs.start == self.y_next, "the y pass's bands out of order");
+        self.y_next = outputs.end;
         match self.isa {
             // SAFETY: `isa` is a path this CPU runs.
             #[cfg(target_arch = "x86_64")]
@@ -719,7 +730,7 @@ mod wide {
         /// above 255 → 255): packed so, then each 128-bit lane's bytes shuffled into place.
         unsafe fn pixels(rb: Self, g: Self) -> Self;
         /// Every lane `v` but lane `lane`, `w`.
-        unsafe fn two(v: u32, w: u32, lane: usize) -> Self;
+        unsafe fn splat_with_lane(v: u32, w: u32, lane: usize) -> Self;
         /// The first of `LANES` rows of `LANES` words from `p`, `stride` apart, if every row is
         /// the first and none of its lanes has the sign bit.
         unsafe fn same_rows(p: *const u32, stride: usize) -> Option<Self>;
@@ -825,7 +836,7 @@ mod wide {
             unsafe { (Avx512(_mm512_srai_epi32::<31>(self.0)), u32::from(_mm512_cmplt_epi32_mask(self.0, _mm512_setzero_si512()))) }
         }
         #[inline(always)]
-        unsafe fn two(v: u32, w: u32, lane: usize) -> Self {
+        unsafe fn splat_with_lane(v: u32, w: u32, lane: usize) -> Self {
             unsafe { Avx512(_mm512_mask_set1_epi32(_mm512_set1_epi32(v as i32), 1 << lane, w as i32)) }
         }
         #[inline(always)]
@@ -1059,7 +1070,7 @@ mod wide {
             unsafe { (Avx2(_mm256_srai_epi32::<31>(self.0)), _mm256_movemask_ps(_mm256_castsi256_ps(self.0)) as u32) }
         }
         #[inline(always)]
-        unsafe fn two(v: u32, w: u32, lane: usize) -> Self {
+        unsafe fn splat_with_lane(v: u32, w: u32, lane: usize) -> Self {
             unsafe {
                 let at = _mm256_cmpeq_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(lane as i32));
                 Avx2(_mm256_blendv_epi8(_mm256_set1_epi32(v as i32), _mm256_set1_epi32(w as i32), at))
