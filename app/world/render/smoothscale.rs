@@ -933,35 +933,43 @@ mod wide {
         }
     }
 
+    /// The one-instruction methods of [`Words`], the same for both widths but for the
+    /// intrinsics' names.
+    macro_rules! word_ops {
+        ($t:ident: $set1_16:ident, $load:ident, $store:ident, $add16:ident, $mulhi16:ident, $slli16:ident) => {
+            #[inline(always)]
+            unsafe fn splat(v: u16) -> Self {
+                unsafe { $t($set1_16(v as i16)) }
+            }
+            #[inline(always)]
+            unsafe fn load(p: *const u16) -> Self {
+                unsafe { $t($load(p.cast())) }
+            }
+            #[inline(always)]
+            unsafe fn store(self, p: *mut u16) {
+                unsafe { $store(p.cast(), self.0) }
+            }
+            #[inline(always)]
+            unsafe fn add(self, o: Self) -> Self {
+                unsafe { $t($add16(self.0, o.0)) }
+            }
+            #[inline(always)]
+            unsafe fn mulhi(self, o: Self) -> Self {
+                unsafe { $t($mulhi16(self.0, o.0)) }
+            }
+            #[inline(always)]
+            unsafe fn shl2(self) -> Self {
+                unsafe { $t($slli16::<2>(self.0)) }
+            }
+        };
+    }
+
     impl Words for Avx512 {
         const WORDS: usize = 32;
-        #[inline(always)]
-        unsafe fn splat(v: u16) -> Self {
-            unsafe { Avx512(_mm512_set1_epi16(v as i16)) }
-        }
+        word_ops!(Avx512: _mm512_set1_epi16, _mm512_loadu_si512, _mm512_storeu_si512, _mm512_add_epi16, mulhi_epu16_512, _mm512_slli_epi16);
         #[inline(always)]
         unsafe fn load_bytes(p: *const u8) -> Self {
             unsafe { Avx512(_mm512_cvtepu8_epi16(_mm256_loadu_si256(p.cast()))) }
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const u16) -> Self {
-            unsafe { Avx512(_mm512_loadu_si512(p.cast())) }
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut u16) {
-            unsafe { _mm512_storeu_si512(p.cast(), self.0) }
-        }
-        #[inline(always)]
-        unsafe fn add(self, o: Self) -> Self {
-            unsafe { Avx512(_mm512_add_epi16(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn mulhi(self, o: Self) -> Self {
-            unsafe { Avx512(mulhi_epu16_512(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shl2(self) -> Self {
-            unsafe { Avx512(_mm512_slli_epi16::<2>(self.0)) }
         }
         #[inline(always)]
         unsafe fn store_saturated(self, p: *mut u8) {
@@ -989,33 +997,10 @@ mod wide {
 
     impl Words for Avx2 {
         const WORDS: usize = 16;
-        #[inline(always)]
-        unsafe fn splat(v: u16) -> Self {
-            unsafe { Avx2(_mm256_set1_epi16(v as i16)) }
-        }
+        word_ops!(Avx2: _mm256_set1_epi16, _mm256_loadu_si256, _mm256_storeu_si256, _mm256_add_epi16, mulhi_epu16_256, _mm256_slli_epi16);
         #[inline(always)]
         unsafe fn load_bytes(p: *const u8) -> Self {
             unsafe { Avx2(_mm256_cvtepu8_epi16(_mm_loadu_si128(p.cast()))) }
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const u16) -> Self {
-            unsafe { Avx2(_mm256_loadu_si256(p.cast())) }
-        }
-        #[inline(always)]
-        unsafe fn store(self, p: *mut u16) {
-            unsafe { _mm256_storeu_si256(p.cast(), self.0) }
-        }
-        #[inline(always)]
-        unsafe fn add(self, o: Self) -> Self {
-            unsafe { Avx2(_mm256_add_epi16(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn mulhi(self, o: Self) -> Self {
-            unsafe { Avx2(mulhi_epu16_256(self.0, o.0)) }
-        }
-        #[inline(always)]
-        unsafe fn shl2(self) -> Self {
-            unsafe { Avx2(_mm256_slli_epi16::<2>(self.0)) }
         }
         #[inline(always)]
         unsafe fn store_saturated(self, p: *mut u8) {
