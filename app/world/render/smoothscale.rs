@@ -10,7 +10,10 @@
 //!   registers so that each vector holds one column (lane r = row r), the segments are summed
 //!   and closed column after column exactly as pygame walks one row, and the outputs are
 //!   transposed back. The runs of 9–10 pixels a 1000 → 96 shrink sums stop mattering: every
-//!   add serves 8 or 16 rows.
+//!   add serves 8 or 16 rows. On a surface held in cells most of that is skipped: a cell of one
+//!   colour is summed without its pixels, a segment held in pixels in one or two rows reads
+//!   those rows as they are, and a block of cells alike in every row is closed once, a lane a
+//!   segment, and stored into each row.
 //! - the portable path runs row by row: a segment's pixels summed as three 21-bit channel fields
 //!   of one u64, then every output of the line closed at once in u16 lanes, which LLVM
 //!   vectorises.
