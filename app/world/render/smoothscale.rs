@@ -261,6 +261,9 @@ impl Shrink {
         unsafe {
             let (rb_mask, g_mask) = (V::splat(0x00FF_00FF), V::splat(0xFF));
             let recip = V::splat16(self.xs.recip as u16);
+            // A segment's shares of its boundary pixel and its count of whole pixels, in every
+            // lane (as `segment_shares` holds them a segment a lane).
+            let splat_shares = |seg: &Segment| [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
             for g in 0..groups {
                 let src = pixels.as_ptr().add(g * lanes * sw);
                 let dst = out.as_mut_ptr().cast::<u32>().add(g * lanes * dw);
@@ -283,17 +286,12 @@ impl Shrink {
                         && let Some(row) = V::same_rows(at, cells)
                     {
                         debug_assert!(j0 + lanes <= cells && j0 + lanes <= dw);
-                        let seg = &segments[j0];
-                        let shares = [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
-                        let [rb, g, _, _] = one_colour_sums(V::splat(*at), [carry_rb, carry_g], shares, [rb_mask, g_mask]);
+                        let [rb, g, _, _] = one_colour_sums(V::splat(*at), [carry_rb, carry_g], splat_shares(&segments[j0]), [rb_mask, g_mask]);
                         let first = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
-                        let [counter, frac, whole] = self.segment_shares.each_ref().map(|s| V::load(s.as_ptr().add(j0)));
-                        let (c_rb, c_g) = (row.and(rb_mask), row.shr8().and(g_mask));
-                        let (b_rb, b_g) = (c_rb.shl2(), c_g.shl2());
-                        let (next_rb, next_g) = (b_rb.mulhi16(frac), b_g.mulhi16(frac));
-                        let rb = c_rb.mullo16(whole).add16(b_rb.mulhi16(counter)).add16(next_rb.shift_up());
-                        let g = c_g.mullo16(whole).add16(b_g.mulhi16(counter)).add16(next_g.shift_up());
-                        let rest = V::pixels(rb.mulhi16(recip), g.mulhi16(recip));
+                        // A lane a segment, each carrying into the next lane what it leaves.
+                        let shares = self.segment_shares.each_ref().map(|s| V::load(s.as_ptr().add(j0)));
+                        let [rb, g, next_rb, next_g] = one_colour_sums(row, [V::splat(0), V::splat(0)], shares, [rb_mask, g_mask]);
+                        let rest = V::pixels(rb.add16(next_rb.shift_up()).mulhi16(recip), g.add16(next_g.shift_up()).mulhi16(recip));
                         for r in 0..lanes {
                             rest.with_first_from(first, r).store(dst.add(r * dw + j0));
                         }
@@ -306,7 +304,7 @@ impl Shrink {
                         V::transpose(wide::Block { src, src_stride, loads, load_len, dst, dst_stride, stores, store_len });
                     }
                     for (j, seg) in segments.iter().enumerate().skip(j0).take(m) {
-                        let shares = [V::splat16(seg.counter as u16), V::splat16(seg.frac as u16), V::splat16(seg.whole as u16)];
+                        let shares = splat_shares(seg);
                         // The rows whose segment is held in its pixels.
                         let cells = if flats.is_some() { V::load(flat_columns.add(j * lanes)) } else { V::splat(MIXED) };
                         let (mixed, mixed_lanes) = cells.sign_lanes();
